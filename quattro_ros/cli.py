@@ -1,0 +1,48 @@
+"""``quattro``: one command line for everything that runs without ROS.
+
+Each subcommand lives in its own module exposing ``configure(parser)`` and
+``run(args) -> int``; modules are imported only when their command runs, so
+``quattro --help`` stays fast and a missing optional dependency only affects
+the command that needs it.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+COMMANDS = {
+    "sim": ("quattro_ros.tools.sim", "closed loop in MuJoCo without the ROS graph"),
+    "bench": ("quattro_ros.tools.bench", "benchmark suites (results to JSON and BENCHMARKS.md)"),
+    "collect": ("quattro_ros.learning.collect", "collect iLQR-in-MPC training data"),
+    "train": ("quattro_ros.learning.train", "train a gain transformer from collected data"),
+    "export-onnx": ("quattro_ros.inference.onnx_export", "export a checkpoint to ONNX and check it against torch"),
+    "export-hls": ("quattro_ros.inference.hls_export", "export a checkpoint to the HLS kernel's weights and config"),
+    "launch": ("quattro_ros.tools.launch", "start the sim/MPC/blender graph as processes (no ROS needed)"),
+    "param": ("quattro_ros.middleware.param_client", "get, set or list a node's parameters over DDS"),
+}
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(prog="quattro", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, help_text) in COMMANDS.items():
+        sub.add_parser(name, help=help_text, add_help=False)
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+        if argv and argv[0] not in ("-h", "--help"):
+            parser.print_usage(sys.stderr)
+            print(f"quattro: unknown command '{argv[0]}'; choose from {', '.join(COMMANDS)}", file=sys.stderr)
+            return 2
+        parser.print_help()
+        return 0
+    name = argv[0]
+    module = importlib.import_module(COMMANDS[name][0])
+    cmd_parser = argparse.ArgumentParser(prog=f"quattro {name}", description=COMMANDS[name][1])
+    module.configure(cmd_parser)
+    args = cmd_parser.parse_args(argv[1:])
+    return int(module.run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,126 @@
+"""The surface every system and every derivative provider shares.
+
+Notation (fixed once for the whole package):
+    n, m      state and input sizes
+    T         horizon length (number of inputs)
+    x  [n]    a state,        X [T+1, n] a state trajectory
+    u  [m]    an input,       U [T, m]   an input sequence
+    A  [T, n, n], B [T, n, m]  Jacobians of the *discrete* step x' = f(x, u)
+
+A ``DynamicsModel`` answers "where do I go" (``step``, ``rollout``,
+``rollout_feedback``) and "what are the derivatives there" (``linearize``).
+Solvers only talk to this interface, so analytic Jacobians, finite
+differences of any black-box step and MuJoCo's ``mjd_transitionFD`` are
+interchangeable.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class InputError(ValueError):
+    """A state, input or setting had the wrong size, type or a non-finite value."""
+
+
+def check_vector(name: str, value, size: int) -> np.ndarray:
+    """Return ``value`` as a float64 vector of ``size`` or raise ``InputError`` saying why."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a vector of {size} numbers, got {value!r}") from exc
+    if arr.ndim != 1 or arr.shape[0] != size:
+        raise InputError(f"{name} must have {size} elements, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = [i for i in range(size) if not np.isfinite(arr[i])]
+        raise InputError(f"{name} has non-finite values at indices {bad}: {arr.tolist()}")
+    return arr
+
+
+@dataclass(frozen=True)
+class QuadraticCost:
+    """J = sum_t 1/2 |x_t - r_t|^2_Q + 1/2 |u_t - u_ref|^2_R  +  1/2 |x_T - r_T|^2_Qf."""
+
+    Q: np.ndarray   # [n, n]
+    R: np.ndarray   # [m, m]
+    Qf: np.ndarray  # [n, n]
+
+
+class DynamicsModel(ABC):
+    """A discrete-time model x' = f(x, u) with its Jacobians.
+
+    Subclasses must implement ``step`` and ``linearize``; ``rollout`` and
+    ``rollout_feedback`` have plain-Python defaults that fast models override.
+    """
+
+    n: int
+    m: int
+    dt: float
+
+    @abstractmethod
+    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One discrete step: x [n], u [m] -> x' [n]."""
+
+    @abstractmethod
+    def linearize(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Jacobians along a trajectory: X [N, n], U [N, m] -> A [N, n, n], B [N, n, m].
+
+        Row i of X pairs with row i of U (pass ``X[:-1]`` for a full horizon).
+        """
+
+    def rollout(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Open-loop rollout: x0 [n], U [T, m] -> X [T+1, n]."""
+        X = np.empty((U.shape[0] + 1, self.n))
+        X[0] = x0
+        for t in range(U.shape[0]):
+            X[t + 1] = self.step(X[t], U[t])
+        return X
+
+    def rollout_feedback(self, Xbar, Ubar, k, K, alpha, u_min, u_max):
+        """Closed-loop rollout of the iLQR forward pass.
+
+        u_t = clip(Ubar_t + alpha k_t + K_t (x_t - Xbar_t), u_min, u_max),
+        x_{t+1} = f(x_t, u_t), from x_0 = Xbar_0. Returns X [T+1, n], U [T, m].
+        """
+        T = Ubar.shape[0]
+        X = np.empty_like(Xbar)
+        U = np.empty_like(Ubar)
+        X[0] = Xbar[0]
+        for t in range(T):
+            U[t] = np.clip(Ubar[t] + alpha * k[t] + K[t] @ (X[t] - Xbar[t]), u_min, u_max)
+            X[t + 1] = self.step(X[t], U[t])
+        return X, U
+
+
+@dataclass
+class System:
+    """A plant with its MPC problem: sizes, limits, cost weights and goal.
+
+    Concrete systems (``cartpole``, ``quadrotor``) fill in the fields and the
+    continuous dynamics; ``model(derivatives=...)`` gives a ``DynamicsModel``.
+    """
+
+    name: str
+    n: int
+    m: int
+    dt: float
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    u_min: np.ndarray
+    u_max: np.ndarray
+    cost: QuadraticCost
+    lqr_cost: QuadraticCost
+    x_goal: np.ndarray
+    u_goal: np.ndarray
+    integrator: str = "rk4"
+    default_horizon: int = 30
+    default_prompt_len: int = 5
+    extras: dict = field(default_factory=dict)
+
+    def check_state(self, x, name: str = "state") -> np.ndarray:
+        return check_vector(f"{self.name} {name}", x, self.n)
+
+    def check_input(self, u, name: str = "command") -> np.ndarray:
+        return check_vector(f"{self.name} {name}", u, self.m)
