@@ -1,0 +1,145 @@
+"""The ``fpga`` gain predictor: the decoder layers on the HLS kernel, the rest on the CPU.
+
+Split (the contract of ``GainTransformer``):
+
+    CPU   normalize -> tokens(x_err_n, prompt_n)          h [1, L, d]
+    FPGA  decode(h): the post-norm layers under the causal mask
+    CPU   project(h) -> denormalize                        gains [T-p, m*(1+n)]
+
+The decoder runs on a *transport* (``fpga_transports``): ``cosim`` (the HLS
+C++ compiled with g++ and called through ctypes: the kernel's arithmetic,
+simulated on the CPU), ``pynq`` or ``xrt`` (a board).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from quattro_ros.control.predictor import PredictorError
+from quattro_ros.inference.base import PredictorBase
+from quattro_ros.inference.fpga_layout import FpgaError, KernelDims, dims_from_header, dims_from_model, flatten_weights
+from quattro_ros.inference.fpga_transports import TRANSPORTS, CosimTransport, PynqTransport, XrtTransport
+
+
+def _check_dims(model_dims: KernelDims, kernel_dims: KernelDims, what: str) -> None:
+    diffs = model_dims.differences(kernel_dims)
+    if diffs:
+        raise FpgaError(f"{what} was built for other dimensions than the checkpoint ({'; '.join(diffs)}; "
+                        "checkpoint vs kernel). Re-export with `quattro export-hls` and rebuild the kernel")
+
+
+class FpgaBackend(PredictorBase):
+    """``GainPredictor`` whose decoder layers run on the HLS kernel.
+
+    ``FpgaBackend(model_path, expect=None, transport="cosim", **options)``
+
+    Options (all keywords):
+      fpga_transport   alias of ``transport`` (the ROS parameter's name)
+      model            an in-memory ``GainTransformer`` instead of ``model_path``
+      number_type      "float" (default) or "fixed": the kernel's arithmetic
+      fixed_width, fixed_int_bits   W and I of ap_fixed<W, I> (default 16, 6)
+      threads          torch intra-op threads for the CPU part (default 1)
+      cosim:  par (MACs/cycle the kernel is compiled for, default 16),
+              cache_dir (default $QUATTRO_HLS_CACHE or ~/.cache/quattro_ros/hls),
+              library (a prebuilt libquattro_decoder.so; its dimensions are checked)
+      pynq:   bitstream (.bit with .hwh beside it), ip_name, timeout_s,
+              register_offsets, kernel_config (the quattro_config.h the
+              bitstream was built from; default: beside the bitstream)
+      xrt:    xclbin, device_index, kernel_name, kernel_config
+    """
+
+    name = "fpga"
+
+    def __init__(self, model_path=None, expect: dict | None = None, transport: str = "cosim", *,
+                 fpga_transport: str | None = None, model=None, number_type: str = "float",
+                 fixed_width: int = 16, fixed_int_bits: int = 6, threads: int = 1, par: int = 16,
+                 cache_dir=None, library=None, bitstream=None, ip_name: str = "quattro_decoder_0",
+                 timeout_s: float = 1.0, register_offsets: dict | None = None, xclbin=None,
+                 device_index: int = 0, kernel_name: str = "quattro_decoder", kernel_config=None):
+        import torch
+
+        from quattro_ros.learning.checkpoint import CheckpointError, check_expectations, load_checkpoint
+
+        self._torch = torch
+        transport = fpga_transport or transport
+        if transport not in TRANSPORTS:
+            raise FpgaError(f"fpga backend: unknown fpga_transport '{transport}'; choose from {', '.join(TRANSPORTS)}")
+        if threads and threads > 0:
+            torch.set_num_threads(int(threads))
+        if model is None:
+            if model_path is None:
+                raise FpgaError("fpga backend: give model_path or model")
+            try:
+                model, self.card = load_checkpoint(model_path, expect=expect)
+            except CheckpointError as exc:
+                raise FpgaError(str(exc)) from exc
+        else:
+            self.card = {"system": getattr(model, "system", None), "horizon": model.horizon,
+                         "prompt_len": model.prompt_len, "n": model.n, "m": model.m,
+                         "architecture": model.config()}
+            try:
+                check_expectations(self.card, {k: v for k, v in (expect or {}).items() if k != "system"},
+                                   where="model")
+            except CheckpointError as exc:
+                raise FpgaError(str(exc)) from exc
+        self.model_path = str(model_path) if model_path is not None else None
+        self.model = model.cpu().eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        self.kernel_dims = dims_from_model(self.model)
+        self.number_type = number_type
+        width, ibits = (int(fixed_width), int(fixed_int_bits)) if number_type == "fixed" else (None, None)
+
+        if transport == "cosim":
+            self.transport = CosimTransport(self.kernel_dims, number_type, width, ibits, par=par,
+                                            cache_dir=cache_dir, library=library)
+            _check_dims(self.kernel_dims, self.transport.dims, f"the kernel library {self.transport.library}")
+            if library and (self.transport.compiled["number_type"] != number_type):
+                raise FpgaError(f"the kernel library {library} computes in {self.transport.compiled['number_type']}, "
+                                f"number_type={number_type!r} was asked for")
+        else:
+            artefact = bitstream if transport == "pynq" else xclbin
+            if transport == "pynq":
+                self.transport = PynqTransport(self.kernel_dims, bitstream, ip_name, number_type, width, ibits,
+                                               timeout_s, register_offsets)
+            else:
+                self.transport = XrtTransport(self.kernel_dims, xclbin, device_index, kernel_name, number_type,
+                                              width, ibits)
+            cfg = Path(kernel_config) if kernel_config else Path(artefact).with_name("quattro_config.h")
+            self.kernel_config = str(cfg) if cfg.is_file() else None
+            if cfg.is_file():
+                _check_dims(self.kernel_dims, dims_from_header(cfg.read_text()), f"the {transport} kernel ({cfg})")
+        self.transport.load_weights(flatten_weights(self.model, self.kernel_dims))
+
+        self._setup_dims(model.n, model.m, model.horizon, model.prompt_len)
+        self._xt = torch.from_numpy(self._x)
+        self._pt = torch.from_numpy(self._p)
+
+    # ------------------------------------------------------------------ the split
+    def decode(self, h: np.ndarray) -> np.ndarray:
+        """The kernel's part alone: tokens h [B, L, d] -> [B, L, d] (float32)."""
+        out = self.transport.decode(np.asarray(h, dtype=np.float32))
+        if not np.isfinite(out).all():
+            bad = int((~np.isfinite(out)).sum())
+            raise PredictorError(f"fpga backend ({self.transport.name}): the decoder returned {bad} non-finite "
+                                 f"values out of {out.size}")
+        return out
+
+    def _run(self) -> np.ndarray:
+        torch, m = self._torch, self.model
+        with torch.inference_mode():
+            h = m.tokens(m.normalize_states(self._xt), m.normalize_gains(self._pt))
+            d = torch.from_numpy(self.decode(h.numpy()))
+            out = m.denormalize_gains(m.project(d))
+        return out[0].numpy()
+
+    def info(self) -> dict:
+        return dict(backend=self.name, model=self.model_path, system=self.card.get("system"), **self.dims(),
+                    number_type=self.number_type, kernel=self.kernel_dims.as_dict(),
+                    transport=self.transport.info(), calls=self.calls, failures=self.failures)
+
+    def close(self) -> None:
+        if getattr(self, "transport", None) is not None:
+            self.transport.close()
+            self.transport = None

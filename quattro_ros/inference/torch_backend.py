@@ -1,0 +1,105 @@
+"""PyTorch gain predictor (CPU by default, CUDA on request)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from quattro_ros.control.predictor import PredictorError
+from quattro_ros.inference.base import PredictorBase
+
+
+class TorchBackend(PredictorBase):
+    """``GainPredictor`` running a checkpoint with PyTorch.
+
+    Options: ``device`` ("cpu" or "cuda[:i]"), ``threads`` (intra-op threads,
+    default 1; note that ``torch.set_num_threads`` is process-wide), ``jit``
+    (trace + freeze with TorchScript; off by default).
+    ``model`` may be given instead of a path (an in-memory ``GainTransformer``).
+    """
+
+    name = "torch"
+
+    def __init__(self, model_path=None, expect: dict | None = None, device: str = "cpu", threads: int = 1,
+                 jit: bool = False, model=None):
+        import torch
+
+        from quattro_ros.learning.checkpoint import CheckpointError, check_expectations, load_checkpoint
+
+        self._torch = torch
+        dev = torch.device(device)
+        if dev.type == "cuda" and not torch.cuda.is_available():
+            raise PredictorError(f"torch backend: device '{device}' requested but CUDA is not available "
+                                 f"(torch {torch.__version__})")
+        if dev.type not in ("cpu", "cuda"):
+            raise PredictorError(f"torch backend: unsupported device '{device}' (use cpu or cuda)")
+        self.threads = int(threads)
+        if self.threads > 0:
+            torch.set_num_threads(self.threads)
+        if model is None:
+            if model_path is None:
+                raise PredictorError("torch backend: give model_path or model")
+            try:
+                model, self.card = load_checkpoint(model_path, expect=expect)
+            except CheckpointError as exc:
+                raise PredictorError(str(exc)) from exc
+        else:
+            self.card = {"system": getattr(model, "system", None), "horizon": model.horizon,
+                         "prompt_len": model.prompt_len, "n": model.n, "m": model.m,
+                         "architecture": model.config()}
+            try:
+                check_expectations(self.card, {k: v for k, v in (expect or {}).items() if k != "system"},
+                                   where="model")
+            except CheckpointError as exc:
+                raise PredictorError(str(exc)) from exc
+        self.model_path = str(model_path) if model_path is not None else None
+        self.device = dev
+        self.model = model.to(dev).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+
+        # Preallocated inputs: on CPU the numpy buffers are views of the tensors.
+        xt = torch.zeros(1, model.horizon + 1, model.n, dtype=torch.float32)
+        pt = torch.zeros(1, model.prompt_len, model.token_dim, dtype=torch.float32)
+        self._setup_dims(model.n, model.m, model.horizon, model.prompt_len, x_buf=xt.numpy(), p_buf=pt.numpy())
+        self._xt_host, self._pt_host = xt, pt
+        if dev.type == "cuda":
+            self._xt, self._pt = xt.to(dev), pt.to(dev)
+            self._xt_host, self._pt_host = xt.pin_memory(), pt.pin_memory()
+            self._x, self._p = self._xt_host.numpy(), self._pt_host.numpy()
+        else:
+            self._xt, self._pt = xt, pt
+
+        from quattro_ros.learning.model import RawGainModel
+
+        self._fn = RawGainModel(self.model).eval()
+        self.jit = False
+        if jit:
+            import warnings
+
+            with torch.inference_mode(), warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)  # torch.jit is deprecated, still works
+                traced = torch.jit.trace(self._fn, (self._xt, self._pt), check_trace=False)
+                self._fn = torch.jit.freeze(traced.eval())
+            self.jit = True
+        with torch.inference_mode():  # warm up (first-call allocations, lazy init)
+            self._fn(self._xt, self._pt)
+
+    def _run(self) -> np.ndarray:
+        torch = self._torch
+        with torch.inference_mode():
+            if self.device.type == "cuda":
+                self._xt.copy_(self._xt_host, non_blocking=True)
+                self._pt.copy_(self._pt_host, non_blocking=True)
+            out = self._fn(self._xt, self._pt)
+            return out[0].cpu().numpy()
+
+    def info(self) -> dict:
+        torch = self._torch
+        return dict(backend=self.name, model=self.model_path, device=str(self.device),
+                    threads=torch.get_num_threads(), jit=self.jit, torch=torch.__version__,
+                    system=self.card.get("system"), **self.dims(), calls=self.calls, failures=self.failures)
+
+    def close(self) -> None:
+        self.model = None
+        self._fn = None

@@ -1,0 +1,174 @@
+"""The decoder-only gain transformer of the Quattro paper.
+
+Sequence layout (length ``L = (T+1) + p + (T-p) = 2T + 1``)::
+
+    positions 0 .. T          state-error tokens x_err_0 .. x_err_T   (state_embed)
+    positions T+1 .. T+p      prompt gain tokens of steps T-p .. T-1   (gain_embed, time order)
+    positions T+p+1 .. 2T     learnable target tokens for steps T-p-1, T-p-2, .., 0
+                              (REVERSE time, mirroring the backward Riccati recursion)
+
+A sinusoidal positional encoding over all ``L`` positions is added, then
+``num_layers`` post-norm ``nn.TransformerEncoderLayer`` blocks run under a
+causal (upper-triangular) mask, and ``head`` maps the last ``T-p`` positions
+back to gain tokens. ``project`` flips them into time order (row 0 = step 0).
+
+The split into ``tokens`` (CPU side: embeddings, target tokens, positions),
+``decode`` (the layers with the mask: what the FPGA kernel runs) and
+``project`` (head + flip) is part of the contract with the HLS kernel.
+
+A token for one time step is ``[k | K row-major]`` of size ``m * (1 + n)``
+(see ``quattro_ros.control.predictor``).
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+#: Paper configurations (REFERENCE.md): 3 layers, d_model 128, 4 heads, dropout 0.1.
+PAPER_CONFIGS = {
+    "cartpole": dict(n=4, m=1, horizon=30, prompt_len=5, d_model=128, nhead=4, dim_feedforward=256,
+                     num_layers=3, dropout=0.1),
+    "quadrotor": dict(n=12, m=4, horizon=50, prompt_len=1, d_model=128, nhead=4, dim_feedforward=512,
+                      num_layers=3, dropout=0.1),
+}
+
+#: Relative floor of a normalizer's std (times the mean std of that group), and an absolute one.
+STD_FLOOR_REL = 1e-3
+STD_FLOOR_ABS = 1e-8
+
+
+def sinusoidal_encoding(length: int, d_model: int) -> torch.Tensor:
+    """The Vaswani et al. table: pe[pos, 2i] = sin(pos / 10000^(2i/d)), pe[pos, 2i+1] = cos(...)."""
+    pos = torch.arange(length, dtype=torch.float64).unsqueeze(1)
+    div = torch.exp(torch.arange(0, d_model, 2, dtype=torch.float64) * (-math.log(10000.0) / d_model))
+    pe = torch.zeros(length, d_model, dtype=torch.float64)
+    pe[:, 0::2] = torch.sin(pos * div)
+    pe[:, 1::2] = torch.cos(pos * div)[:, : d_model // 2]
+    return pe.float()
+
+
+def causal_mask(length: int) -> torch.Tensor:
+    """Additive float mask [L, L]: 0 on and below the diagonal, -inf above (j > i is hidden from i)."""
+    return torch.triu(torch.full((length, length), float("-inf")), diagonal=1)
+
+
+def floored_std(std: torch.Tensor) -> torch.Tensor:
+    std = torch.as_tensor(std, dtype=torch.float32)
+    floor = max(STD_FLOOR_ABS, STD_FLOOR_REL * float(std.mean())) if std.numel() else STD_FLOOR_ABS
+    return torch.clamp(std, min=floor)
+
+
+class GainTransformer(nn.Module):
+    """Predicts the first ``T-p`` gain tokens from the state errors and the last ``p`` exact gains."""
+
+    def __init__(self, n: int, m: int, horizon: int, prompt_len: int, d_model: int = 128, nhead: int = 4,
+                 dim_feedforward: int = 256, num_layers: int = 3, dropout: float = 0.1):
+        super().__init__()
+        if not 1 <= prompt_len < horizon:
+            raise ValueError(f"prompt_len must be in [1, horizon-1] = [1, {horizon - 1}], got {prompt_len}")
+        if d_model % nhead or d_model % 2:
+            raise ValueError(f"d_model ({d_model}) must be even and divisible by nhead ({nhead})")
+        self.n, self.m, self.horizon, self.prompt_len = int(n), int(m), int(horizon), int(prompt_len)
+        self.d_model, self.nhead, self.dim_feedforward = int(d_model), int(nhead), int(dim_feedforward)
+        self.num_layers, self.dropout = int(num_layers), float(dropout)
+        self.token_dim = self.m * (1 + self.n)
+        self.n_targets = self.horizon - self.prompt_len
+        self.seq_len = (self.horizon + 1) + self.prompt_len + self.n_targets  # = 2T + 1
+
+        self.state_embed = nn.Linear(self.n, d_model)
+        self.gain_embed = nn.Linear(self.token_dim, d_model)
+        self.target_tokens = nn.Parameter(0.02 * torch.randn(self.n_targets, d_model))
+        self.layers = nn.ModuleList([
+            nn.TransformerEncoderLayer(d_model, nhead, dim_feedforward, dropout, activation="relu",
+                                       batch_first=True, norm_first=False)
+            for _ in range(num_layers)
+        ])
+        self.head = nn.Linear(d_model, self.token_dim)
+
+        # Non-trainable state: persistent buffers travel with the weights.
+        self.register_buffer("pos_encoding", sinusoidal_encoding(self.seq_len, d_model), persistent=False)
+        self.register_buffer("attn_mask", causal_mask(self.seq_len), persistent=False)
+        self.register_buffer("x_mean", torch.zeros(self.n))
+        self.register_buffer("x_std", torch.ones(self.n))
+        self.register_buffer("g_mean", torch.zeros(self.token_dim))
+        self.register_buffer("g_std", torch.ones(self.token_dim))
+
+    # ------------------------------------------------------------------ config
+    def config(self) -> dict:
+        """The constructor's arguments (enough to rebuild the module)."""
+        return dict(n=self.n, m=self.m, horizon=self.horizon, prompt_len=self.prompt_len, d_model=self.d_model,
+                    nhead=self.nhead, dim_feedforward=self.dim_feedforward, num_layers=self.num_layers,
+                    dropout=self.dropout)
+
+    @classmethod
+    def for_system(cls, system: str, **overrides) -> "GainTransformer":
+        if system not in PAPER_CONFIGS:
+            raise ValueError(f"no paper config for system '{system}'; known: {', '.join(PAPER_CONFIGS)}")
+        return cls(**{**PAPER_CONFIGS[system], **overrides})
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    # ------------------------------------------------------------------ normalizer
+    def set_normalizer(self, x_mean, x_std, g_mean, g_std) -> None:
+        """Store mean/std of state errors [n] and gain tokens [token_dim]; std is floored."""
+        with torch.no_grad():
+            self.x_mean.copy_(torch.as_tensor(x_mean, dtype=torch.float32).reshape(self.n))
+            self.x_std.copy_(floored_std(torch.as_tensor(x_std, dtype=torch.float32).reshape(self.n)))
+            self.g_mean.copy_(torch.as_tensor(g_mean, dtype=torch.float32).reshape(self.token_dim))
+            self.g_std.copy_(floored_std(torch.as_tensor(g_std, dtype=torch.float32).reshape(self.token_dim)))
+
+    def normalizer(self) -> dict:
+        return {k: getattr(self, k).tolist() for k in ("x_mean", "x_std", "g_mean", "g_std")}
+
+    def normalize_states(self, x_err: torch.Tensor) -> torch.Tensor:
+        return (x_err - self.x_mean) / self.x_std
+
+    def normalize_gains(self, tokens: torch.Tensor) -> torch.Tensor:
+        return (tokens - self.g_mean) / self.g_std
+
+    def denormalize_gains(self, tokens_n: torch.Tensor) -> torch.Tensor:
+        return tokens_n * self.g_std + self.g_mean
+
+    # ------------------------------------------------------------------ the network
+    def tokens(self, x_err_n: torch.Tensor, prompt_n: torch.Tensor) -> torch.Tensor:
+        """CPU-side part: x_err_n [B, T+1, n], prompt_n [B, p, token_dim] -> h [B, L, d_model]."""
+        B = x_err_n.shape[0]
+        targets = self.target_tokens.unsqueeze(0).expand(B, -1, -1)
+        h = torch.cat([self.state_embed(x_err_n), self.gain_embed(prompt_n), targets], dim=1)
+        return h + self.pos_encoding
+
+    def decode(self, h: torch.Tensor) -> torch.Tensor:
+        """The layers under the causal mask (the FPGA part): h [B, L, d] -> [B, L, d]."""
+        for layer in self.layers:
+            h = layer(h, src_mask=self.attn_mask)
+        return h
+
+    def project(self, h: torch.Tensor) -> torch.Tensor:
+        """Head on the target positions, flipped to time order: [B, L, d] -> [B, T-p, token_dim]."""
+        return torch.flip(self.head(h[:, -self.n_targets:, :]), dims=[1])
+
+    def forward(self, x_err_n: torch.Tensor, prompt_n: torch.Tensor) -> torch.Tensor:
+        """Normalized in, normalized out: [B, T+1, n], [B, p, token_dim] -> [B, T-p, token_dim]."""
+        return self.project(self.decode(self.tokens(x_err_n, prompt_n)))
+
+    def predict_gains(self, x_err: torch.Tensor, prompt_gains: torch.Tensor) -> torch.Tensor:
+        """Raw in, raw out: normalize -> forward -> denormalize. Accepts batched or unbatched inputs."""
+        unbatched = x_err.dim() == 2
+        if unbatched:
+            x_err, prompt_gains = x_err.unsqueeze(0), prompt_gains.unsqueeze(0)
+        out = self.denormalize_gains(self(self.normalize_states(x_err), self.normalize_gains(prompt_gains)))
+        return out[0] if unbatched else out
+
+
+class RawGainModel(nn.Module):
+    """``GainTransformer.predict_gains`` as a module's forward (what ONNX export traces)."""
+
+    def __init__(self, model: GainTransformer):
+        super().__init__()
+        self.model = model
+
+    def forward(self, x_err: torch.Tensor, prompt_gains: torch.Tensor) -> torch.Tensor:
+        return self.model.predict_gains(x_err, prompt_gains)
