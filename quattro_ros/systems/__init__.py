@@ -1,0 +1,51 @@
+"""Systems (cart-pole, quadrotor) and the derivative providers that fit them.
+
+``get_system(name)`` returns a ``System``; ``make_model(system, derivatives)``
+returns the ``DynamicsModel`` the solver runs on: ``analytic`` (numba, exact
+Jacobians of the discrete step) or ``fd`` (central differences of the same
+step, treated as a black box). The MuJoCo provider lives in
+``sim_bridge.mujoco_model`` because it needs MuJoCo.
+"""
+from __future__ import annotations
+
+from .analytic import AnalyticModel
+from .base import DynamicsModel, InputError, QuadraticCost, System, check_vector
+from .finite_difference import FiniteDifferenceModel
+
+SYSTEMS = ("cartpole", "quadrotor")
+DERIVATIVES = ("analytic", "fd", "mujoco")
+
+
+def get_system(name: str) -> System:
+    if name == "cartpole":
+        from .cartpole import make_system
+    elif name == "quadrotor":
+        from .quadrotor import make_system
+    else:
+        raise InputError(f"unknown system {name!r}; choose one of {', '.join(SYSTEMS)}")
+    return make_system()
+
+
+def analytic_model(system: System, integrator: str | None = None) -> AnalyticModel:
+    ex = system.extras
+    return AnalyticModel(ex["dynamics"], ex["jacobian"], ex["params"], system.n, system.m, system.dt,
+                         integrator or system.integrator)
+
+
+def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None) -> DynamicsModel:
+    """The dynamics model for ``derivatives`` in ``analytic``, ``fd``, ``mujoco``."""
+    if derivatives == "analytic":
+        return analytic_model(system, integrator)
+    if derivatives == "fd":
+        return FiniteDifferenceModel(analytic_model(system, integrator).step, system.n, system.m, system.dt)
+    if derivatives == "mujoco":
+        try:
+            from sim_bridge.mujoco_model import MujocoModel
+        except ImportError as exc:
+            raise InputError(f"derivatives 'mujoco' need MuJoCo and sim_bridge: {exc}") from exc
+        return MujocoModel(system)
+    raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)}")
+
+
+__all__ = ["AnalyticModel", "DynamicsModel", "FiniteDifferenceModel", "InputError", "QuadraticCost", "System",
+           "check_vector", "get_system", "make_model", "analytic_model", "SYSTEMS", "DERIVATIVES"]

@@ -1,0 +1,129 @@
+"""Receding-horizon MPC around iLQR / iLQR-TF.
+
+Each ``solve(x, t)`` samples the reference over the horizon, warm-starts
+from the previous plan shifted by the model steps that have elapsed, runs the
+solver and keeps the plan. ``command_at(t)`` reads the plan between solves,
+so a controller that re-plans every few model steps still applies each
+planned input for its own step.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..systems.base import DynamicsModel, InputError, System
+from . import ilqr
+from .lqr import lqr_terminal_cost
+from .reference import ConstantReference
+from .settings import SolverSettings
+
+
+@dataclass
+class SolveReport:
+    """What one MPC solve did; ``timings_ms`` has the phases of ``ilqr.PHASES``."""
+
+    u: np.ndarray
+    X: np.ndarray
+    U: np.ndarray
+    Xref: np.ndarray
+    cost: float
+    iterations: int
+    converged: bool
+    reason: str
+    solver: str
+    fallbacks: int
+    predicted_iterations: int
+    fallback_reasons: list
+    timings_ms: dict
+    solve_ms: float
+    backend: str = "none"
+    extra: dict = field(default_factory=dict)
+
+
+class MPCController:
+    def __init__(self, system: System, model: DynamicsModel, settings: SolverSettings, predictor=None,
+                 reference=None):
+        if (model.n, model.m) != (system.n, system.m):
+            raise InputError(f"model sizes (n={model.n}, m={model.m}) do not match {system.name} "
+                             f"(n={system.n}, m={system.m})")
+        self.system, self.model = system, model
+        self.settings = None
+        self.predictor = predictor
+        self.reference = reference or ConstantReference(system.x_goal)
+        self._costs = {"paper": system.cost}
+        self.set_settings(settings)
+        self.reset()
+
+    # -- configuration that may change while running ------------------------------------------
+    def set_predictor(self, predictor) -> None:
+        """Swap the gain predictor; takes effect at the next solve."""
+        self.predictor = predictor
+
+    def set_settings(self, settings: SolverSettings) -> None:
+        """Apply new settings at the next solve (a new horizon drops the warm start)."""
+        settings.validate()
+        if settings.terminal_cost not in self._costs:
+            self._costs[settings.terminal_cost] = lqr_terminal_cost(self.model, self.system.cost,
+                                                                    self.system.x_goal, self.system.u_goal)
+        if getattr(self, "settings", None) is not None and settings.horizon != self.settings.horizon:
+            self.reset()
+        self.settings = settings
+        self.cost = self._costs[settings.terminal_cost]
+
+    def set_reference(self, reference) -> None:
+        self.reference = reference
+
+    def reset(self) -> None:
+        """Forget the warm start (call after the plant was reset)."""
+        self._U = None
+        self._t = None
+        self._last = None
+
+    # -- solving ---------------------------------------------------------------------------------
+    def _warm_start(self, t: float) -> np.ndarray:
+        T = self.settings.horizon
+        if self._U is None or self._U.shape[0] != T:
+            return np.tile(self.system.u_goal, (T, 1))
+        shift = int(round((t - self._t) / self.system.dt))
+        if shift < 0 or shift >= T:
+            return np.tile(self.system.u_goal, (T, 1))
+        if shift == 0:
+            return self._U.copy()
+        return np.concatenate([self._U[shift:], np.repeat(self._U[-1:], shift, axis=0)])
+
+    def solve(self, x, t: float = 0.0) -> SolveReport:
+        x = self.system.check_state(x)
+        s, T = self.settings, self.settings.horizon
+        start = time.perf_counter()
+        Xref = np.ascontiguousarray(self.reference.sample(t, self.system.dt, T + 1), dtype=np.float64)
+        problem = ilqr.Problem(self.model, self.cost, Xref, np.tile(self.system.u_goal, (T, 1)),
+                               self.system.u_min, self.system.u_max)
+        predictor = self.predictor if s.solver == "ilqr_tf" else None
+        res = ilqr.solve(problem, x, self._warm_start(t), s, predictor)
+        solve_ms = (time.perf_counter() - start) * 1e3
+        self._U, self._t = res.U, t
+        report = SolveReport(
+            u=res.U[0].copy(), X=res.X, U=res.U, Xref=Xref, cost=float(res.cost), iterations=res.iterations,
+            converged=res.converged, reason=res.reason, solver=s.solver, fallbacks=res.fallbacks,
+            predicted_iterations=res.predicted_iterations, fallback_reasons=res.fallback_reasons,
+            timings_ms=dict(res.timings_ms), solve_ms=solve_ms,
+            backend=getattr(predictor, "name", "none") if predictor is not None else "none")
+        self._last = report
+        return report
+
+    def command_at(self, t: float) -> np.ndarray:
+        """The planned input for time t (the last plan's step that t falls in)."""
+        if self._U is None:
+            raise InputError("no plan yet: call solve() first")
+        i = int(np.floor((t - self._t) / self.system.dt + 1e-9))
+        return self._U[min(max(i, 0), self._U.shape[0] - 1)].copy()
+
+    def warmup(self) -> float:
+        """Run one throw-away solve so numba compilation never lands on a real control step."""
+        start = time.perf_counter()
+        saved = (self._U, self._t, self._last)
+        self.solve(self.system.x_goal + 1e-3, 0.0)
+        self._U, self._t, self._last = saved
+        return time.perf_counter() - start

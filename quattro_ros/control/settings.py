@@ -1,0 +1,74 @@
+"""Solver and controller settings: one validated dataclass, named like the ROS parameters."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+
+from ..systems.base import InputError
+
+SOLVERS = ("ilqr", "ilqr_tf")
+TERMINAL_COSTS = ("lqr", "paper")
+
+
+@dataclass
+class SolverSettings:
+    """Everything that shapes one MPC solve.
+
+    ``tolerance`` is relative: iterations stop once |J_new - J| <= tolerance * max(|J|, 1e-9).
+    ``prompt_len`` is the number of final steps whose gains come from the exact
+    partial backward pass when ``solver == "ilqr_tf"``; the predictor gives the rest.
+    ``terminal_cost`` is ``lqr`` (the infinite-horizon LQR cost-to-go at the goal,
+    from the discrete Riccati equation: the short horizon then behaves like the
+    infinite one and the cart-pole settles in about 2 s instead of ringing for
+    10) or ``paper`` (the paper's Qf, kept for reproduction).
+    ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
+    the exact backward pass runs for that iteration (0 disables the budget).
+    """
+
+    horizon: int = 30
+    solver: str = "ilqr"
+    prompt_len: int = 5
+    max_iterations: int = 10
+    tolerance: float = 1e-4
+    mu_init: float = 1e-6
+    mu_min: float = 1e-8
+    mu_max: float = 1e8
+    mu_factor: float = 10.0
+    line_search_steps: int = 10
+    predictor_budget_ms: float = 0.0
+    terminal_cost: str = "lqr"
+    alphas: tuple = field(init=False, repr=False)
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> "SolverSettings":
+        if not isinstance(self.horizon, int) or self.horizon < 2:
+            raise InputError(f"horizon must be an integer >= 2, got {self.horizon!r}")
+        if self.solver not in SOLVERS:
+            raise InputError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
+        if not isinstance(self.prompt_len, int) or not 1 <= self.prompt_len < self.horizon:
+            raise InputError(f"prompt_len must be an integer in [1, horizon - 1] = [1, {self.horizon - 1}], "
+                             f"got {self.prompt_len!r}")
+        if self.terminal_cost not in TERMINAL_COSTS:
+            raise InputError(f"terminal_cost must be one of {', '.join(TERMINAL_COSTS)}, got {self.terminal_cost!r}")
+        if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
+            raise InputError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
+        if not self.tolerance > 0:
+            raise InputError(f"tolerance must be > 0, got {self.tolerance!r}")
+        if not 1 <= self.line_search_steps <= 30:
+            raise InputError(f"line_search_steps must be in [1, 30], got {self.line_search_steps!r}")
+        if not (0 < self.mu_min <= self.mu_init <= self.mu_max and self.mu_factor > 1):
+            raise InputError("regularization needs 0 < mu_min <= mu_init <= mu_max and mu_factor > 1")
+        if self.predictor_budget_ms < 0:
+            raise InputError(f"predictor_budget_ms must be >= 0, got {self.predictor_budget_ms!r}")
+        self.alphas = tuple(0.5 ** i for i in range(self.line_search_steps))
+        return self
+
+    def replace(self, **changes) -> "SolverSettings":
+        known = {f.name for f in fields(self) if f.init}
+        unknown = set(changes) - known
+        if unknown:
+            raise InputError(f"unknown solver settings: {', '.join(sorted(unknown))}")
+        values = {k: v for k, v in asdict(self).items() if k in known}
+        values.update(changes)
+        return SolverSettings(**values)

@@ -1,0 +1,150 @@
+"""Discrete steps and their exact Jacobians for any continuous model, in numba.
+
+A continuous model is a pair of numba functions over a parameter vector ``p``:
+
+    f(x [n], u [m], p, out [n])                 writes xdot
+    jac(x [n], u [m], p, fx [n, n], fu [n, m])  writes df/dx, df/du
+
+They are passed to the kernels below as first-class functions, so one
+compiled kernel per system serves every horizon and parameter set (and numba
+caches it on disk). ``method`` is 0 for explicit Euler and 1 for classic RK4;
+the RK4 Jacobian is the chain rule through the four stages, so it is the
+exact derivative of the discrete step, not of the continuous flow.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+EULER, RK4 = 0, 1
+METHODS = {"euler": EULER, "rk4": RK4}
+
+
+@nb.njit(cache=True)
+def _matmul_sparse_left(Amat, Bmat, out):
+    """out = Amat @ Bmat, skipping zero entries of Amat (model Jacobians are sparse)."""
+    r, c = Amat.shape[0], Bmat.shape[1]
+    out[:, :] = 0.0
+    for i in range(r):
+        for k in range(Amat.shape[1]):
+            a = Amat[i, k]
+            if a != 0.0:
+                for j in range(c):
+                    out[i, j] += a * Bmat[k, j]
+
+
+@nb.njit(cache=True)
+def _step(f, method, x, u, p, h, out, w):
+    """One step into ``out``; ``w`` [5, n] is scratch space (no allocation)."""
+    n = x.shape[0]
+    k1, k2, k3, k4, xs = w[0], w[1], w[2], w[3], w[4]
+    f(x, u, p, k1)
+    if method == EULER:
+        for i in range(n):
+            out[i] = x[i] + h * k1[i]
+        return
+    for i in range(n):
+        xs[i] = x[i] + 0.5 * h * k1[i]
+    f(xs, u, p, k2)
+    for i in range(n):
+        xs[i] = x[i] + 0.5 * h * k2[i]
+    f(xs, u, p, k3)
+    for i in range(n):
+        xs[i] = x[i] + h * k3[i]
+    f(xs, u, p, k4)
+    for i in range(n):
+        out[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@nb.njit(cache=True)
+def step(f, method, x, u, p, h, out):
+    _step(f, method, x, u, p, h, out, np.empty((5, x.shape[0])))
+
+
+@nb.njit(cache=True)
+def _step_jacobian(f, jac, method, x, u, p, h, A, B, wn, wnn, wnm):
+    """A = d step / dx [n, n], B = d step / du [n, m] at (x, u).
+
+    Scratch: wn [2, n], wnn [5, n, n], wnm [5, n, m].
+    """
+    n, m = x.shape[0], u.shape[0]
+    fx, dkx, sx, dxs, tmp_x = wnn[0], wnn[1], wnn[2], wnn[3], wnn[4]
+    fu, dku, su, dus, tmp_u = wnm[0], wnm[1], wnm[2], wnm[3], wnm[4]
+    k, xs = wn[0], wn[1]
+    jac(x, u, p, fx, fu)
+    if method == EULER:
+        for i in range(n):
+            for j in range(n):
+                A[i, j] = h * fx[i, j]
+            A[i, i] += 1.0
+            for j in range(m):
+                B[i, j] = h * fu[i, j]
+        return
+    # Stage derivatives dk_s/dx, dk_s/du and the weighted sums that give A, B.
+    dkx[:, :] = fx
+    sx[:, :] = fx
+    dku[:, :] = fu
+    su[:, :] = fu
+    f(x, u, p, k)
+    for s in range(3):
+        c = 1.0 if s == 2 else 0.5
+        w = 1.0 if s == 2 else 2.0
+        for i in range(n):
+            xs[i] = x[i] + c * h * k[i]
+            for j in range(n):
+                dxs[i, j] = c * h * dkx[i, j]
+            dxs[i, i] += 1.0
+            for j in range(m):
+                dus[i, j] = c * h * dku[i, j]
+        f(xs, u, p, k)
+        jac(xs, u, p, fx, fu)
+        _matmul_sparse_left(fx, dxs, tmp_x)
+        _matmul_sparse_left(fx, dus, tmp_u)
+        for i in range(n):
+            for j in range(n):
+                dkx[i, j] = tmp_x[i, j]
+                sx[i, j] += w * tmp_x[i, j]
+            for j in range(m):
+                dku[i, j] = tmp_u[i, j] + fu[i, j]
+                su[i, j] += w * dku[i, j]
+    for i in range(n):
+        for j in range(n):
+            A[i, j] = h / 6.0 * sx[i, j]
+        A[i, i] += 1.0
+        for j in range(m):
+            B[i, j] = h / 6.0 * su[i, j]
+
+
+@nb.njit(cache=True)
+def linearize(f, jac, method, X, U, p, h, A, B):
+    """Batched Jacobians: X [N, n], U [N, m] -> A [N, n, n], B [N, n, m]."""
+    n, m = X.shape[1], U.shape[1]
+    wn = np.empty((2, n))
+    wnn = np.empty((5, n, n))
+    wnm = np.empty((5, n, m))
+    for t in range(U.shape[0]):
+        _step_jacobian(f, jac, method, X[t], U[t], p, h, A[t], B[t], wn, wnn, wnm)
+
+
+@nb.njit(cache=True)
+def rollout(f, method, x0, U, p, h, X):
+    w = np.empty((5, x0.shape[0]))
+    X[0] = x0
+    for t in range(U.shape[0]):
+        _step(f, method, X[t], U[t], p, h, X[t + 1], w)
+
+
+@nb.njit(cache=True)
+def rollout_feedback(f, method, Xbar, Ubar, k, K, alpha, u_min, u_max, p, h, X, U):
+    """The forward pass: u_t = clip(Ubar_t + alpha k_t + K_t (x_t - Xbar_t))."""
+    T, m = Ubar.shape
+    n = Xbar.shape[1]
+    w = np.empty((5, n))
+    X[0] = Xbar[0]
+    for t in range(T):
+        for i in range(m):
+            v = Ubar[t, i] + alpha * k[t, i]
+            for j in range(n):
+                v += K[t, i, j] * (X[t, j] - Xbar[t, j])
+            U[t, i] = min(max(v, u_min[i]), u_max[i])
+        _step(f, method, X[t], U[t], p, h, X[t + 1], w)
