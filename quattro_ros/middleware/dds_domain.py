@@ -1,0 +1,52 @@
+"""Cyclone DDS domains and participants, kept on this machine unless told otherwise.
+
+Unless ``CYCLONEDDS_URI`` is set, every participant this package creates
+joins a domain configured from :data:`LOOPBACK_CONFIG`: the loopback
+interface only, multicast off, unicast discovery to 127.0.0.1 over the
+participant-index port range (enough for :data:`MAX_PARTICIPANTS` processes
+per domain on the machine). With ``CYCLONEDDS_URI`` set, that configuration
+is used untouched.
+
+The domain id comes from the argument, else ``ROS_DOMAIN_ID``, else 0.
+"""
+from __future__ import annotations
+
+import os
+import threading
+
+from cyclonedds.domain import Domain, DomainParticipant
+
+MAX_PARTICIPANTS = 32
+
+LOOPBACK_CONFIG = f"""<CycloneDDS xmlns="https://cdds.io/config"><Domain id="any">
+  <General>
+    <Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>
+    <AllowMulticast>false</AllowMulticast>
+  </General>
+  <Discovery>
+    <ParticipantIndex>auto</ParticipantIndex>
+    <MaxAutoParticipantIndex>{MAX_PARTICIPANTS - 1}</MaxAutoParticipantIndex>
+    <Peers><Peer address="127.0.0.1"/></Peers>
+  </Discovery>
+</Domain></CycloneDDS>"""
+
+_lock = threading.Lock()
+_domains: dict[int, Domain] = {}
+
+
+def domain_id_from_env(domain_id: int | None = None) -> int:
+    if domain_id is None:
+        text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+        domain_id = int(text) if text else 0
+    if not 0 <= int(domain_id) <= 232:
+        raise ValueError(f"ROS domain id must be in 0..232, got {domain_id}")
+    return int(domain_id)
+
+
+def participant(domain_id: int | None = None) -> DomainParticipant:
+    """A new participant on ``domain_id`` (see the module docstring for the configuration)."""
+    domain_id = domain_id_from_env(domain_id)
+    with _lock:
+        if not os.environ.get("CYCLONEDDS_URI") and domain_id not in _domains:
+            _domains[domain_id] = Domain(domain_id, LOOPBACK_CONFIG)
+    return DomainParticipant(domain_id)
