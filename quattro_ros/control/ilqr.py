@@ -145,8 +145,12 @@ def predict_gains(predictor, problem: Problem, X, k, K, p: int, budget_ms: float
 
 
 def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSettings,
-          predictor=None) -> ILQRResult:
-    """Run iLQR (``predictor is None`` or ``settings.solver == 'ilqr'``) or iLQR-TF from (x0, U0)."""
+          predictor=None, on_backward=None) -> ILQRResult:
+    """Run iLQR (``predictor is None`` or ``settings.solver == 'ilqr'``) or iLQR-TF from (x0, U0).
+
+    ``on_backward(X, U, k, K)``, if given, sees every exact full backward pass
+    (the nominal trajectory and the gains it produced): the data collector's hook.
+    """
     model = problem.model
     T, m = U0.shape
     n = x0.shape[0]
@@ -212,6 +216,9 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
             t2 = clock()
             timings["linearize"] += t1 - t0
             timings["backward"] += t2 - t1
+            if ok and on_backward is not None:
+                on_backward(X, U, k, K)
+                t2 = clock()
             if ok:
                 accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.alphas)
             timings["forward"] += clock() - t2

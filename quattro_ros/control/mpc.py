@@ -2,9 +2,7 @@
 
 Each ``solve(x, t)`` samples the reference over the horizon, warm-starts
 from the previous plan shifted by the model steps that have elapsed, runs the
-solver and keeps the plan. ``command_at(t)`` reads the plan between solves,
-so a controller that re-plans every few model steps still applies each
-planned input for its own step.
+solver and keeps the plan; the caller applies ``report.u`` until the next solve.
 """
 from __future__ import annotations
 
@@ -93,7 +91,8 @@ class MPCController:
             return self._U.copy()
         return np.concatenate([self._U[shift:], np.repeat(self._U[-1:], shift, axis=0)])
 
-    def solve(self, x, t: float = 0.0) -> SolveReport:
+    def solve(self, x, t: float = 0.0, on_backward=None) -> SolveReport:
+        """One MPC step from state x at time t; ``on_backward`` is passed to ``ilqr.solve``."""
         x = self.system.check_state(x)
         s, T = self.settings, self.settings.horizon
         start = time.perf_counter()
@@ -101,7 +100,7 @@ class MPCController:
         problem = ilqr.Problem(self.model, self.cost, Xref, np.tile(self.system.u_goal, (T, 1)),
                                self.system.u_min, self.system.u_max)
         predictor = self.predictor if s.solver == "ilqr_tf" else None
-        res = ilqr.solve(problem, x, self._warm_start(t), s, predictor)
+        res = ilqr.solve(problem, x, self._warm_start(t), s, predictor, on_backward)
         solve_ms = (time.perf_counter() - start) * 1e3
         self._U, self._t = res.U, t
         report = SolveReport(
@@ -112,13 +111,6 @@ class MPCController:
             backend=getattr(predictor, "name", "none") if predictor is not None else "none")
         self._last = report
         return report
-
-    def command_at(self, t: float) -> np.ndarray:
-        """The planned input for time t (the last plan's step that t falls in)."""
-        if self._U is None:
-            raise InputError("no plan yet: call solve() first")
-        i = int(np.floor((t - self._t) / self.system.dt + 1e-9))
-        return self._U[min(max(i, 0), self._U.shape[0] - 1)].copy()
 
     def warmup(self) -> float:
         """Run one throw-away solve so numba compilation never lands on a real control step."""

@@ -1,0 +1,90 @@
+"""Build controllers from plain options: shared by ``quattro sim``, the benchmarks, the
+collector and the MPC node, so every entry point means the same thing by each option.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from ..control import LQRController, MPCController, SolverSettings
+from ..control.policies import BlendPolicy, LQRPolicy, MPCPolicy
+from ..control.reference import ConstantReference, FigureEight
+from ..paths import models_dir
+from ..systems import InputError, System, get_system, make_model
+
+log = logging.getLogger("quattro")
+
+CONTROLLERS = ("lqr", "ilqr", "ilqr_tf", "blend")
+REFERENCES = ("hover", "figure8")
+
+# Blend thresholds on the MPC's optimized cost J (units of the cost itself).
+DEFAULT_BLEND = {"cartpole": (0.05, 1.0), "quadrotor": (0.05, 1.0)}
+
+
+def default_model_path(system_name: str) -> Path:
+    """The shipped checkpoint for a system: ``models/<system>``."""
+    return models_dir() / system_name
+
+
+def make_reference(system: System, name: str = "hover"):
+    if name == "hover":
+        return ConstantReference(system.x_goal)
+    if name == "figure8":
+        if system.name != "quadrotor":
+            raise InputError("the figure-eight reference is for the quadrotor")
+        return FigureEight(center=system.x_goal[:3])
+    raise InputError(f"unknown reference {name!r}; choose one of {', '.join(REFERENCES)}")
+
+
+def make_predictor(system: System, settings: SolverSettings, backend: str = "torch", model_path=None,
+                   **options):
+    """A gain predictor for ``system``, or raise ``PredictorError`` saying why not."""
+    from ..inference.registry import create_backend
+    path = Path(model_path) if model_path else default_model_path(system.name)
+    expect = {"system": system.name, "horizon": settings.horizon, "prompt_len": settings.prompt_len,
+              "n": system.n, "m": system.m}
+    return create_backend(backend, path, expect=expect, **options)
+
+
+def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic", horizon=None, prompt_len=None,
+             backend: str = "torch", model_path=None, reference=None, backend_options=None, **settings):
+    """An MPC controller; for ``ilqr_tf`` a predictor that fails to load leaves exact iLQR running.
+
+    Returns (mpc, notes) where notes lists what degraded, for the caller to report.
+    """
+    notes = []
+    s = SolverSettings(horizon=horizon or system.default_horizon, solver=solver,
+                       prompt_len=prompt_len or system.default_prompt_len, **settings)
+    predictor = None
+    if solver == "ilqr_tf":
+        try:
+            predictor = make_predictor(system, s, backend, model_path, **(backend_options or {}))
+        except Exception as exc:  # any failure to load leaves the exact solver in charge
+            notes.append(f"inference backend '{backend}' unavailable, running exact iLQR: {exc}")
+            log.warning(notes[-1])
+    mpc = MPCController(system, make_model(system, derivatives), s, predictor, reference)
+    return mpc, notes
+
+
+def make_policy(system_name: str, controller: str, derivatives: str = "analytic", backend: str = "torch",
+                model_path=None, reference: str = "hover", eps_low=None, eps_high=None, warmup=True,
+                backend_options=None, **settings):
+    """(policy, mpc_or_None, notes) for ``controller`` in ``CONTROLLERS``."""
+    if controller not in CONTROLLERS:
+        raise InputError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
+    system = get_system(system_name)
+    ref = make_reference(system, reference)
+    lqr = LQRController(make_model(system), system.lqr_cost, system.x_goal, system.u_goal, system.u_min,
+                        system.u_max)
+    if controller == "lqr":
+        return LQRPolicy(lqr, ref), None, []
+    solver = "ilqr" if controller == "ilqr" else "ilqr_tf"
+    mpc, notes = make_mpc(system, solver, derivatives, backend=backend, model_path=model_path, reference=ref,
+                          backend_options=backend_options, **settings)
+    if warmup:
+        mpc.warmup()
+    if controller == "blend":
+        lo, hi = DEFAULT_BLEND[system.name]
+        return BlendPolicy(mpc, lqr, lo if eps_low is None else eps_low, hi if eps_high is None else eps_high), \
+            mpc, notes
+    return MPCPolicy(mpc), mpc, notes

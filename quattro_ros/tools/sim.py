@@ -1,0 +1,138 @@
+"""``quattro sim``: one closed-loop run in MuJoCo, no ROS graph."""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from ..control.metrics import closed_loop_cost, evaluate_run
+from ..systems import DERIVATIVES, SYSTEMS, InputError, get_system
+from .factory import CONTROLLERS, REFERENCES, make_policy
+
+DEFAULT_X0 = {
+    "cartpole": [0.3, 0.0, 0.4, 0.0],
+    "quadrotor": [0.2, -0.2, 0.3, 0.0, 0.0, 0.0, 0.1, -0.1, 0.3, 0.0, 0.0, 0.0],
+}
+
+
+def parse_vector(text: str, size: int, what: str) -> np.ndarray:
+    """'v1,v2,...' -> float vector of ``size``; InputError naming the problem otherwise."""
+    parts = [p for p in text.replace(" ", "").split(",") if p != ""]
+    try:
+        values = np.array([float(p) for p in parts])
+    except ValueError as exc:
+        raise InputError(f"{what} must be {size} comma-separated numbers, got {text!r}") from exc
+    if values.size != size:
+        raise InputError(f"{what} needs {size} values for this system, got {values.size} ({text!r})")
+    if not np.all(np.isfinite(values)):
+        raise InputError(f"{what} must be finite, got {text!r}")
+    return values
+
+
+def configure(p):
+    p.add_argument("--system", choices=SYSTEMS, default="cartpole")
+    p.add_argument("--controller", choices=CONTROLLERS, default="ilqr")
+    p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic")
+    p.add_argument("--backend", default="torch", help="inference backend for ilqr_tf / blend")
+    p.add_argument("--fpga-transport", default=None, help="transport of the fpga backend (cosim, pynq, xrt)")
+    p.add_argument("--model", default=None, help="checkpoint (default: the shipped model for the system)")
+    p.add_argument("--x0", default=None, help="initial state, comma-separated (4 values cart-pole, 12 quadrotor)")
+    p.add_argument("--duration", type=float, default=5.0, help="simulated seconds")
+    p.add_argument("--reference", choices=REFERENCES, default="hover")
+    p.add_argument("--horizon", type=int, default=None)
+    p.add_argument("--prompt-len", type=int, default=None)
+    p.add_argument("--max-iterations", type=int, default=10)
+    p.add_argument("--tolerance", type=float, default=1e-4)
+    p.add_argument("--terminal-cost", choices=("lqr", "paper"), default="lqr")
+    p.add_argument("--eps-low", type=float, default=None)
+    p.add_argument("--eps-high", type=float, default=None)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", default=None, metavar="FILE", help="write a PNG of states and commands")
+
+
+def summarize(system, run, infos, controller: str, args, notes) -> dict:
+    tracking = args.reference != "hover"
+    metrics = evaluate_run(system.name, np.append(run.t, run.t_final), np.vstack([run.X, run.x_final]),
+                           np.vstack([run.Xref, run.Xref[-1:]]), tracking=tracking)
+    solves = [i for i in infos if "solve_ms" in i]
+    solve_ms = np.array([i["solve_ms"] for i in solves]) if solves else np.zeros(0)
+    iters = np.array([i["iterations"] for i in solves]) if solves else np.zeros(0)
+    out = {
+        "system": system.name, "controller": controller, "derivatives": args.derivatives,
+        "backend": args.backend if controller in ("ilqr_tf", "blend") else None,
+        "x0": [float(v) for v in run.X[0]], "duration_s": run.t_final, "reference": args.reference,
+        "final_state": [float(v) for v in run.x_final],
+        **metrics,
+        "closed_loop_cost": closed_loop_cost(run.X, run.U, run.Xref, system.u_goal, system.cost.Q, system.cost.R),
+        "solves": int(len(solves)),
+        "solve_ms": {"median": float(np.median(solve_ms)) if solves else 0.0,
+                     "p99": float(np.percentile(solve_ms, 99)) if solves else 0.0,
+                     "mean": float(np.mean(solve_ms)) if solves else 0.0},
+        "iterations": {"mean": float(np.mean(iters)) if solves else 0.0, "max": int(iters.max()) if solves else 0},
+        "per_iteration_ms": float(np.median(solve_ms / np.maximum(iters, 1))) if solves else 0.0,
+        "compute_s": float(solve_ms.sum() / 1e3),
+        "fallbacks": int(sum(i["fallbacks"] for i in solves)),
+        "predicted_iterations": int(sum(i["predicted_iterations"] for i in solves)),
+        "phase_ms_mean": {k: float(np.mean([i["timings_ms"][k] for i in solves])) for k in
+                          (solves[0]["timings_ms"] if solves else {})},
+        "notes": notes,
+    }
+    if controller == "blend":
+        out["blend_weight_mean"] = float(np.mean([i["blend_weight"] for i in infos]))
+    return out
+
+
+def plot_run(system, run, path: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    for i, name in enumerate(system.state_names):
+        axes[0].plot(run.t, run.X[:, i], label=name)
+    axes[0].set_ylabel("state")
+    axes[0].legend(ncol=4, fontsize=7)
+    for j, name in enumerate(system.input_names):
+        axes[1].step(run.t, run.U[:, j], where="post", label=name)
+    axes[1].set_ylabel("command")
+    axes[1].set_xlabel("time [s]")
+    axes[1].legend(fontsize=7)
+    fig.suptitle(f"{system.name} closed loop")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(args) -> int:
+    from sim_bridge.closed_loop import run_closed_loop
+    try:
+        system = get_system(args.system)
+        x0 = parse_vector(args.x0, system.n, "--x0") if args.x0 else np.array(DEFAULT_X0[system.name])
+        if not args.duration > 0:
+            raise InputError(f"--duration must be > 0 s, got {args.duration}")
+        options = {"fpga_transport": args.fpga_transport} if args.fpga_transport else None
+        policy, mpc, notes = make_policy(
+            system.name, args.controller, derivatives=args.derivatives, backend=args.backend,
+            model_path=args.model, reference=args.reference, eps_low=args.eps_low, eps_high=args.eps_high,
+            backend_options=options, horizon=args.horizon, prompt_len=args.prompt_len,
+            max_iterations=args.max_iterations, tolerance=args.tolerance, terminal_cost=args.terminal_cost)
+        ref = mpc.reference if mpc is not None else policy.reference
+        run_ = run_closed_loop(system, policy, x0, args.duration, reference=ref)
+    except InputError as exc:
+        print(f"quattro sim: error: {exc}", file=sys.stderr)
+        return 2
+    summary = summarize(system, run_, run_.infos, args.controller, args, notes)
+    if args.plot:
+        plot_run(system, run_, args.plot)
+        summary["plot"] = args.plot
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        keys = ("success", "final_state_error", "settle_time_s", "closed_loop_cost", "iterations", "solve_ms",
+                "compute_s", "fallbacks")
+        for k in keys:
+            if k in summary:
+                print(f"{k:>20}: {summary[k]}")
+        for note in notes:
+            print(f"note: {note}")
+    return 0 if summary["success"] else 1

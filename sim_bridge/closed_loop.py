@@ -1,0 +1,61 @@
+"""A policy driving the MuJoCo plant, without the ROS graph.
+
+The policy is asked for a command every ``control_every`` simulator steps
+(the quadrotor: 20 steps of 1 ms; the cart-pole: every 10 ms step) and that
+command is held in between, as the simulator node does with the last command
+it received.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quattro_ros.systems.base import System
+
+from .physics import Physics
+
+CONTROL_EVERY = {"cartpole": 1, "quadrotor": 20}
+
+
+@dataclass
+class ClosedLoopRun:
+    """Samples at the control instants: t [N], X [N, n], U [N, m], Xref [N, n]."""
+
+    t: np.ndarray
+    X: np.ndarray
+    U: np.ndarray
+    Xref: np.ndarray
+    x_final: np.ndarray
+    t_final: float
+    infos: list = field(default_factory=list)
+    wall_s: float = 0.0
+
+
+def run_closed_loop(system: System, policy, x0, duration: float, reference=None,
+                    control_every: int | None = None, physics: Physics | None = None) -> ClosedLoopRun:
+    sim = physics or Physics(system.name)
+    x0 = system.check_state(x0, "initial state")
+    sim.reset(x0)
+    every = control_every or CONTROL_EVERY[system.name]
+    period = every * sim.timestep
+    n_ctrl = int(round(duration / period))
+    T = np.empty(n_ctrl)
+    X = np.empty((n_ctrl, system.n))
+    U = np.empty((n_ctrl, system.m))
+    R = np.empty((n_ctrl, system.n))
+    infos = []
+    x = np.empty(system.n)
+    start = time.perf_counter()
+    for i in range(n_ctrl):
+        t = i * period
+        sim.state(x, ref=X[i - 1] if i else x0)
+        u, info = policy.control(x, t)
+        sim.apply(u)
+        sim.step(every)
+        T[i], X[i], U[i] = t, x, u
+        R[i] = system.x_goal if reference is None else reference.sample(t, 1.0, 1)[0]
+        infos.append(info)
+    x_final = sim.state(ref=X[-1] if n_ctrl else x0)
+    return ClosedLoopRun(T, X, U, R, x_final, n_ctrl * period, infos, time.perf_counter() - start)
