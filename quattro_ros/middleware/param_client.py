@@ -1,0 +1,190 @@
+"""``quattro param``: list, get, set and describe a node's parameters over DDS.
+
+Talks the rmw_cyclonedds request/reply wire format to the node's
+``rcl_interfaces`` parameter services, so it works against our DDS nodes and
+against real rclpy nodes on rmw_cyclonedds alike::
+
+    quattro param list /cartpole/mpc_node
+    quattro param get /cartpole/mpc_node horizon
+    quattro param set /cartpole/mpc_node solver ilqr_tf
+    quattro param describe /cartpole/mpc_node dt
+
+``--domain-id`` (default ``ROS_DOMAIN_ID`` or 0) and ``--timeout`` seconds.
+Exit status 0 on success, 1 when the node answers no (not declared, rejected
+set), 2 when the node is not found within the timeout.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+
+from quattro_msgs_py import qos as q
+from quattro_msgs_py.dds import message_class, service_classes
+from quattro_msgs_py.type_hash import user_data
+
+from . import params as P
+from .dds_domain import domain_id_from_env, participant
+from .dds_node import _delete_entity, dds_qos
+from .dds_params import PARAMETER_SERVICES, new_endpoint_id, wire_topic_names
+from .ros_args import parse_value
+
+
+class NodeNotFound(RuntimeError):
+    pass
+
+
+def _format(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list):
+        return "[" + ", ".join(_format(v) for v in value) + "]"
+    return str(value)
+
+
+class ParameterClient:
+    """Client of one node's parameter services (``call(service, **request fields)``)."""
+
+    def __init__(self, node: str, domain_id: int | None = None, services=("list_parameters", "get_parameters",
+                                                                          "set_parameters", "describe_parameters")):
+        self.node = node if node.startswith("/") else "/" + node
+        self.domain_id = domain_id_from_env(domain_id)
+        self._dp = participant(self.domain_id)
+        self._endpoints = {}
+        self._seq = 0
+        for short in services:
+            srv = PARAMETER_SERVICES[short]
+            Request, Response = service_classes(srv)
+            rq, rr = wire_topic_names(self.node, short)
+            extra = f"clientid={new_endpoint_id()};"
+            writer = DataWriter(self._dp, Topic(self._dp, rq, Request), qos=dds_qos(q.SERVICES, user_data(srv, extra)))
+            reader = DataReader(self._dp, Topic(self._dp, rr, Response), qos=dds_qos(q.SERVICES, user_data(srv, extra)))
+            waitset = WaitSet(self._dp)
+            waitset.attach(ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any))
+            guid = writer.get_instance_handle() & 0xFFFF_FFFF_FFFF_FFFF
+            self._endpoints[short] = (Request, writer, reader, waitset, guid)
+
+    def wait_for_services(self, timeout: float) -> bool:
+        """True once every request writer and reply reader has matched the node's endpoints."""
+        deadline = time.monotonic() + timeout
+        while True:
+            if all(w.get_matched_subscriptions() and r.get_matched_publications()
+                   for _, w, r, _, _ in self._endpoints.values()):
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
+
+    def call(self, service: str, timeout: float = 5.0, **fields):
+        Request, writer, reader, waitset, guid = self._endpoints[service]
+        self._seq += 1
+        writer.write(Request(guid=guid, seq=self._seq, **fields))
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            waitset.wait(duration(seconds=max(0.0, deadline - time.monotonic())))
+            for reply in reader.take(N=64):
+                if getattr(reply, "sample_info", None) is None or not reply.sample_info.valid_data:
+                    continue
+                if reply.guid == guid and reply.seq == self._seq:
+                    return reply
+        raise TimeoutError(f"{self.node}/{service} did not reply within {timeout} s")
+
+    def close(self) -> None:
+        _delete_entity(self._dp)
+
+    # ------------------------------------------------------------ conveniences
+    def list(self, timeout: float = 5.0) -> list[str]:
+        return list(self.call("list_parameters", timeout, prefixes=[], depth=0).result.names)
+
+    def get(self, name: str, timeout: float = 5.0):
+        """The value, or None if the node has no such parameter."""
+        return P.from_parameter_value(self.call("get_parameters", timeout, names=[name]).values[0])
+
+    def set(self, name: str, value, timeout: float = 5.0) -> tuple[bool, str]:
+        Param, Value = message_class("rcl_interfaces/Parameter"), message_class("rcl_interfaces/ParameterValue")
+        param = Param(name=name, value=P.to_parameter_value(Value, value))
+        result = self.call("set_parameters", timeout, parameters=[param]).results[0]
+        return bool(result.successful), str(result.reason)
+
+    def describe(self, name: str, timeout: float = 5.0):
+        return self.call("describe_parameters", timeout, names=[name]).descriptors[0]
+
+
+def visible_nodes(domain_id: int | None = None, wait_s: float = 0.3) -> list[str]:
+    """Fully qualified names announced on ``ros_discovery_info`` (transient-local, so this sees everyone)."""
+    dp = participant(domain_id)
+    try:
+        Info = message_class("rmw_dds_common/ParticipantEntitiesInfo")
+        reader = DataReader(dp, Topic(dp, "ros_discovery_info", Info), qos=dds_qos(q.DISCOVERY_INFO))
+        time.sleep(wait_s)
+        names = set()
+        for info in reader.read(N=1024):
+            for n in getattr(info, "node_entities_info_seq", []):
+                names.add(n.node_namespace.rstrip("/") + "/" + n.node_name)
+        return sorted(names)
+    finally:
+        _delete_entity(dp)
+
+
+def configure(parser) -> None:
+    parser.add_argument("--domain-id", type=int, default=None, help="ROS domain id (default: ROS_DOMAIN_ID or 0)")
+    parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the node (default 5)")
+    sub = parser.add_subparsers(dest="verb", required=True, metavar="{list,get,set,describe}")
+    p = sub.add_parser("list", help="names of the node's parameters")
+    p.add_argument("node", help="fully qualified node name, e.g. /cartpole/mpc_node")
+    for verb, text in (("get", "print a parameter's value"), ("describe", "print a parameter's descriptor")):
+        p = sub.add_parser(verb, help=text)
+        p.add_argument("node")
+        p.add_argument("name")
+    p = sub.add_parser("set", help="set a parameter (VALUE is YAML-typed: 1, 1.0, true, [1.0, 2.0], text)")
+    p.add_argument("node")
+    p.add_argument("name")
+    p.add_argument("value")
+
+
+def run(args) -> int:
+    client = ParameterClient(args.node, args.domain_id)
+    try:
+        if not client.wait_for_services(args.timeout):
+            seen = visible_nodes(client.domain_id)
+            print(f"quattro param: node {client.node} not found on ROS domain {client.domain_id} within "
+                  f"{args.timeout} s (its parameter services never matched). Nodes seen: "
+                  f"{', '.join(seen) if seen else 'none'}", file=sys.stderr)
+            return 2
+        if args.verb == "list":
+            for name in client.list(args.timeout):
+                print(name)
+            return 0
+        if args.verb == "get":
+            value = client.get(args.name, args.timeout)
+            if value is None:
+                print(f"quattro param: {client.node} has no parameter '{args.name}'", file=sys.stderr)
+                return 1
+            print(_format(value))
+            return 0
+        if args.verb == "describe":
+            d = client.describe(args.name, args.timeout)
+            if d.type == P.NOT_SET:
+                print(f"quattro param: {client.node} has no parameter '{args.name}'", file=sys.stderr)
+                return 1
+            print(f"name: {d.name}\ntype: {P.TYPE_NAMES.get(d.type, d.type)}\ndescription: {d.description}\n"
+                  f"constraints: {d.additional_constraints}\nread_only: {str(d.read_only).lower()}")
+            for r in list(d.floating_point_range) + list(d.integer_range):
+                print(f"range: [{r.from_value}, {r.to_value}] step {r.step}")
+            return 0
+        ok, reason = client.set(args.name, parse_value(args.value), args.timeout)
+        if ok:
+            print("Set parameter successful")
+            return 0
+        print(f"Setting parameter failed: {reason}", file=sys.stderr)
+        return 1
+    except TimeoutError as exc:
+        print(f"quattro param: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        client.close()
