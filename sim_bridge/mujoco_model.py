@@ -1,0 +1,347 @@
+"""``MujocoModel``: MuJoCo as a black-box ``DynamicsModel``, differentiated by finite differences.
+
+This is the "expensive linearization" provider: ``step`` is ``mj_step`` on a private
+copy of the shipped MJCF with ``opt.timestep = system.dt``, and ``linearize`` finite-
+differences that step in MuJoCo's tangent space, then maps the Jacobians to our state
+coordinates by the chain rule.
+
+Tangent space and the chain rule
+--------------------------------
+MuJoCo perturbs a state ``s = (qpos, qvel)`` along ``ds = [dqpos (nv), dqvel (nv)]``;
+for the quadrotor's free joint ``dqpos = [dp (world), d_rot]`` where ``d_rot`` is a
+body-frame rotation vector (``q' = q * exp(d_rot / 2)``). With ``x`` our state and
+``T(x) = d(tangent)/d(x)`` (a permutation, and for Euler angles ``d_rot = E(rpy) d_rpy``,
+``w_body = E(rpy) rpy_dot``, see ``sim_bridge.state_maps``)::
+
+    A_ours = T(x')^-1  A_tan  T(x),    B_ours = T(x')^-1  B_tan,
+
+with ``x'`` the next state. The cart-pole's ``T`` is a permutation.
+
+Which finite differences
+------------------------
+``mujoco.mjd_transitionFD`` refuses the RK4 integrator in MuJoCo >= 3.3 ("RK4 integrator
+is not supported"), and both shipped MJCFs (and the analytic models we must agree with)
+use RK4. So for RK4 this module runs the same centred differences itself, all
+``N * (1 + 2 (2 nv + nu))`` perturbed one-step simulations of a horizon in one
+``mujoco.rollout`` call (C, no Python per step), with ``mjd_transitionFD``'s conventions:
+tangent-space perturbations (``mj_integratePos`` semantics), tangent-space output
+differences (``mj_differentiatePos`` semantics) and one-sided differences for a control
+at its ctrlrange limit. For the other integrators (``euler``, ``implicit``,
+``implicitfast``) ``linearize`` calls ``mjd_transitionFD`` once per time step.
+
+Commands outside the actuators' ctrlrange are clamped by MuJoCo, as in the plant; their
+columns of ``B`` are then zero.
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from quattro_ros.systems.base import DynamicsModel, InputError, System
+
+from .physics import ctrl_limits, load_model
+from .state_maps import quat_conj, quat_log, quat_mul, state_map
+
+INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+class _TangentLayout:
+    """Vectorised ``mj_integratePos`` / ``mj_differentiatePos`` for a model's joints.
+
+    ``scalar_q`` / ``scalar_v``: qpos and tangent indices of slide, hinge and the
+    position part of free joints (plain addition); ``quat_q [k]`` (start index of each
+    quaternion in qpos) with ``quat_v [k]`` (start of its 3 tangent entries).
+    """
+
+    def __init__(self, model: mujoco.MjModel):
+        sq, sv, qq, qv = [], [], [], []
+        for j in range(model.njnt):
+            kind, qa, va = model.jnt_type[j], model.jnt_qposadr[j], model.jnt_dofadr[j]
+            if kind == mujoco.mjtJoint.mjJNT_FREE:
+                sq += [qa, qa + 1, qa + 2]
+                sv += [va, va + 1, va + 2]
+                qq.append(qa + 3)
+                qv.append(va + 3)
+            elif kind == mujoco.mjtJoint.mjJNT_BALL:
+                qq.append(qa)
+                qv.append(va)
+            else:
+                sq.append(qa)
+                sv.append(va)
+        self.scalar_q, self.scalar_v = np.array(sq, dtype=int), np.array(sv, dtype=int)
+        self.quat_q, self.quat_v = qq, qv
+
+    def integrate(self, qpos: np.ndarray, i: int, h: float) -> None:
+        """``qpos [..., nq]`` moved in place by ``h`` along tangent direction ``i``."""
+        hit = np.nonzero(self.scalar_v == i)[0]
+        if hit.size:
+            qpos[..., self.scalar_q[hit[0]]] += h
+            return
+        for qa, va in zip(self.quat_q, self.quat_v):
+            if va <= i < va + 3:
+                dq = np.zeros(4)
+                dq[0] = np.cos(0.5 * h)
+                dq[1 + i - va] = np.sin(0.5 * h)
+                qpos[..., qa:qa + 4] = quat_mul(qpos[..., qa:qa + 4], dq)
+                return
+        raise IndexError(f"tangent index {i} is not in the model")
+
+    def differentiate(self, qpos1: np.ndarray, qpos2: np.ndarray, out: np.ndarray, scale: float) -> None:
+        """``out [..., nv] = (qpos2 - qpos1) * scale`` in the tangent space."""
+        out[..., self.scalar_v] = (qpos2[..., self.scalar_q] - qpos1[..., self.scalar_q]) * scale
+        for qa, va in zip(self.quat_q, self.quat_v):
+            rel = quat_mul(quat_conj(qpos1[..., qa:qa + 4]), qpos2[..., qa:qa + 4])
+            out[..., va:va + 3] = quat_log(rel) * scale
+
+
+class MujocoModel(DynamicsModel):
+    """Discrete model x' = f(x, u) = one MuJoCo step of length ``system.dt``.
+
+    ``system``: a ``System`` (or its name). ``integrator``: ``rk4``, ``euler``,
+    ``implicit``, ``implicitfast`` or None for the MJCF's own (RK4 in both shipped
+    models). ``eps``: finite-difference step in tangent and control units.
+    ``centered``: centred (default) or forward differences. ``nthread``: threads for
+    the batched RK4 differences (0 = the calling thread).
+    """
+
+    def __init__(self, system: System | str, integrator: str | None = None, eps: float = 1e-6,
+                 centered: bool = True, nthread: int = 0):
+        if isinstance(system, str):
+            from quattro_ros.systems import get_system
+            system = get_system(system)
+        self.system = system
+        self.map = state_map(system.name)
+        self.model = load_model(system.name)   # our own copy: the plant's model is untouched
+        self.model.opt.timestep = float(system.dt)
+        if integrator is not None:
+            key = str(integrator).lower()
+            if key not in INTEGRATORS:
+                raise InputError(f"integrator must be one of {', '.join(INTEGRATORS)} or None, got {integrator!r}")
+            self.model.opt.integrator = INTEGRATORS[key]
+        self.integrator = {v: k for k, v in INTEGRATORS.items()}[int(self.model.opt.integrator)]
+        if self.model.nu != system.m:
+            raise ValueError(f"{system.name} MJCF has {self.model.nu} actuators, the system has m={system.m}")
+        if not (np.isfinite(eps) and eps > 0):
+            raise InputError(f"eps must be a positive number, got {eps!r}")
+        self.n, self.m, self.dt = system.n, system.m, float(system.dt)
+        self.eps, self.centered = float(eps), bool(centered)
+        if self.model.na:
+            raise ValueError(f"{system.name} MJCF has actuator activations (na={self.model.na}); "
+                             "MujocoModel's state map has no place for them")
+        self.data = mujoco.MjData(self.model)
+        self.u_min, self.u_max = ctrl_limits(self.model)
+        self._limited = self.model.actuator_ctrllimited.astype(bool)
+        nv = self.model.nv
+        self.ndx = 2 * nv + self.model.na
+        self._nq, self._nv = self.model.nq, nv
+        self._nstate = mujoco.mj_stateSize(self.model, _STATE_SPEC)
+        self._layout = _TangentLayout(self.model)
+        # Per-time-step scratch for mjd_transitionFD (non-RK4 integrators).
+        self._Atan1 = np.zeros((self.ndx, self.ndx))
+        self._Btan1 = np.zeros((self.ndx, self.m))
+        self._nthread = int(nthread)
+        self._roller = mj_rollout.Rollout(nthread=self._nthread)
+        self._datas = [self.data] + [mujoco.MjData(self.model) for _ in range(max(0, self._nthread - 1))]
+        self._cache: dict = {}   # horizon length -> preallocated batch buffers
+
+    # ------------------------------------------------------------------------------------------
+    # Stepping
+
+    def step(self, x, u):
+        x = np.asarray(x, dtype=np.float64)
+        d = self.data
+        self.map.to_mj(x, d.qpos, d.qvel)
+        d.ctrl[:] = u
+        mujoco.mj_step(self.model, d)
+        return self.map.from_mj(d.qpos, d.qvel, np.empty(self.n), ref=x)
+
+    def rollout(self, x0, U):
+        """Open loop from ``x0 [n]`` under ``U [T, m]`` -> ``X [T+1, n]``, stepping MuJoCo continuously."""
+        U = np.asarray(U, dtype=np.float64)
+        X = np.empty((U.shape[0] + 1, self.n))
+        X[0] = x0
+        d, model, smap = self.data, self.model, self.map
+        smap.to_mj(X[0], d.qpos, d.qvel)
+        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+        for t in range(U.shape[0]):
+            ctrl[:] = U[t]
+            mujoco.mj_step(model, d)
+            smap.from_mj(qpos, qvel, X[t + 1], ref=X[t])
+        return X
+
+    def rollout_feedback(self, Xbar, Ubar, k, K, alpha, u_min, u_max):
+        """iLQR forward pass: u_t = clip(Ubar_t + alpha k_t + K_t (x_t - Xbar_t)), x_{t+1} = f(x_t, u_t)."""
+        T = Ubar.shape[0]
+        X = np.empty_like(Xbar, dtype=np.float64)
+        U = np.empty_like(Ubar, dtype=np.float64)
+        X[0] = Xbar[0]
+        d, model, smap = self.data, self.model, self.map
+        smap.to_mj(X[0], d.qpos, d.qvel)
+        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+        dx = np.empty(self.n)
+        for t in range(T):
+            np.subtract(X[t], Xbar[t], out=dx)
+            u = U[t]
+            np.dot(K[t], dx, out=u)
+            u += Ubar[t]
+            u += alpha * k[t]
+            np.clip(u, u_min, u_max, out=u)
+            ctrl[:] = u
+            mujoco.mj_step(model, d)
+            smap.from_mj(qpos, qvel, X[t + 1], ref=X[t])
+        return X, U
+
+    # ------------------------------------------------------------------------------------------
+    # Derivatives
+
+    def linearize(self, X, U, out=None):
+        """Jacobians of ``step`` along a trajectory: X [N(+1), n], U [N, m] -> A [N, n, n], B [N, n, m].
+
+        ``out=(A, B)`` writes into given arrays instead of allocating.
+        """
+        U = np.ascontiguousarray(U, dtype=np.float64)
+        X = np.asarray(X, dtype=np.float64)
+        if U.ndim != 2 or U.shape[1] != self.m:
+            raise InputError(f"U must be [N, {self.m}], got shape {U.shape}")
+        N = U.shape[0]
+        if X.ndim != 2 or X.shape[1] != self.n or X.shape[0] < N:
+            raise InputError(f"X must be [N or N+1, {self.n}] with N = {N}, got shape {X.shape}")
+        X = np.ascontiguousarray(X[:N])
+        if out is None:
+            A, B = np.empty((N, self.n, self.n)), np.empty((N, self.n, self.m))
+        else:
+            A, B = out
+        if N == 0:
+            return A, B
+        if self.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+            Atan, Btan, X_next = self._tangent_fd_batched(X, U)
+        else:
+            Atan, Btan, X_next = self._tangent_fd_mjd(X, U)
+        self.map.tangent_to_state(Atan, Btan, X, X_next, A, B)
+        return A, B
+
+    def tangent_jacobians(self, X, U):
+        """MuJoCo-convention Jacobians ``A_tan [N, ndx, ndx]``, ``B_tan [N, ndx, m]`` and next states."""
+        X = np.ascontiguousarray(np.asarray(X, dtype=np.float64)[:len(U)])
+        U = np.ascontiguousarray(U, dtype=np.float64)
+        if self.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+            return tuple(a.copy() for a in self._tangent_fd_batched(X, U))
+        return self._tangent_fd_mjd(X, U)
+
+    def _tangent_fd_mjd(self, X, U):
+        N = U.shape[0]
+        Atan = np.empty((N, self.ndx, self.ndx))
+        Btan = np.empty((N, self.ndx, self.m))
+        X_next = np.empty((N, self.n))
+        d, model, smap = self.data, self.model, self.map
+        for t in range(N):
+            smap.to_mj(X[t], d.qpos, d.qvel)
+            d.ctrl[:] = U[t]
+            mujoco.mjd_transitionFD(model, d, self.eps, self.centered, Atan[t], Btan[t], None, None)
+            mujoco.mj_step(model, d)
+            smap.from_mj(d.qpos, d.qvel, X_next[t], ref=X[t])
+        return Atan, Btan, X_next
+
+    def _buffers(self, N):
+        buf = self._cache.get(N)
+        if buf is None:
+            npert = 2 if self.centered else 1
+            K = 1 + npert * (self.ndx + self.m)   # nominal, then state, then control nudges
+            buf = {
+                "K": K,
+                "state0": np.zeros((N, K, self._nstate)),
+                "ctrl": np.zeros((N, K, 1, self.m)),
+                "next": np.empty((N * K, 1, self._nstate)),
+                "sensor": np.empty((N * K, 1, 0)),
+                "models": [self.model] * (N * K),
+                "Atan": np.empty((N, self.ndx, self.ndx)),
+                "Btan": np.empty((N, self.ndx, self.m)),
+                "dv": np.empty((N, self._nv)),
+            }
+            self._cache = {N: buf}   # keep only the latest horizon's buffers
+        return buf
+
+    def _tangent_fd_batched(self, X, U):
+        """Centred (or forward) tangent-space differences of one RK4 step, all in one rollout."""
+        N, nq, nv, ndx, m, eps = U.shape[0], self._nq, self._nv, self.ndx, self.m, self.eps
+        buf = self._buffers(N)
+        K, S0, C = buf["K"], buf["state0"], buf["ctrl"]
+        qpos, qvel = self.map.to_mj_batch(X)
+        S0[:, :, 0] = 0.0                                   # time
+        S0[:, :, 1:1 + nq] = qpos[:, None, :]
+        S0[:, :, 1 + nq:1 + nq + nv] = qvel[:, None, :]
+        C[:, :, 0, :] = U[:, None, :]
+        signs = (1.0, -1.0) if self.centered else (1.0,)
+        npert = len(signs)
+        # Nudges: block j of the batch perturbs tangent coordinate j (qpos part via the
+        # joint layout, qvel part additively), then the controls.
+        for j in range(ndx):
+            for s, sign in enumerate(signs):
+                k = 1 + npert * j + s
+                if j < nv:
+                    self._layout.integrate(S0[:, k, 1:1 + nq], j, sign * eps)
+                else:
+                    S0[:, k, 1 + nq + (j - nv)] += sign * eps
+        # Controls at a ctrlrange limit get mjd_transitionFD's treatment: a one-sided
+        # difference on the side that stays in range, or a zero column if neither does.
+        base_u = 1 + npert * ndx
+        lim, lo, hi = self._limited, self.u_min, self.u_max
+        fwd = ~lim | ((U >= lo) & (U + eps <= hi))          # [N, m]
+        back = ~lim | ((U - eps >= lo) & (U <= hi))
+        if self.centered:
+            for i in range(m):
+                C[:, base_u + 2 * i, 0, i] += eps
+                C[:, base_u + 2 * i + 1, 0, i] -= eps
+        else:
+            usign = np.where(fwd, 1.0, -1.0)                 # forward, else backward
+            for i in range(m):
+                C[:, base_u + i, 0, i] += usign[:, i] * eps
+        self._roller.rollout(buf["models"], self._datas, S0.reshape(N * K, self._nstate),
+                             C.reshape(N * K, 1, m), control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
+                             skip_checks=True, nstep=1, state=buf["next"], sensordata=buf["sensor"])
+        nxt = buf["next"].reshape(N, K, self._nstate)
+        qn = nxt[:, :, 1:1 + nq]
+        vn = nxt[:, :, 1 + nq:1 + nq + nv]
+        Atan, Btan, dv = buf["Atan"], buf["Btan"], buf["dv"]
+
+        def column(out, kp, km, scale):
+            # d(next)/d(nudge) in tangent coordinates: [dqpos (nv), dqvel (nv)].
+            self._layout.differentiate(qn[:, km], qn[:, kp], dv, scale)
+            out[:, :nv] = dv
+            out[:, nv:2 * nv] = (vn[:, kp] - vn[:, km]) * scale
+
+        for j in range(ndx):
+            k = 1 + npert * j
+            if self.centered:
+                column(Atan[:, :, j], k, k + 1, 0.5 / eps)
+            else:
+                column(Atan[:, :, j], k, 0, 1.0 / eps)
+        for i in range(m):
+            k = base_u + npert * i
+            col = Btan[:, :, i]
+            if self.centered:
+                column(col, k, k + 1, 0.5 / eps)
+                only_f, only_b = fwd[:, i] & ~back[:, i], back[:, i] & ~fwd[:, i]
+                if np.any(only_f | only_b):
+                    tmp = np.empty((N, ndx))
+                    column(tmp, k, 0, 1.0 / eps)
+                    col[only_f] = tmp[only_f]
+                    column(tmp, 0, k + 1, 1.0 / eps)
+                    col[only_b] = tmp[only_b]
+            else:
+                column(col, k, 0, 1.0 / eps)
+                col *= usign[:, i, None]
+            col[~fwd[:, i] & ~back[:, i]] = 0.0
+        X_next = self.map.from_mj_batch(qn[:, 0], vn[:, 0], ref=X)
+        return Atan, Btan, X_next
+
+    def __repr__(self) -> str:
+        return (f"MujocoModel({self.system.name!r}, integrator={self.integrator!r}, dt={self.dt}, "
+                f"eps={self.eps}, centered={self.centered})")
