@@ -23,6 +23,8 @@ struct decoder_config {
     static const unsigned d_ff = QK_D_FF;
     static const unsigned n_layers = QK_N_LAYERS;
     static const unsigned par = QK_PAR;
+    static const unsigned avg_keys = (QK_SEQ_LEN + 1) / 2;
+    static const unsigned ln_reuse = QK_D_MODEL / QK_PAR;
     static constexpr float eps = QK_LN_EPS;
 };
 
@@ -38,6 +40,8 @@ static const unsigned long kLayerWords =
     2ul * QK_D_MODEL;
 static const unsigned long kWeightWords = kLayerWords * QK_N_LAYERS;
 static const unsigned long kTokenWords = 1ul * QK_SEQ_LEN * QK_D_MODEL;
+static_assert(kWeightWords == QK_WEIGHT_WORDS, "config header's QK_WEIGHT_WORDS disagrees with the layout");
+static_assert(kTokenWords == QK_TOKEN_WORDS, "config header's QK_TOKEN_WORDS disagrees with the shape");
 
 // Control word of the top function.
 enum mode_t { MODE_DECODE = 0, MODE_LOAD_WEIGHTS = 1 };

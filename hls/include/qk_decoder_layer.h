@@ -40,9 +40,9 @@ void decoder_layer(data_t x[CFG::seq_len][CFG::d_model],
     linear<qkv_cfg>(x, qkv, in_proj_w, in_proj_b);
     causal_attention<CFG>(qkv, heads);
     linear<proj_cfg>(heads, branch, out_proj_w, out_proj_b);
-    add_layernorm<CFG>(x, branch, x, norm1_w, norm1_b);
+    add_layernorm<CFG>(x, branch, norm1_w, norm1_b);
     feedforward<CFG>(x, branch, linear1_w, linear1_b, linear2_w, linear2_b);
-    add_layernorm<CFG>(x, branch, x, norm2_w, norm2_b);
+    add_layernorm<CFG>(x, branch, norm2_w, norm2_b);
 }
 
 }  // namespace qk

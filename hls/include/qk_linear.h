@@ -1,11 +1,16 @@
 // Linear layer over a sequence: y[t][o] = b[o] + sum_k x[t][k] * w[o][k].
 //
 // Weights keep PyTorch's [out][in] layout so the exported buffer is a plain
-// concatenation of the state dict. The dot product is split into chunks of
-// CFG::par lanes; one chunk per cycle (PIPELINE II=1 on the chunk loop) and
-// the lanes unrolled into a adder tree. That needs CFG::par words of x[t] and
-// w[o] per cycle, hence the cyclic partition of both along the input
-// dimension by CFG::par (declared where the arrays live: qk_decoder.cpp).
+// concatenation of the state dict. Scheduling (hls4ml's "reuse factor" idea):
+// the output loop is pipelined with II = n_in / par, and the dot product
+// inside it is unrolled, so HLS builds par multipliers and reuses each of them
+// n_in / par times per output. One output leaves every II cycles, the loop
+// nest (rows x cols, a perfect nest that HLS flattens) pays its pipeline depth
+// once, and there is no loop-carried accumulator between outputs -- which is
+// what lets the float build keep the same II as the fixed one. It needs par
+// words of x[t] and of w[o] per cycle: both are partitioned cyclically by par
+// along the input dimension (where they are declared: qk_decoder.cpp,
+// qk_decoder_layer.h, qk_feedforward.h).
 #ifndef QK_LINEAR_H
 #define QK_LINEAR_H
 
@@ -15,12 +20,13 @@ namespace qk {
 
 // struct linear_config {
 //   static const unsigned seq_len, n_in, n_out, par;
+//   static const unsigned reuse;   // n_in / par: cycles per output (the II)
 //   static const bool relu;
 // };
 // A ready-made linear_config for layers composed from a bigger config.
 template <unsigned SEQ, unsigned IN, unsigned OUT, unsigned PAR, bool RELU>
 struct linear_shape {
-    static const unsigned seq_len = SEQ, n_in = IN, n_out = OUT, par = PAR;
+    static const unsigned seq_len = SEQ, n_in = IN, n_out = OUT, par = PAR, reuse = IN / PAR;
     static const bool relu = RELU;
 };
 
@@ -28,21 +34,17 @@ template <class CFG>
 void linear(const data_t x[CFG::seq_len][CFG::n_in], data_t y[CFG::seq_len][CFG::n_out],
             const weight_t w[CFG::n_out][CFG::n_in], const weight_t b[CFG::n_out]) {
     static_assert(CFG::n_in % CFG::par == 0, "the parallelism must divide the input width");
+    static_assert(CFG::reuse * CFG::par == CFG::n_in, "reuse must be n_in / par");
 rows:
     for (unsigned t = 0; t < CFG::seq_len; ++t) {
     cols:
         for (unsigned o = 0; o < CFG::n_out; ++o) {
+#pragma HLS PIPELINE II = CFG::reuse
             accum_t acc = b[o];
         chunks:
-            for (unsigned k0 = 0; k0 < CFG::n_in; k0 += CFG::par) {
-#pragma HLS PIPELINE II = 1
-                accum_t part = 0;
-            lanes:
-                for (unsigned u = 0; u < CFG::par; ++u) {
-#pragma HLS UNROLL
-                    part += x[t][k0 + u] * w[o][k0 + u];  // exact product, widened on the add
-                }
-                acc += part;
+            for (unsigned k = 0; k < CFG::n_in; ++k) {
+                // Products are exact (ap_fixed<2W,2I>); the sum is widened to accum_t.
+                acc += x[t][k] * w[o][k];
             }
             if (CFG::relu && acc < accum_t(0)) acc = 0;
             y[t][o] = data_t(acc);

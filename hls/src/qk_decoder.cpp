@@ -71,9 +71,9 @@ load_layers:
 
 extern "C" void quattro_decoder(const qk::io_t *tokens_in, qk::io_t *tokens_out, const qk::io_t *weights,
                                 int mode) {
-#pragma HLS INTERFACE m_axi port = tokens_in offset = slave bundle = gmem_act depth = qk::kTokenWords
-#pragma HLS INTERFACE m_axi port = tokens_out offset = slave bundle = gmem_act depth = qk::kTokenWords
-#pragma HLS INTERFACE m_axi port = weights offset = slave bundle = gmem_w depth = qk::kWeightWords
+#pragma HLS INTERFACE m_axi port = tokens_in offset = slave bundle = gmem_act depth = QK_TOKEN_WORDS
+#pragma HLS INTERFACE m_axi port = tokens_out offset = slave bundle = gmem_act depth = QK_TOKEN_WORDS
+#pragma HLS INTERFACE m_axi port = weights offset = slave bundle = gmem_w depth = QK_WEIGHT_WORDS
 #pragma HLS INTERFACE s_axilite port = tokens_in bundle = control
 #pragma HLS INTERFACE s_axilite port = tokens_out bundle = control
 #pragma HLS INTERFACE s_axilite port = weights bundle = control
@@ -81,10 +81,10 @@ extern "C" void quattro_decoder(const qk::io_t *tokens_in, qk::io_t *tokens_out,
 #pragma HLS INTERFACE s_axilite port = return bundle = control
     // A linear layer reads par consecutive input columns of one weight row
     // per cycle: cyclic partition along the input (last) dimension.
-#pragma HLS ARRAY_PARTITION variable = g_in_proj_w cyclic factor = cfg::par dim = 3
-#pragma HLS ARRAY_PARTITION variable = g_out_proj_w cyclic factor = cfg::par dim = 3
-#pragma HLS ARRAY_PARTITION variable = g_linear1_w cyclic factor = cfg::par dim = 3
-#pragma HLS ARRAY_PARTITION variable = g_linear2_w cyclic factor = cfg::par dim = 3
+#pragma HLS ARRAY_PARTITION variable = g_in_proj_w cyclic factor = QK_PAR dim = 3
+#pragma HLS ARRAY_PARTITION variable = g_out_proj_w cyclic factor = QK_PAR dim = 3
+#pragma HLS ARRAY_PARTITION variable = g_linear1_w cyclic factor = QK_PAR dim = 3
+#pragma HLS ARRAY_PARTITION variable = g_linear2_w cyclic factor = QK_PAR dim = 3
 
     if (mode == qk::MODE_LOAD_WEIGHTS) {
         load_weights(weights);
@@ -92,7 +92,7 @@ extern "C" void quattro_decoder(const qk::io_t *tokens_in, qk::io_t *tokens_out,
     }
 
     static qk::data_t x[cfg::seq_len][cfg::d_model];
-#pragma HLS ARRAY_PARTITION variable = x cyclic factor = cfg::par dim = 2
+#pragma HLS ARRAY_PARTITION variable = x cyclic factor = QK_PAR dim = 2
 
 read_tokens:
     for (unsigned t = 0; t < cfg::seq_len; ++t) {

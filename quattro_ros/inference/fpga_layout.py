@@ -290,7 +290,8 @@ def config_header(dims: KernelDims, source: str = "") -> str:
 #define QK_D_FF {dims.d_ff}
 #define QK_N_LAYERS {dims.n_layers}
 #define QK_LN_EPS 1e-5f
-#define QK_WEIGHT_WORDS {dims.weight_words}ul  // words in the flat weight buffer
+#define QK_WEIGHT_WORDS {dims.weight_words}  // words in the flat weight buffer
+#define QK_TOKEN_WORDS {dims.token_words}  // words of one sequence (seq_len * d_model)
 
 #endif  // QUATTRO_CONFIG_H
 """

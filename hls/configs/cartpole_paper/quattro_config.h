@@ -9,6 +9,7 @@
 #define QK_D_FF 256
 #define QK_N_LAYERS 3
 #define QK_LN_EPS 1e-5f
-#define QK_WEIGHT_WORDS 397440ul  // words in the flat weight buffer
+#define QK_WEIGHT_WORDS 397440  // words in the flat weight buffer
+#define QK_TOKEN_WORDS 7808  // words of one sequence (seq_len * d_model)
 
 #endif  // QUATTRO_CONFIG_H

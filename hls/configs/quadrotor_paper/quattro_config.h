@@ -9,6 +9,7 @@
 #define QK_D_FF 512
 #define QK_N_LAYERS 3
 #define QK_LN_EPS 1e-5f
-#define QK_WEIGHT_WORDS 594816ul  // words in the flat weight buffer
+#define QK_WEIGHT_WORDS 594816  // words in the flat weight buffer
+#define QK_TOKEN_WORDS 12928  // words of one sequence (seq_len * d_model)
 
 #endif  // QUATTRO_CONFIG_H

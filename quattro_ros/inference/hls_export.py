@@ -1,0 +1,151 @@
+"""``quattro export-hls``: a checkpoint -> the HLS kernel's weights and config.
+
+Writes into ``--out`` (default ``<checkpoint>/hls``):
+
+    quattro_config.h     the kernel's compile-time shape (-I this folder)
+    weights.bin          QKWEIGHT float32 words, the order of fpga_layout.LAYER_TENSORS
+    weights_fixedW_I.bin the same as ap_fixed<W,I> words (one per --fixed W,I)
+    weights.json         name, shape and word offset of every tensor
+    test_inputs.bin      --vectors N: decoder inputs (QKTENSOR [N, L, d])
+    test_expected.bin    and PyTorch's decode() of them, for hls/tb/qk_tb.cpp
+
+``--check`` reads every written weight file back and compares it with the
+checkpoint's tensors (exactly for float32; within half an LSB, or the
+saturation limit, for fixed point), and exits 1 if anything differs.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from quattro_ros.inference.fpga_layout import (
+    FpgaError,
+    KernelDims,
+    config_header,
+    decoder_layers,
+    dims_from_model,
+    flatten_weights,
+    quantize,
+    read_weights,
+    unflatten_weights,
+    write_manifest,
+    write_tensor,
+    write_weights,
+)
+
+
+def _fixed_pair(text: str) -> tuple[int, int]:
+    try:
+        w, i = (int(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--fixed takes W,I (e.g. 16,6), got {text!r}") from exc
+    if not 0 < i < w <= 64:
+        raise argparse.ArgumentTypeError(f"--fixed needs 0 < I < W <= 64, got {w},{i}")
+    return w, i
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--model", required=True, help="checkpoint directory (model.safetensors + model_card.json)")
+    parser.add_argument("--out", default=None, help="output folder (default: <model>/hls)")
+    parser.add_argument("--check", action="store_true", help="read the files back and compare with the checkpoint")
+    parser.add_argument("--fixed", type=_fixed_pair, action="append", default=[], metavar="W,I",
+                        help="also write the weights as ap_fixed<W,I> words (repeatable)")
+    parser.add_argument("--vectors", type=int, default=0, metavar="N",
+                        help="also write N random decoder inputs and torch's outputs for the C++ testbench")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the test vectors")
+
+
+def check_round_trip(model, files: list[Path]) -> list[str]:
+    """Problems found reading ``files`` back against ``model``'s tensors (empty = all good)."""
+    problems = []
+    dims = dims_from_model(model)
+    for path in files:
+        flat, got_dims, fixed = read_weights(path)
+        if got_dims != dims:
+            problems.append(f"{path.name}: dims {'; '.join(dims.differences(got_dims))}")
+            continue
+        for layer, (module, tensors) in enumerate(zip(decoder_layers(model), unflatten_weights(flat, dims))):
+            state = module.state_dict()
+            for name, value in tensors.items():
+                want = state[name].detach().cpu().float().numpy()
+                if fixed is not None:
+                    want = quantize(want, *fixed)
+                if value.shape != want.shape or not np.array_equal(value, want):
+                    err = float(np.abs(value - want).max()) if value.shape == want.shape else float("nan")
+                    problems.append(f"{path.name}: layers.{layer}.{name} differs (max |diff| {err:.3g})")
+    return problems
+
+
+def export(model, out: Path, fixed: list[tuple[int, int]] = (), vectors: int = 0, seed: int = 0,
+           source: str = "") -> dict:
+    """Write the kernel files for ``model`` into ``out``; returns {kind: path}."""
+    import torch
+
+    out.mkdir(parents=True, exist_ok=True)
+    dims = dims_from_model(model)
+    flat = flatten_weights(model, dims)
+    written = {"config": out / "quattro_config.h"}
+    written["config"].write_text(config_header(dims, source))
+    written["weights"] = write_weights(out / "weights.bin", flat, dims)
+    for w, i in fixed:
+        written[f"weights_fixed{w}_{i}"] = write_weights(out / f"weights_fixed{w}_{i}.bin", flat, dims, (w, i))
+    written["manifest"] = write_manifest(out / "weights.json", dims, {"source": source})
+    if vectors > 0:
+        h = sample_decoder_inputs(model, vectors, seed)
+        with torch.no_grad():
+            expected = model.decode(torch.from_numpy(h)).numpy()
+        written["test_inputs"] = write_tensor(out / "test_inputs.bin", h)
+        written["test_expected"] = write_tensor(out / "test_expected.bin", expected)
+    return written
+
+
+def sample_decoder_inputs(model, count: int, seed: int = 0) -> np.ndarray:
+    """Decoder inputs the way the controller makes them: ``tokens`` of N(0,1) normalized features.
+
+    Falls back to N(0,1) tokens for a bare decoder (no ``tokens`` method).
+    """
+    import torch
+
+    g = torch.Generator().manual_seed(seed)
+    dims = dims_from_model(model)
+    with torch.no_grad():
+        if hasattr(model, "tokens"):
+            x = torch.randn(count, model.horizon + 1, model.n, generator=g)
+            p = torch.randn(count, model.prompt_len, model.token_dim, generator=g)
+            h = model.tokens(x, p)
+        else:
+            h = torch.randn(count, dims.seq_len, dims.d_model, generator=g)
+    return np.ascontiguousarray(h.numpy(), dtype=np.float32)
+
+
+def run(args) -> int:
+    from quattro_ros.learning.checkpoint import CheckpointError, load_checkpoint
+
+    try:
+        model, card = load_checkpoint(args.model)
+    except CheckpointError as exc:
+        print(f"quattro export-hls: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path(args.model) / "hls"
+    source = f"{args.model} (system {card.get('system')}, sha256 {str(card.get('weights_sha256'))[:12]})"
+    try:
+        written = export(model, out, args.fixed, args.vectors, args.seed, source)
+    except FpgaError as exc:
+        print(f"quattro export-hls: {exc}", file=sys.stderr)
+        return 2
+    dims: KernelDims = dims_from_model(model)
+    print(f"kernel shape: {dims.as_dict()} ({dims.weight_words} weight words)")
+    for kind, path in written.items():
+        print(f"  {kind:22s} {path}")
+    if args.check:
+        files = [p for k, p in written.items() if k.startswith("weights") and p.suffix == ".bin"]
+        problems = check_round_trip(model, files)
+        if problems:
+            print("round trip FAILED:\n  " + "\n  ".join(problems), file=sys.stderr)
+            return 1
+        print(f"round trip OK: {len(files)} weight file(s) reproduce the checkpoint's decoder tensors")
+    print(f"build the C simulation: make -C hls CONFIG_DIR={out}   (NUMTYPE=fixed W=16 I=6 for ap_fixed)")
+    return 0
