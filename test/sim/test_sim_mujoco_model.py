@@ -134,8 +134,12 @@ def test_rk4_is_refused_by_mjd_transitionFD():
     """Why MujocoModel runs its own differences for RK4: MuJoCo refuses (keep an eye on it)."""
     mj = MujocoModel(get_system("cartpole"))
     A, B = np.zeros((4, 4)), np.zeros((4, 1))
-    with pytest.raises(mujoco.FatalError, match="RK4"):
+    try:
         mujoco.mjd_transitionFD(mj.model, mj.data, 1e-6, True, A, B, None, None)
+    except mujoco.FatalError as exc:
+        assert "RK4" in str(exc)
+    else:
+        pytest.skip("this MuJoCo differentiates RK4 itself; MujocoModel could call mjd_transitionFD")
 
 
 def test_limits_give_one_sided_columns():

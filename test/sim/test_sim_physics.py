@@ -125,5 +125,6 @@ def test_quadrotor_hovers_at_u_goal():
     sim.step(1000)
     assert sim.time == pytest.approx(1.0)
     x = sim.state()
+    print(f"\nquadrotor hover drift after 1 s at dt=0.001: {np.abs(x - system.x_goal).max():.2e}")
     assert np.abs(x[:3] - system.x_goal[:3]).max() < 1e-6
     assert np.abs(x - system.x_goal).max() < 1e-6
