@@ -76,12 +76,15 @@ def _make_struct(class_name: str, typename: str, fields: list[tuple[str, str]], 
     return dataclasses.dataclass(cls)
 
 
-@functools.lru_cache(maxsize=None)
 def message_class(type_key: str) -> type:
-    """The IDL struct class of a message, e.g. ``message_class("nav_msgs/Odometry")``."""
-    name = canonical_name(type_key)
+    """The IDL struct class of a message, e.g. ``message_class("nav_msgs/Odometry")`` (one class per type)."""
+    return _message_class(canonical_name(type_key))
+
+
+@functools.lru_cache(maxsize=None)
+def _message_class(name: str) -> type:
     if name not in MESSAGES:
-        raise KeyError(f"no message definition for '{type_key}'; known: {sorted(MESSAGES)}")
+        raise KeyError(f"no message definition for '{name}'; known: {sorted(MESSAGES)}")
     return _make_struct(name.rsplit("/", 1)[1], dds_type_name(name), MESSAGES[name], DEFAULTS.get(name))
 
 

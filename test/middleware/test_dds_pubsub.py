@@ -1,0 +1,65 @@
+"""Publish/subscribe through the DDS middleware between two processes, on loopback, in a private domain."""
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cyclonedds")
+
+from quattro_msgs_py import conversions as cv, qos, topics  # noqa: E402
+from quattro_ros.middleware.dds_node import DdsNode  # noqa: E402
+
+PUBLISHER = """
+    import time, numpy as np
+    from quattro_msgs_py import conversions as cv, qos, topics
+    from quattro_ros.middleware.dds_node import DdsNode
+    node = DdsNode("sim_node", argv=["--ros-args", "-r", "__ns:=/cartpole"])
+    pub = node.create_publisher(topics.JOINT_STATE, topics.STATE, qos.STATE)
+    cmd_seen = []
+    node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND,
+                             lambda m: cmd_seen.append(cv.msg_to_command(m, 1, "force")[0]), qos.COMMAND)
+    deadline = time.time() + 15
+    i = 0
+    while time.time() < deadline and not cmd_seen:
+        pub.publish(cv.cartpole_to_joint_state(node.types, [i, 0.5, -0.25, 1.0]))
+        i += 1
+        node.spin_once(0.02)
+    print("COMMAND", cmd_seen[0] if cmd_seen else None, flush=True)
+"""
+
+
+def test_two_processes_exchange_state_and_command(domain_id, python_process):
+    proc = python_process(PUBLISHER)
+    node = DdsNode("mpc_node", namespace="/cartpole", argv=[])
+    states = []
+    node.create_subscription(topics.JOINT_STATE, topics.STATE, lambda m: states.append(cv.msg_to_state("cartpole", m)),
+                             qos.STATE)
+    cmd = node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, qos.COMMAND)
+    deadline = time.time() + 15
+    while time.time() < deadline and len(states) < 3:
+        node.spin_once(0.05)
+    assert len(states) >= 3, f"no state from the other process; its stderr: {proc.stderr.read() if proc.poll() else ''}"
+    np.testing.assert_array_equal(states[-1][1:], [0.5, -0.25, 1.0])
+    assert states[-1][0] > states[0][0]           # consecutive, fresh messages
+    while proc.poll() is None and time.time() < deadline:
+        cmd.publish(cv.command_to_msg(node.types, [7.25], "force"))
+        node.spin_once(0.05)
+    out, err = proc.communicate(timeout=10)
+    assert "COMMAND 7.25" in out, err
+    node.destroy()
+
+
+def test_qos_best_effort_reader_matches_reliable_writer(domain_id):
+    """The /clock pairing: reliable publisher, best-effort use_sim_time subscriber."""
+    a, b = DdsNode("a", argv=[]), DdsNode("b", argv=[])
+    got = []
+    pub = a.create_publisher(topics.CLOCK_TYPE, topics.CLOCK, qos.CLOCK_PUB)
+    b.create_subscription(topics.CLOCK_TYPE, topics.CLOCK, lambda m: got.append(cv.clock_seconds(m)), qos.CLOCK_SUB)
+    deadline = time.time() + 10
+    while not got and time.time() < deadline:
+        pub.publish(cv.clock_msg(a.types, 1.5))
+        b.spin_once(0.05)
+    assert got and got[0] == 1.5
+    assert pub.get_subscription_count() == 1
+    a.destroy()
+    b.destroy()

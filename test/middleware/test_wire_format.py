@@ -1,0 +1,178 @@
+"""What the DDS middleware puts on the wire, read by a plain cyclonedds subscriber that shares no code
+with the package: its own IDL structs (ROS 2 type names and common_interfaces layouts), its own
+loopback configuration. The middleware side runs in a child process."""
+import time
+from dataclasses import dataclass, field
+
+import pytest
+
+cyclonedds = pytest.importorskip("cyclonedds")
+
+from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription  # noqa: E402
+from cyclonedds.core import Policy, Qos  # noqa: E402
+from cyclonedds.domain import Domain, DomainParticipant  # noqa: E402
+from cyclonedds.idl import IdlStruct, annotations as annotate, types as t  # noqa: E402
+from cyclonedds.sub import DataReader  # noqa: E402
+from cyclonedds.topic import Topic  # noqa: E402
+from cyclonedds.util import duration  # noqa: E402
+
+CONFIG = """<CycloneDDS><Domain id="any"><General><Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>
+<AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex>
+<MaxAutoParticipantIndex>31</MaxAutoParticipantIndex><Peers><Peer address="127.0.0.1"/></Peers></Discovery>
+</Domain></CycloneDDS>"""
+
+
+@annotate.final
+@dataclass
+class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: t.int32 = 0
+    nanosec: t.uint32 = 0
+
+
+@annotate.final
+@dataclass
+class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Time = field(default_factory=Time)
+    frame_id: str = ""
+
+
+@annotate.final
+@dataclass
+class JointState(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
+    header: Header = field(default_factory=Header)
+    name: t.sequence[str] = field(default_factory=list)
+    position: t.sequence[t.float64] = field(default_factory=list)
+    velocity: t.sequence[t.float64] = field(default_factory=list)
+    effort: t.sequence[t.float64] = field(default_factory=list)
+
+
+@annotate.final
+@dataclass
+class MultiArrayDimension(IdlStruct, typename="std_msgs::msg::dds_::MultiArrayDimension_"):
+    label: str = ""
+    size: t.uint32 = 0
+    stride: t.uint32 = 0
+
+
+@annotate.final
+@dataclass
+class MultiArrayLayout(IdlStruct, typename="std_msgs::msg::dds_::MultiArrayLayout_"):
+    dim: t.sequence[MultiArrayDimension] = field(default_factory=list)
+    data_offset: t.uint32 = 0
+
+
+@annotate.final
+@dataclass
+class Float64MultiArray(IdlStruct, typename="std_msgs::msg::dds_::Float64MultiArray_"):
+    layout: MultiArrayLayout = field(default_factory=MultiArrayLayout)
+    data: t.sequence[t.float64] = field(default_factory=list)
+
+
+@annotate.final
+@dataclass
+class Gid(IdlStruct, typename="rmw_dds_common::msg::dds_::Gid_"):
+    data: t.array[t.uint8, 16] = field(default_factory=lambda: [0] * 16)
+
+
+@annotate.final
+@dataclass
+class NodeEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::NodeEntitiesInfo_"):
+    node_namespace: t.bounded_str[256] = ""
+    node_name: t.bounded_str[256] = ""
+    reader_gid_seq: t.sequence[Gid] = field(default_factory=list)
+    writer_gid_seq: t.sequence[Gid] = field(default_factory=list)
+
+
+@annotate.final
+@dataclass
+class ParticipantEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_"):
+    gid: Gid = field(default_factory=Gid)
+    node_entities_info_seq: t.sequence[NodeEntitiesInfo] = field(default_factory=list)
+
+
+MIDDLEWARE_SIDE = """
+    import time
+    from quattro_msgs_py import conversions as cv, qos, topics
+    from quattro_ros.middleware.dds_node import DdsNode
+    node = DdsNode("sim_node", namespace="/cartpole", argv=[])
+    state = node.create_publisher(topics.JOINT_STATE, topics.STATE, qos.STATE)
+    command = node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.MPC_COMMAND, qos.COMMAND)
+    node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, lambda m: None, qos.COMMAND)
+    deadline = time.time() + 20
+    while time.time() < deadline:
+        state.publish(cv.cartpole_to_joint_state(node.types, [0.5, -1.5, 0.25, 2.0], stamp=12.5))
+        command.publish(cv.command_to_msg(node.types, [3.0, -4.0], "thrust"))
+        node.spin_once(0.02)
+"""
+
+JOINT_STATE_HASH = "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"
+
+
+def _take_one(reader, deadline):
+    while time.time() < deadline:
+        for sample in reader.take(N=10):
+            if getattr(sample, "sample_info", None) is not None and sample.sample_info.valid_data:
+                return sample
+        time.sleep(0.02)
+    return None
+
+
+@pytest.fixture
+def raw_participant(domain_id, monkeypatch):
+    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
+    domain = Domain(domain_id, CONFIG)
+    dp = DomainParticipant(domain_id)
+    yield dp
+    del dp, domain
+
+
+def test_independent_subscriber_decodes_our_messages(raw_participant, python_process):
+    dp = raw_participant
+    proc = python_process(MIDDLEWARE_SIDE)
+    reliable = Qos(Policy.Reliability.Reliable(duration(milliseconds=100)), Policy.History.KeepLast(10))
+    js_reader = DataReader(dp, Topic(dp, "rt/cartpole/state", JointState), qos=reliable)
+    cmd_reader = DataReader(dp, Topic(dp, "rt/cartpole/mpc/command", Float64MultiArray), qos=reliable)
+    info_reader = DataReader(dp, Topic(dp, "ros_discovery_info", ParticipantEntitiesInfo),
+                             qos=Qos(Policy.Reliability.Reliable(duration(milliseconds=100)),
+                                     Policy.Durability.TransientLocal, Policy.History.KeepLast(1)))
+    deadline = time.time() + 15
+
+    js = _take_one(js_reader, deadline)
+    assert js is not None, f"no JointState; child stderr: {proc.stderr.read() if proc.poll() is not None else ''}"
+    assert js.name == ["cart_slider", "pole_hinge"]
+    assert js.position == [0.5, 0.25] and js.velocity == [-1.5, 2.0] and js.effort == []
+    assert (js.header.stamp.sec, js.header.stamp.nanosec) == (12, 500_000_000)
+
+    cmd = _take_one(cmd_reader, deadline)
+    assert cmd is not None and cmd.data == [3.0, -4.0]
+    assert [(d.label, d.size, d.stride) for d in cmd.layout.dim] == [("thrust", 2, 2)]
+    assert cmd.layout.data_offset == 0
+
+    # every endpoint carries its RIHS01 type hash in USER_DATA
+    pubs = BuiltinDataReader(dp, BuiltinTopicDcpsPublication)
+    subs = BuiltinDataReader(dp, BuiltinTopicDcpsSubscription)
+    time.sleep(0.3)
+    endpoints = {e.topic_name: e for e in pubs.read(N=500)}
+    state_ep = endpoints["rt/cartpole/state"]
+    assert state_ep.type_name == "sensor_msgs::msg::dds_::JointState_"
+    assert f"typehash={JOINT_STATE_HASH};".encode() in state_ep.qos[Policy.Userdata].data
+    assert isinstance(state_ep.qos[Policy.Reliability], Policy.Reliability.Reliable)
+    reply_ep = endpoints["rr/cartpole/sim_node/get_parametersReply"]
+    assert reply_ep.type_name == "rcl_interfaces::srv::dds_::GetParameters_Response_"
+    assert reply_ep.qos[Policy.Userdata].data.startswith(b"serviceid=")
+    subs_by_topic = {e.topic_name: e for e in subs.read(N=500)}
+    for srv in ("list_parameters", "get_parameters", "set_parameters", "set_parameters_atomically",
+                "describe_parameters", "get_parameter_types"):
+        assert f"rq/cartpole/sim_node/{srv}Request" in subs_by_topic
+
+    # the node announcement names the node and lists its endpoints' GUIDs
+    info = _take_one(info_reader, deadline)
+    assert info is not None
+    (node,) = info.node_entities_info_seq
+    assert (node.node_namespace, node.node_name) == ("/cartpole", "sim_node")
+    writer_gids = {bytes(g.data) for g in node.writer_gid_seq}
+    reader_gids = {bytes(g.data) for g in node.reader_gid_seq}
+    assert state_ep.key.bytes in writer_gids and reply_ep.key.bytes in writer_gids
+    assert subs_by_topic["rt/cartpole/command"].key.bytes in reader_gids
+    assert subs_by_topic["rq/cartpole/sim_node/get_parametersRequest"].key.bytes in reader_gids
+    assert bytes(info.gid.data) == state_ep.participant_key.bytes
