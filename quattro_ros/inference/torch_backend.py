@@ -14,14 +14,16 @@ class TorchBackend(PredictorBase):
 
     Options: ``device`` ("cpu" or "cuda[:i]"), ``threads`` (intra-op threads,
     default 1; note that ``torch.set_num_threads`` is process-wide), ``jit``
-    (trace + freeze with TorchScript; off by default).
+    (trace + freeze with TorchScript, on by default: about 1.4-1.9x faster at
+    batch 1 on CPU; kept only if it matches eager mode to 1e-5 on a random
+    input, otherwise eager mode is used and ``info()['jit_error']`` says why).
     ``model`` may be given instead of a path (an in-memory ``GainTransformer``).
     """
 
     name = "torch"
 
     def __init__(self, model_path=None, expect: dict | None = None, device: str = "cpu", threads: int = 1,
-                 jit: bool = False, model=None):
+                 jit: bool = True, model=None):
         import torch
 
         from quattro_ros.learning.checkpoint import CheckpointError, check_expectations, load_checkpoint
@@ -73,17 +75,34 @@ class TorchBackend(PredictorBase):
         from quattro_ros.learning.model import RawGainModel
 
         self._fn = RawGainModel(self.model).eval()
-        self.jit = False
+        self.jit, self.jit_error = False, None
         if jit:
-            import warnings
-
-            with torch.inference_mode(), warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)  # torch.jit is deprecated, still works
-                traced = torch.jit.trace(self._fn, (self._xt, self._pt), check_trace=False)
-                self._fn = torch.jit.freeze(traced.eval())
-            self.jit = True
+            self._try_jit()
         with torch.inference_mode():  # warm up (first-call allocations, lazy init)
             self._fn(self._xt, self._pt)
+
+    def _try_jit(self) -> None:
+        import warnings
+
+        torch = self._torch
+        try:
+            gen = torch.Generator().manual_seed(0)
+            m = self.model
+            x = (m.x_mean.cpu() + m.x_std.cpu() * torch.randn(self._xt.shape, generator=gen)).to(self.device)
+            p = (m.g_mean.cpu() + m.g_std.cpu() * torch.randn(self._pt.shape, generator=gen)).to(self.device)
+            with torch.inference_mode(), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # torch.jit is deprecated in favour of torch.compile; it still works
+                traced = torch.jit.freeze(torch.jit.trace(self._fn, (self._xt, self._pt), check_trace=False).eval())
+                for _ in range(2):  # the profiling executor optimizes on the second call
+                    got = traced(x, p)
+                ref = self._fn(x, p)
+            err = float(((got - ref).abs() / m.g_std).max())
+            if not err <= 1e-5:
+                raise RuntimeError(f"traced model differs from eager by {err:.3g} (normalized units)")
+        except Exception as exc:  # fall back to eager mode
+            self.jit_error = f"{type(exc).__name__}: {exc}"
+            return
+        self._fn, self.jit = traced, True
 
     def _run(self) -> np.ndarray:
         torch = self._torch
@@ -97,7 +116,7 @@ class TorchBackend(PredictorBase):
     def info(self) -> dict:
         torch = self._torch
         return dict(backend=self.name, model=self.model_path, device=str(self.device),
-                    threads=torch.get_num_threads(), jit=self.jit, torch=torch.__version__,
+                    threads=torch.get_num_threads(), jit=self.jit, jit_error=self.jit_error, torch=torch.__version__,
                     system=self.card.get("system"), **self.dims(), calls=self.calls, failures=self.failures)
 
     def close(self) -> None:

@@ -36,6 +36,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=256)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--weight-decay", type=float, default=0.0)
+    parser.add_argument("--warmup-steps", type=int, default=200, help="linear learning-rate warm-up steps")
+    parser.add_argument("--clip-grad", type=float, default=1.0, help="gradient-norm clip (0: off)")
+    parser.add_argument("--device", default="cpu", help="cpu or cuda[:i]")
     parser.add_argument("--patience", type=int, default=10, help="epochs without validation improvement before stopping")
     parser.add_argument("--val-fraction", type=float, default=0.1, help="fraction of initial states held out")
     parser.add_argument("--max-samples", type=int, default=None, help="use a random subset of this many samples")
@@ -93,6 +96,9 @@ def train(args: argparse.Namespace, log=print) -> dict:
     prompt_len = args.prompt_len if args.prompt_len is not None else defaults["prompt_len"]
     ff = args.ff if args.ff is not None else defaults["ff"]
     torch.set_num_threads(max(1, args.threads))
+    device = torch.device(args.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise SystemExit(f"quattro train: --device {args.device} requested but CUDA is not available")
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
     out = Path(args.out)
@@ -122,9 +128,15 @@ def train(args: argparse.Namespace, log=print) -> dict:
 
     xt, pt, yt = tensors(train_set)
     xv, pv, yv = tensors(val_set) if len(val_set) else (None, None, None)
+    model.to(device)
+    xt, pt, yt = xt.to(device), pt.to(device), yt.to(device)
+    if xv is not None:
+        xv, pv, yv = xv.to(device), pv.to(device), yv.to(device)
     g_std = model.g_std.clone()
 
     opt = torch.optim.Adam(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+    warmup = max(0, args.warmup_steps)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda step: min(1.0, (step + 1) / warmup) if warmup else 1.0)
     bs = max(1, args.batch_size)
     steps_per_epoch = math.ceil(len(train_set) / bs)
     deadline = time.monotonic() + args.time_limit_min * 60 if args.time_limit_min else None
@@ -135,7 +147,7 @@ def train(args: argparse.Namespace, log=print) -> dict:
 
     for epoch in range(1, args.epochs + 1):
         model.train()
-        perm = torch.from_numpy(rng.permutation(len(train_set)))
+        perm = torch.from_numpy(rng.permutation(len(train_set))).to(device)
         total, seen = 0.0, 0
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch}/{args.epochs}", leave=False,
                    disable=args.no_progress, file=sys.stderr)
@@ -145,7 +157,10 @@ def train(args: argparse.Namespace, log=print) -> dict:
             loss = torch.nn.functional.mse_loss(model(xt[b], pt[b]), yt[b])
             opt.zero_grad(set_to_none=True)
             loss.backward()
+            if args.clip_grad > 0:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip_grad)
             opt.step()
+            sched.step()
             total += loss.item() * len(b)
             seen += len(b)
             if s % 10 == 0:
@@ -199,7 +214,8 @@ def train(args: argparse.Namespace, log=print) -> dict:
 
 
 def _train_config(args, prompt_len, ff, n_train, n_val) -> dict:
-    return dict(optimizer="Adam", lr=args.lr, weight_decay=args.weight_decay, batch_size=args.batch_size,
+    return dict(optimizer="Adam", lr=args.lr, warmup_steps=args.warmup_steps, clip_grad=args.clip_grad,
+                device=args.device, weight_decay=args.weight_decay, batch_size=args.batch_size,
                 epochs=args.epochs, patience=args.patience, val_fraction=args.val_fraction,
                 max_samples=args.max_samples, threads=args.threads, time_limit_min=args.time_limit_min,
                 prompt_len=prompt_len, ff=ff, n_train=n_train, n_val=n_val, loss="MSE on normalized gain tokens")
@@ -217,6 +233,11 @@ def command_line(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    defaults = SYSTEM_DEFAULTS[args.system]
+    if args.prompt_len is None:
+        args.prompt_len = defaults["prompt_len"]
+    if args.ff is None:
+        args.ff = defaults["ff"]
     if not getattr(args, "command_line", None):
         args.command_line = command_line(args)
     from quattro_ros.learning.dataset import DatasetError

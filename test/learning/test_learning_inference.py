@@ -48,8 +48,10 @@ def test_torch_backend_matches_model(tiny_checkpoint):
 
 def test_torch_backend_jit_agrees(tiny_checkpoint):
     x, g = _inputs(1)
-    a = registry.create_backend("torch", tiny_checkpoint).predict(x, g)
-    b = registry.create_backend("torch", tiny_checkpoint, jit=True).predict(x, g)
+    eager = registry.create_backend("torch", tiny_checkpoint, jit=False)
+    traced = registry.create_backend("torch", tiny_checkpoint, jit=True)
+    assert not eager.info()["jit"] and traced.info()["jit"], traced.info()["jit_error"]
+    a, b = eager.predict(x, g), traced.predict(x, g)
     np.testing.assert_allclose(a, b, atol=1e-5)
 
 

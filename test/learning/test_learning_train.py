@@ -8,7 +8,7 @@ def test_tiny_training_run_lowers_loss(synthetic, tmp_path):
     out = tmp_path / "run"
     rc = cli.main(["train", "--system", "cartpole", "--data", str(path), "--out", str(out), "--prompt-len", "3",
                    "--d-model", "32", "--nhead", "4", "--ff", "64", "--layers", "1", "--dropout", "0",
-                   "--epochs", "12", "--batch-size", "32", "--lr", "3e-3", "--patience", "50",
+                   "--epochs", "12", "--batch-size", "32", "--lr", "3e-3", "--warmup-steps", "5", "--patience", "50",
                    "--val-fraction", "0.25", "--threads", "1", "--seed", "0", "--no-progress"])
     assert rc == 0
     card = json.loads((out / "model_card.json").read_text())
