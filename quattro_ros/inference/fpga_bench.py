@@ -1,0 +1,129 @@
+"""Measurements of the FPGA kernel that need no board (for ``quattro bench``).
+
+- cosim wall time per decode call: the HLS C++ compiled natively with g++.
+  This is a SIMULATION of the kernel's arithmetic on the host CPU; it says
+  nothing about the FPGA's latency.
+- fixed-point error: MSE and max |error| of ap_fixed<W,I> builds against
+  PyTorch's float32 ``decode`` on the same inputs (decoder output, i.e. the
+  normalized hidden states the head reads), and of the final gains.
+- the cycle ESTIMATE of hls/cycle_model.py for the model's shape, at 80 and
+  200 MHz, beside the paper's FPGA latencies.
+"""
+from __future__ import annotations
+
+import importlib.util
+import sys
+import time
+
+import numpy as np
+
+DEFAULT_WIDTHS = ((16, 6), (24, 10), (32, 12))
+
+
+def load_cycle_model():
+    """Import hls/cycle_model.py (it lives beside the kernel, outside the package)."""
+    name = "quattro_hls_cycle_model"
+    if name in sys.modules:
+        return sys.modules[name]
+    from quattro_ros.inference.fpga_transports import hls_dir
+
+    spec = importlib.util.spec_from_file_location(name, hls_dir() / "cycle_model.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up while the class is created
+    spec.loader.exec_module(module)
+    return module
+
+
+def _load(model_path):
+    if not isinstance(model_path, (str, bytes)) and hasattr(model_path, "layers"):
+        return model_path, {}
+    from quattro_ros.learning.checkpoint import load_checkpoint
+
+    return load_checkpoint(model_path)
+
+
+def run_fpga_bench(model_path, widths=DEFAULT_WIDTHS, n_timing: int = 20, n_fixed: int = 4, seed: int = 0,
+                   par: int = 16, cache_dir=None) -> dict:
+    """-> dict with ``cosim`` timing, ``fixed_point`` errors per width and ``cycle_estimate``.
+
+    ``model_path``: a checkpoint, or an in-memory GainTransformer. ``n_fixed``
+    inputs are used for the ap_fixed builds (their C simulation is slow:
+    ~0.4 s per cart-pole call at <16,6>), ``n_timing`` for the float timing.
+    """
+    import torch
+
+    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga_layout import dims_from_model
+    from quattro_ros.inference.hls_export import sample_decoder_inputs
+
+    model, card = _load(model_path)
+    dims = dims_from_model(model)
+    h = sample_decoder_inputs(model, max(n_timing, n_fixed), seed)
+    with torch.no_grad():
+        ref = model.decode(torch.from_numpy(h)).numpy()
+        ref_gains = model.project(torch.from_numpy(ref)).numpy()
+
+    result = {"model": str(model_path) if card else type(model).__name__, "system": card.get("system"),
+              "kernel": dims.as_dict(), "par": par}
+
+    t0 = time.perf_counter()
+    fb = FpgaBackend(model=model, number_type="float", par=par, cache_dir=cache_dir)
+    build_s = time.perf_counter() - t0
+    fb.decode(h[:1])  # warm
+    times = []
+    for i in range(n_timing):
+        t = time.perf_counter()
+        out = fb.decode(h[i:i + 1])
+        times.append(time.perf_counter() - t)
+    ms = 1e3 * np.asarray(times)
+    float_out = fb.decode(h[:n_fixed])
+    result["cosim"] = {
+        "label": "SIMULATION: HLS C++ compiled with g++ -O2 on this CPU, float build; not FPGA latency",
+        "median_ms_per_call": float(np.median(ms)), "p90_ms_per_call": float(np.percentile(ms, 90)),
+        "n_calls": n_timing, "build_or_cache_s": round(build_s, 3),
+        "float_max_abs_error": float(np.abs(float_out - ref[:n_fixed]).max()),
+        "library": fb.info()["transport"]["library"],
+    }
+    fb.close()
+
+    fixed = {}
+    for w, i in widths:
+        t0 = time.perf_counter()
+        be = FpgaBackend(model=model, number_type="fixed", fixed_width=w, fixed_int_bits=i, par=par,
+                         cache_dir=cache_dir)
+        build_s = time.perf_counter() - t0
+        t = time.perf_counter()
+        out = be.decode(h[:n_fixed])
+        per_call = (time.perf_counter() - t) / n_fixed
+        with torch.no_grad():
+            gains = model.project(torch.from_numpy(out)).numpy()
+        err = out - ref[:n_fixed]
+        fixed[f"ap_fixed<{w},{i}>"] = {
+            "decoder_mse": float((err ** 2).mean()), "decoder_max_abs_error": float(np.abs(err).max()),
+            "gains_mse_normalized": float(((gains - ref_gains[:n_fixed]) ** 2).mean()),
+            "finite": bool(np.isfinite(out).all()), "n_inputs": n_fixed,
+            "cosim_ms_per_call": 1e3 * per_call, "build_or_cache_s": round(build_s, 3),
+        }
+        be.close()
+    result["fixed_point"] = fixed
+
+    cm = load_cycle_model()
+    est = cm.estimate(dims, cm.Assumptions(par=par))
+    result["cycle_estimate"] = {"label": est["label"], "total_cycles": est["total_cycles"],
+                                "latency_ms": est["latency_ms"], "per_layer_cycles": est["per_layer_cycles"],
+                                "paper_fpga_ms": {k: v[0] for k, v in cm.PAPER_LATENCY_MS.items()}}
+    return result
+
+
+if __name__ == "__main__":  # python -m quattro_ros.inference.fpga_bench [CHECKPOINT | cartpole | quadrotor]
+    import json
+
+    arg = sys.argv[1] if len(sys.argv) > 1 else "cartpole"
+    if arg in ("cartpole", "quadrotor"):
+        import torch
+
+        from quattro_ros.learning.model import GainTransformer
+
+        torch.manual_seed(0)
+        arg = GainTransformer.for_system(arg).eval()
+    print(json.dumps(run_fpga_bench(arg), indent=1))
