@@ -1,7 +1,9 @@
 """ONNX Runtime gain predictor (CPU execution provider).
 
 Loads ``model.onnx`` beside the checkpoint; if it is missing or was exported
-from other weights, exports it first (needs torch). Inputs and output are
+from other weights, exports it first (needs torch, takes seconds), into the
+checkpoint folder or, when that is read-only, into
+``$XDG_CACHE_HOME/quattro_ros/onnx/<weights sha256>.onnx``. Inputs and output are
 bound once to preallocated numpy buffers (I/O binding), so a call copies the
 inputs in, runs, and copies the result out.
 """
@@ -41,15 +43,30 @@ class OnnxBackend(PredictorBase):
         self.model_path = str(model_path)
         self.onnx_path = Path(onnx_path) if onnx_path else onnx_export.default_onnx_path(model_path)
         self.exported_now = False
+        if not onnx_path and not onnx_export.is_current(self.onnx_path, self.card):
+            cached = onnx_export.cache_path(self.card)
+            if cached is not None and onnx_export.is_current(cached, self.card):
+                self.onnx_path = cached
         if not onnx_export.is_current(self.onnx_path, self.card):
             if not export_if_missing:
                 raise PredictorError(f"onnxruntime backend: no current ONNX export at {self.onnx_path}; "
                                      f"run `quattro export-onnx --model {model_path}`")
-            try:
-                onnx_export.export_onnx(model_path, self.onnx_path, threads=threads)
-            except (CheckpointError, onnx_export.ExportError, ImportError) as exc:
-                raise PredictorError(f"onnxruntime backend: exporting {model_path} failed: {exc}") from exc
-            self.exported_now = True
+            targets = [self.onnx_path]
+            if not onnx_path and onnx_export.cache_path(self.card) is not None:
+                targets.append(onnx_export.cache_path(self.card))  # checkpoint folder read-only (installed share/)
+            errors = []
+            for target in targets:
+                try:
+                    onnx_export.export_onnx(model_path, target, threads=threads)
+                except OSError as exc:
+                    errors.append(f"{target}: {exc}")
+                    continue
+                except (CheckpointError, onnx_export.ExportError, ImportError) as exc:
+                    raise PredictorError(f"onnxruntime backend: exporting {model_path} failed: {exc}") from exc
+                self.onnx_path, self.exported_now = Path(target), True
+                break
+            else:
+                raise PredictorError(f"onnxruntime backend: cannot write an ONNX export: {'; '.join(errors)}")
 
         self.threads = max(1, int(threads))
         self.providers = list(providers or ["CPUExecutionProvider"])

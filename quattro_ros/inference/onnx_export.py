@@ -44,6 +44,17 @@ def sidecar(onnx_path) -> Path:
     return onnx_path.with_name(onnx_path.name + ".json")
 
 
+def cache_path(card: dict) -> Path | None:
+    """Where an export of these weights goes when the checkpoint folder is read-only."""
+    sha = card.get("weights_sha256")
+    if not sha:
+        return None
+    import os
+
+    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return root / "quattro_ros" / "onnx" / f"{sha[:32]}.onnx"
+
+
 def is_current(onnx_path, card: dict) -> bool:
     """True when ``onnx_path`` exists and was exported from the weights the card describes."""
     onnx_path = Path(onnx_path)

@@ -125,3 +125,30 @@ def test_measure_latency(tiny_checkpoint):
     be = registry.create_backend("torch", tiny_checkpoint)
     res = measure_latency(be, n_calls=20, warmup=2)
     assert res["n_calls"] == 20 and 0 < res["median_ms"] <= res["p99_ms"]
+
+
+def test_onnx_backend_exports_on_the_fly_to_cache_when_read_only(tiny_checkpoint, tmp_path, monkeypatch):
+    import shutil
+    from pathlib import Path
+
+    from quattro_ros.inference import onnx_export
+
+    ro = tmp_path / "ro"
+    shutil.copytree(tiny_checkpoint, ro)
+    for f in ("model.onnx", "model.onnx.json"):
+        (ro / f).unlink(missing_ok=True)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    real = onnx_export.export_onnx
+
+    def export(model_path, out=None, **kw):  # the checkpoint folder is read-only (root ignores chmod)
+        if Path(out).parent == ro:
+            raise PermissionError(13, "Permission denied", str(out))
+        return real(model_path, out, **kw)
+
+    monkeypatch.setattr(onnx_export, "export_onnx", export)
+    be = registry.create_backend("onnxruntime", ro, expect=EXPECT)
+    assert be.exported_now and Path(be.onnx_path).parent == tmp_path / "cache" / "quattro_ros" / "onnx"
+    x, g = _inputs(3)
+    np.testing.assert_allclose(be.predict(x, g), registry.create_backend("torch", ro).predict(x, g), atol=1e-5)
+    again = registry.create_backend("onnxruntime", ro, expect=EXPECT)
+    assert not again.exported_now and again.onnx_path == be.onnx_path
