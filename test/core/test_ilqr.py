@@ -1,0 +1,138 @@
+"""The iLQR solver: exactness of its stages and its termination."""
+import numpy as np
+import pytest
+
+from quattro_ros.control import MPCController, Problem, SolverSettings, partial_backward_pass, solve
+from quattro_ros.control.backward import backward_pass
+from quattro_ros.control.lqr import lqr_gain
+from quattro_ros.systems import InputError, get_system, make_model
+
+
+def problem_for(system, T, x_start=None):
+    model = make_model(system)
+    Xref = np.tile(system.x_goal, (T + 1, 1))
+    Uref = np.tile(system.u_goal, (T, 1))
+    return Problem(model, system.cost, Xref, Uref, system.u_min, system.u_max)
+
+
+def numpy_backward(A, B, X, U, prob):
+    """Textbook Riccati recursion (paper eqs. 10, 13, 14) in plain numpy, unconstrained."""
+    c = prob.cost
+    T = U.shape[0]
+    s = c.Qf @ (X[T] - prob.Xref[T])
+    S = c.Qf.copy()
+    k = np.zeros_like(U)
+    K = np.zeros((T, U.shape[1], X.shape[1]))
+    for t in range(T - 1, -1, -1):
+        Qx = c.Q @ (X[t] - prob.Xref[t]) + A[t].T @ s
+        Qu = c.R @ (U[t] - prob.Uref[t]) + B[t].T @ s
+        Qxx = c.Q + A[t].T @ S @ A[t]
+        Quu = c.R + B[t].T @ S @ B[t]
+        Qux = B[t].T @ S @ A[t]
+        k[t] = -np.linalg.solve(Quu, Qu)
+        K[t] = -np.linalg.solve(Quu, Qux)
+        s = Qx + K[t].T @ Quu @ k[t] + K[t].T @ Qu + Qux.T @ k[t]
+        S = Qxx + K[t].T @ Quu @ K[t] + K[t].T @ Qux + Qux.T @ K[t]
+    return k, K, s, S
+
+
+@pytest.mark.parametrize("name", ["cartpole", "quadrotor"])
+def test_backward_pass_matches_textbook_recursion(name):
+    system = get_system(name)
+    T = 20
+    prob = problem_for(system, T)
+    rng = np.random.default_rng(0)
+    U = np.tile(system.u_goal, (T, 1)) + rng.normal(scale=0.05, size=(T, system.m))
+    x0 = system.x_goal + rng.normal(scale=0.1, size=system.n)
+    X = prob.model.rollout(x0, U)
+    A, B = prob.model.linearize(X[:-1], U)
+    k, K = np.zeros((T, system.m)), np.zeros((T, system.m, system.n))
+    s, S = np.zeros(system.n), np.zeros((system.n, system.n))
+    ok, dV1, dV2 = backward_pass(A, B, X, U, prob.Xref, prob.Uref, system.cost.Q, system.cost.R, system.cost.Qf,
+                                 np.full(system.m, -1e9), np.full(system.m, 1e9), 0.0, 0, k, K, s, S)
+    kr, Kr, sr, Sr = numpy_backward(A, B, X, U, prob)
+    assert ok and dV1 < 0
+    np.testing.assert_allclose(k, kr, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(K, Kr, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(S, Sr, rtol=1e-8, atol=1e-10 * np.abs(Sr).max())
+
+
+def test_partial_backward_pass_equals_the_tail_of_the_full_pass():
+    system = get_system("quadrotor")
+    T, p = 30, 4
+    prob = problem_for(system, T)
+    U = np.tile(system.u_goal, (T, 1)) + 0.1
+    X = prob.model.rollout(system.x_goal + 0.05, U)
+    ok, kp, Kp, s, S = partial_backward_pass(prob, X, U, p)
+    kr, Kr, _, _ = numpy_backward(*prob.model.linearize(X[:-1], U), X, U, prob)
+    assert ok and kp.shape == (p, 4) and Kp.shape == (p, 4, 12)
+    np.testing.assert_allclose(kp, kr[T - p:], rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(Kp, Kr[T - p:], rtol=1e-8, atol=1e-10)
+
+
+def test_solver_lowers_cost_monotonically_and_converges():
+    system = get_system("cartpole")
+    prob = problem_for(system, 30)
+    res = solve(prob, np.array([0.2, 0.0, 0.3, 0.0]), np.zeros((30, 1)), SolverSettings(max_iterations=50))
+    assert res.converged and res.reason == "converged"
+    assert res.cost < 0.5 * res.initial_cost
+    # One more iteration from the converged plan barely changes the cost.
+    again = solve(prob, res.X[0], res.U, SolverSettings(max_iterations=1))
+    assert abs(again.cost - res.cost) <= 1e-3 * res.cost
+    assert set(res.timings_ms) == {"linearize", "backward", "predict", "forward"}
+
+
+def test_control_limits_are_respected():
+    system = get_system("quadrotor")
+    prob = problem_for(system, 50)
+    x0 = system.x_goal.copy()
+    x0[2] = -1.0  # far below: the optimal plan saturates the rotors
+    res = solve(prob, x0, np.tile(system.u_goal, (50, 1)), SolverSettings(horizon=50, prompt_len=1,
+                                                                           max_iterations=30))
+    assert res.U.max() <= 13.0 + 1e-12 and res.U.min() >= -1e-12
+    assert np.isclose(res.U.max(), 13.0)
+
+
+def test_unconstrained_ilqr_near_goal_agrees_with_lqr():
+    system = get_system("cartpole")
+    model = make_model(system)
+    A, B = model.linearize(system.x_goal[None], system.u_goal[None])
+    K_lqr = lqr_gain(A[0], B[0], system.cost.Q, system.cost.R)
+    mpc = MPCController(system, model, SolverSettings(horizon=30, terminal_cost="lqr", max_iterations=20,
+                                                      tolerance=1e-10))
+    x = np.array([0.0, 0.0, 1e-4, 0.0])
+    u = mpc.solve(x).u
+    # LQR terminal cost + near-linear regime: the first MPC input is the LQR input.
+    np.testing.assert_allclose(u, -K_lqr @ x, rtol=1e-3)
+
+
+def test_mpc_warm_start_shifts_the_plan():
+    system = get_system("cartpole")
+    mpc = MPCController(system, make_model(system), SolverSettings())
+    first = mpc.solve(np.array([0.1, 0, 0.2, 0]), 0.0)
+    assert first.iterations >= 2
+    x1 = make_model(system).step(first.X[0], first.U[0])
+    second = mpc.solve(x1, system.dt)
+    assert second.iterations < first.iterations
+
+
+@pytest.mark.parametrize("kwargs,match", [({"horizon": 1}, "horizon must be an integer >= 2"),
+                                          ({"horizon": 10, "prompt_len": 10}, "prompt_len must be"),
+                                          ({"solver": "magic"}, "solver must be one of ilqr, ilqr_tf"),
+                                          ({"max_iterations": 0}, "max_iterations must be"),
+                                          ({"tolerance": -1.0}, "tolerance must be > 0"),
+                                          ({"terminal_cost": "big"}, "terminal_cost must be one of")])
+def test_bad_settings_are_refused_with_the_reason(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        SolverSettings(**kwargs)
+
+
+def test_mpc_refuses_bad_states():
+    system = get_system("quadrotor")
+    mpc = MPCController(system, make_model(system), SolverSettings(horizon=50, prompt_len=1))
+    with pytest.raises(InputError, match="must have 12 elements"):
+        mpc.solve(np.zeros(4))
+    x = system.x_goal.copy()
+    x[3] = np.nan
+    with pytest.raises(InputError, match="non-finite values at indices \\[3\\]"):
+        mpc.solve(x)
