@@ -310,7 +310,11 @@ class DdsNode:
         return time.time()
 
     def _on_clock(self, msg) -> None:
+        first = self._sim_time is None
         self._sim_time = conversions.clock_seconds(msg)
+        if first:   # ROS time starts now: count timer periods from here, not from zero
+            for timer in self._timers:
+                timer.reset()
 
     def _apply_use_sim_time(self, enabled: bool) -> None:
         if enabled and self._clock_sub is None:
