@@ -92,16 +92,17 @@ int main(int argc, char **argv) {
         return 2;
     }
 
+    // Every port gets a real buffer in both modes: RTL co-simulation sizes its
+    // AXI memory models from them.
     std::vector<qk::io_t> w(weights.begin(), weights.end());
-    quattro_decoder(nullptr, nullptr, w.data(), qk::MODE_LOAD_WEIGHTS);
-
     std::vector<qk::io_t> in(qk::kTokenWords), out(qk::kTokenWords);
+    quattro_decoder(in.data(), out.data(), w.data(), qk::MODE_LOAD_WEIGHTS);
     double max_err = 0, sq = 0;
     size_t worst = 0;
     for (uint32_t n = 0; n < in_dims[0]; ++n) {
         const size_t base = n * qk::kTokenWords;
         for (size_t i = 0; i < qk::kTokenWords; ++i) in[i] = qk::io_t(inputs[base + i]);
-        quattro_decoder(in.data(), out.data(), nullptr, qk::MODE_DECODE);
+        quattro_decoder(in.data(), out.data(), w.data(), qk::MODE_DECODE);
         for (size_t i = 0; i < qk::kTokenWords; ++i) {
             const double e = std::fabs(double(float(out[i])) - double(expected[base + i]));
             if (!(e <= max_err)) max_err = e, worst = base + i;  // NaN counts as worst

@@ -77,10 +77,23 @@ def run_fpga_bench(model_path, widths=DEFAULT_WIDTHS, n_timing: int = 20, n_fixe
         times.append(time.perf_counter() - t)
     ms = 1e3 * np.asarray(times)
     float_out = fb.decode(h[:n_fixed])
+    # The same decode() in PyTorch on the same CPU, one sequence per call (side by side).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    ttimes = []
+    with torch.inference_mode():
+        hb = torch.from_numpy(h)
+        model.decode(hb[:1])
+        for i in range(n_timing):
+            t = time.perf_counter()
+            model.decode(hb[i:i + 1])
+            ttimes.append(time.perf_counter() - t)
+    torch.set_num_threads(threads)
     result["cosim"] = {
         "label": "SIMULATION: HLS C++ compiled with g++ -O2 on this CPU, float build; not FPGA latency",
         "median_ms_per_call": float(np.median(ms)), "p90_ms_per_call": float(np.percentile(ms, 90)),
         "n_calls": n_timing, "build_or_cache_s": round(build_s, 3),
+        "torch_decode_median_ms_1thread": float(np.median(1e3 * np.asarray(ttimes))),
         "float_max_abs_error": float(np.abs(float_out - ref[:n_fixed]).max()),
         "library": fb.info()["transport"]["library"],
     }

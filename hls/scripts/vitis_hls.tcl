@@ -1,0 +1,53 @@
+# Vitis HLS flow for the Quattro decoder kernel: csim, csynth, cosim, export IP.
+#
+# NOT RUN IN THIS REPOSITORY'S CI OR DEVELOPMENT MACHINES: Vitis HLS is not
+# installed there. This script is written against the documented Vitis HLS
+# 2022.x-2024.x Tcl commands and has never been executed by the authors; treat
+# the first run as a bring-up. See hls/README.md.
+#
+# Usage (from hls/):
+#   vitis_hls -f scripts/vitis_hls.tcl -tclargs CONFIG_DIR VECTORS_DIR [fixed W I] [PART] [CLOCK_NS] [STEPS]
+#     CONFIG_DIR   folder with quattro_config.h (quattro export-hls --out)
+#     VECTORS_DIR  folder with weights.bin, test_inputs.bin, test_expected.bin (--vectors N)
+#     fixed W I    ap_fixed<W,I> build (default: float)
+#     PART         default xcku060-ffva1156-2-e (a Kintex UltraScale, like the paper's board)
+#     CLOCK_NS     default 12.5 (80 MHz, the paper's cart-pole clock); 5 for 200 MHz
+#     STEPS        any of csim,csynth,cosim,export (default all four)
+
+set here [file normalize [file dirname [info script]]/..]
+set argv_ $argv
+proc arg {i default} { global argv_; if {[llength $argv_] > $i} { return [lindex $argv_ $i] } { return $default } }
+
+set config_dir  [file normalize [arg 0 "$here/configs/cartpole_paper"]]
+set vectors_dir [file normalize [arg 1 $config_dir]]
+set numtype float
+set flags "-std=c++14 -I$here/include -I$config_dir"
+set rest 2
+if {[arg 2 ""] eq "fixed"} {
+    set numtype fixed
+    append flags " -DQK_FIXED=1 -DQK_W=[arg 3 16] -DQK_I=[arg 4 6]"
+    set rest 5
+}
+set part     [arg $rest "xcku060-ffva1156-2-e"]
+set clock_ns [arg [expr {$rest + 1}] 12.5]
+set steps    [split [arg [expr {$rest + 2}] "csim,csynth,cosim,export"] ","]
+
+open_project -reset quattro_decoder_prj
+set_top quattro_decoder
+add_files $here/src/qk_decoder.cpp -cflags $flags
+add_files -tb $here/tb/qk_tb.cpp -cflags $flags
+open_solution -reset "sol_$numtype" -flow_target vivado
+set_part $part
+create_clock -period $clock_ns -name default
+
+set tb_args "$vectors_dir/weights.bin $vectors_dir/test_inputs.bin $vectors_dir/test_expected.bin"
+# The float kernel must match PyTorch to 1e-4; fixed point is only reported.
+if {$numtype eq "float"} { append tb_args " 1e-4" } else { append tb_args " 1e9" }
+
+if {"csim" in $steps}   { csim_design -argv $tb_args }
+if {"csynth" in $steps} { csynth_design }
+if {"cosim" in $steps}  { cosim_design -argv $tb_args -trace_level none }
+# The IP's driver header (impl/ip/drivers/.../x*_hw.h) holds the register
+# offsets the pynq transport assumes (fpga_transports.DEFAULT_REGISTERS).
+if {"export" in $steps} { export_design -format ip_catalog -rtl verilog }
+exit
