@@ -193,10 +193,11 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
                 predict_gains(predictor, problem, X, k, K, p, settings.predictor_budget_ms)
                 t3 = clock()
                 timings["predict"] += t3 - t2
-                accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.alphas)
+                accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
                 timings["forward"] += clock() - t3
                 if not accepted:
-                    raise PredictorError("no step size lowered the cost with the predicted gains")
+                    raise PredictorError(f"no step size >= {settings.tf_min_alpha} lowered the cost with the "
+                                         "predicted gains")
                 result.predicted_iterations += 1
             except PredictorError as exc:
                 if t3 is None:

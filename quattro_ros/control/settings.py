@@ -20,6 +20,9 @@ class SolverSettings:
     from the discrete Riccati equation: the short horizon then behaves like the
     infinite one and the cart-pole settles in about 2 s instead of ringing for
     10) or ``paper`` (the paper's Qf, kept for reproduction).
+    ``tf_min_alpha``: predicted gains are accepted only with a step size at least
+    this large; a prediction that needs a tinier step is a poor one, and the
+    exact pass does better with that iteration.
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
     the exact backward pass runs for that iteration (0 disables the budget).
     """
@@ -36,7 +39,13 @@ class SolverSettings:
     line_search_steps: int = 10
     predictor_budget_ms: float = 0.0
     terminal_cost: str = "lqr"
+    tf_min_alpha: float = 0.25
     alphas: tuple = field(init=False, repr=False)
+
+    @property
+    def tf_alphas(self) -> tuple:
+        """The step sizes tried with predicted gains."""
+        return tuple(a for a in self.alphas if a >= self.tf_min_alpha) or self.alphas[:1]
 
     def __post_init__(self):
         self.validate()
@@ -61,6 +70,8 @@ class SolverSettings:
             raise InputError("regularization needs 0 < mu_min <= mu_init <= mu_max and mu_factor > 1")
         if self.predictor_budget_ms < 0:
             raise InputError(f"predictor_budget_ms must be >= 0, got {self.predictor_budget_ms!r}")
+        if not 0 < self.tf_min_alpha <= 1:
+            raise InputError(f"tf_min_alpha must be in (0, 1], got {self.tf_min_alpha!r}")
         self.alphas = tuple(0.5 ** i for i in range(self.line_search_steps))
         return self
 

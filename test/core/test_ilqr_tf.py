@@ -1,0 +1,116 @@
+"""iLQR-TF in the solver: exact when the predictor is exact, and safe when it is not."""
+import time
+
+import numpy as np
+import pytest
+
+from quattro_ros.control import MPCController, PredictorError, Problem, SolverSettings, gains_to_tokens, solve
+from quattro_ros.control.ilqr import backward
+from quattro_ros.systems import get_system, make_model
+
+
+class OraclePredictor:
+    """Predicts exactly what the full backward pass would give (it runs one)."""
+
+    name = "oracle"
+
+    def __init__(self, problem, p):
+        self.problem, self.p, self.calls = problem, p, 0
+
+    def predict(self, x_err, prompt):
+        self.calls += 1
+        X = x_err + self.problem.Xref
+        U = self.problem.model_U  # set by the test: the nominal inputs of this iteration
+        T, m = U.shape
+        n = X.shape[1]
+        A, B = self.problem.model.linearize(X[:-1], U)
+        k, K = np.zeros((T, m)), np.zeros((T, m, n))
+        backward(self.problem, A, B, X, U, 1e-6, 0, k, K)
+        np.testing.assert_allclose(prompt, gains_to_tokens(k[T - self.p:], K[T - self.p:]), rtol=1e-9, atol=1e-12)
+        return gains_to_tokens(k[:T - self.p], K[:T - self.p])
+
+
+class BrokenPredictor:
+    name = "broken"
+
+    def __init__(self, mode, T, p, token):
+        self.mode, self.T, self.p, self.token = mode, T, p, token
+
+    def predict(self, x_err, prompt):
+        if self.mode == "raise":
+            raise RuntimeError("device unplugged")
+        if self.mode == "nan":
+            return np.full((self.T - self.p, self.token), np.nan)
+        if self.mode == "shape":
+            return np.zeros((3, self.token))
+        if self.mode == "slow":
+            time.sleep(0.02)
+            return np.zeros((self.T - self.p, self.token))
+        if self.mode == "wrong":  # finite, right shape, but pushes the wrong way
+            return np.full((self.T - self.p, self.token), 50.0)
+        raise AssertionError(self.mode)
+
+
+def cartpole_problem(T=30):
+    system = get_system("cartpole")
+    model = make_model(system)
+    prob = Problem(model, system.cost, np.tile(system.x_goal, (T + 1, 1)), np.tile(system.u_goal, (T, 1)),
+                   system.u_min, system.u_max)
+    return system, prob
+
+
+def test_ilqr_tf_with_an_exact_predictor_reproduces_ilqr():
+    system, prob = cartpole_problem()
+    x0 = np.array([0.2, 0.0, 0.3, 0.0])
+    settings = SolverSettings(max_iterations=1, solver="ilqr_tf", prompt_len=5)
+    U = np.zeros((30, 1))
+    exact = solve(prob, x0, U, settings.replace(solver="ilqr"))
+    oracle = OraclePredictor(prob, 5)
+    prob.model_U = U
+    tf = solve(prob, x0, U, settings, oracle)
+    assert oracle.calls == 1 and tf.fallbacks == 0 and tf.predicted_iterations == 1
+    np.testing.assert_allclose(tf.U, exact.U, rtol=1e-9, atol=1e-12)
+    assert tf.cost == pytest.approx(exact.cost, rel=1e-12)
+
+
+@pytest.mark.parametrize("mode", ["raise", "nan", "shape", "slow"])
+def test_failing_predictions_fall_back_to_the_exact_pass(mode):
+    system, prob = cartpole_problem()
+    x0 = np.array([0.2, 0.0, 0.3, 0.0])
+    settings = SolverSettings(max_iterations=5, solver="ilqr_tf", prompt_len=5, predictor_budget_ms=5.0)
+    exact = solve(prob, x0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
+    res = solve(prob, x0, np.zeros((30, 1)), settings, BrokenPredictor(mode, 30, 5, 5))
+    assert res.fallbacks == res.iterations and res.predicted_iterations == 0
+    assert len(res.fallback_reasons) == res.fallbacks
+    # With every iteration on the exact pass, the result is exact iLQR's.
+    np.testing.assert_allclose(res.U, exact.U, rtol=1e-9, atol=1e-12)
+    expected = {"raise": "device unplugged", "nan": "non-finite", "shape": "shape", "slow": "budget"}[mode]
+    assert expected in res.fallback_reasons[0]
+
+
+def test_wrong_predictions_never_raise_the_cost():
+    system, prob = cartpole_problem()
+    x0 = np.array([0.2, 0.0, 0.3, 0.0])
+    settings = SolverSettings(max_iterations=5, solver="ilqr_tf", prompt_len=5)
+    res = solve(prob, x0, np.zeros((30, 1)), settings, BrokenPredictor("wrong", 30, 5, 5))
+    # The first iteration's garbage gains find no step >= tf_min_alpha: the exact pass takes over.
+    assert res.fallbacks >= 1 and "lowered the cost with the predicted gains" in res.fallback_reasons[0]
+    assert res.cost < res.initial_cost and np.isfinite(res.cost)
+    assert np.all(res.U <= system.u_max) and np.all(res.U >= system.u_min)
+
+
+def test_mpc_reports_fallbacks_and_backend():
+    system = get_system("cartpole")
+    mpc = MPCController(system, make_model(system), SolverSettings(solver="ilqr_tf"),
+                        predictor=BrokenPredictor("raise", 30, 5, 5))
+    r = mpc.solve(np.array([0.1, 0, 0.2, 0]))
+    assert r.solver == "ilqr_tf" and r.backend == "broken" and r.fallbacks >= 1
+    assert np.all(np.isfinite(r.u))
+    # Switching the solver at run time takes effect at the next solve.
+    mpc.set_settings(mpc.settings.replace(solver="ilqr"))
+    r2 = mpc.solve(r.X[1], system.dt)
+    assert r2.solver == "ilqr" and r2.fallbacks == 0 and r2.backend == "none"
+
+
+def test_predictor_error_type_is_a_runtime_error():
+    assert issubclass(PredictorError, RuntimeError)
