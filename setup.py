@@ -38,6 +38,7 @@ setup(
         *share("launch"),
         *share("config"),
         *share("models"),
+        *share("hls"),
     ],
     install_requires=[
         "numpy>=1.24",

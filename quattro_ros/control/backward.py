@@ -55,12 +55,18 @@ def _quad_expansion(At, Bt, S, s, Q, R, dx, du, SA, Qx, Qu, Qxx, Quu, Qux):
     and skip zero entries of A and B (the model Jacobians are sparse).
     """
     n, m = At.shape[0], Bt.shape[1]
-    SA[:, :] = 0.0
+    # SA = S A = (A^T S)^T as S is symmetric; rows of A^T S only need A's non-zeros.
+    SAt = Qxx  # scratch: Qxx is overwritten below
+    SAt[:, :] = 0.0
+    for q in range(n):
+        for i in range(n):
+            a = At[q, i]
+            if a != 0.0:
+                for j in range(n):
+                    SAt[i, j] += a * S[q, j]
     for i in range(n):
-        for q in range(n):
-            a = S[i, q]
-            for j in range(n):
-                SA[i, j] += a * At[q, j]
+        for j in range(n):
+            SA[i, j] = SAt[j, i]
     for i in range(n):
         acc = 0.0
         for j in range(n):

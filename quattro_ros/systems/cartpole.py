@@ -50,7 +50,6 @@ def jacobian(x, u, p, fx, fu):
     dthdd_dw = -c * dtemp_dw / D
     dthdd_du = -c * dtemp_du / D
     k = mp * l / M
-    fx[:, :] = 0.0
     fx[0, 1] = 1.0
     fx[1, 2] = dtemp_dth - k * (dthdd_dth * c - thdd * s)
     fx[1, 3] = dtemp_dw - k * c * dthdd_dw

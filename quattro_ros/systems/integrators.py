@@ -5,6 +5,9 @@ A continuous model is a pair of numba functions over a parameter vector ``p``:
     f(x [n], u [m], p, out [n])                 writes xdot
     jac(x [n], u [m], p, fx [n, n], fu [n, m])  writes df/dx, df/du
 
+``jac`` writes every entry that can be non-zero, always the same ones; the
+kernels hand it buffers zeroed once, so it need not clear them per call.
+
 They are passed to the kernels below as first-class functions, so one
 compiled kernel per system serves every horizon and parameter set (and numba
 caches it on disk). ``method`` is 0 for explicit Euler and 1 for classic RK4;
@@ -65,11 +68,12 @@ def step(f, method, x, u, p, h, out):
 def _step_jacobian(f, jac, method, x, u, p, h, A, B, wn, wnn, wnm):
     """A = d step / dx [n, n], B = d step / du [n, m] at (x, u).
 
-    Scratch: wn [2, n], wnn [5, n, n], wnm [5, n, m].
+    Scratch: wn [2, n], wnn [4, n, n], wnm [4, n, m]; wnn[0] and wnm[0] (fx, fu)
+    must be zero on the first call (see the module docstring).
     """
     n, m = x.shape[0], u.shape[0]
-    fx, dkx, sx, dxs, tmp_x = wnn[0], wnn[1], wnn[2], wnn[3], wnn[4]
-    fu, dku, su, dus, tmp_u = wnm[0], wnm[1], wnm[2], wnm[3], wnm[4]
+    fx, dkx, sx, dxs = wnn[0], wnn[1], wnn[2], wnn[3]
+    fu, dku, su, dus = wnm[0], wnm[1], wnm[2], wnm[3]
     k, xs = wn[0], wn[1]
     jac(x, u, p, fx, fu)
     if method == EULER:
@@ -98,14 +102,13 @@ def _step_jacobian(f, jac, method, x, u, p, h, A, B, wn, wnn, wnm):
                 dus[i, j] = c * h * dku[i, j]
         f(xs, u, p, k)
         jac(xs, u, p, fx, fu)
-        _matmul_sparse_left(fx, dxs, tmp_x)
-        _matmul_sparse_left(fx, dus, tmp_u)
+        _matmul_sparse_left(fx, dxs, dkx)
+        _matmul_sparse_left(fx, dus, dku)
         for i in range(n):
             for j in range(n):
-                dkx[i, j] = tmp_x[i, j]
-                sx[i, j] += w * tmp_x[i, j]
+                sx[i, j] += w * dkx[i, j]
             for j in range(m):
-                dku[i, j] = tmp_u[i, j] + fu[i, j]
+                dku[i, j] += fu[i, j]
                 su[i, j] += w * dku[i, j]
     for i in range(n):
         for j in range(n):
@@ -120,8 +123,8 @@ def linearize(f, jac, method, X, U, p, h, A, B):
     """Batched Jacobians: X [N, n], U [N, m] -> A [N, n, n], B [N, n, m]."""
     n, m = X.shape[1], U.shape[1]
     wn = np.empty((2, n))
-    wnn = np.empty((5, n, n))
-    wnm = np.empty((5, n, m))
+    wnn = np.zeros((4, n, n))
+    wnm = np.zeros((4, n, m))
     for t in range(U.shape[0]):
         _step_jacobian(f, jac, method, X[t], U[t], p, h, A[t], B[t], wn, wnn, wnm)
 

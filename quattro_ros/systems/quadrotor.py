@@ -106,8 +106,6 @@ def jacobian(x, u, p, fx, fu):
     sth, cth = np.sin(th), np.cos(th)
     spsi, cpsi = np.sin(psi), np.cos(psi)
     a = (u[0] + u[1] + u[2] + u[3]) / mass
-    fx[:, :] = 0.0
-    fu[:, :] = 0.0
     fx[0, 3] = fx[1, 4] = fx[2, 5] = 1.0
     # Thrust direction R e3 and its derivatives by roll, pitch, yaw.
     r0 = cpsi * sth * cphi + spsi * sphi
