@@ -80,7 +80,8 @@ class MPCController:
         self._last = None
 
     # -- solving ---------------------------------------------------------------------------------
-    def _warm_start(self, t: float) -> np.ndarray:
+    def warm_start(self, t: float) -> np.ndarray:
+        """The initial guess a solve at time t starts from: the last plan shifted by the elapsed steps."""
         T = self.settings.horizon
         if self._U is None or self._U.shape[0] != T:
             return np.tile(self.system.u_goal, (T, 1))
@@ -100,7 +101,7 @@ class MPCController:
         problem = ilqr.Problem(self.model, self.cost, Xref, np.tile(self.system.u_goal, (T, 1)),
                                self.system.u_min, self.system.u_max)
         predictor = self.predictor if s.solver == "ilqr_tf" else None
-        res = ilqr.solve(problem, x, self._warm_start(t), s, predictor, on_backward)
+        res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward)
         solve_ms = (time.perf_counter() - start) * 1e3
         self._U, self._t = res.U, t
         report = SolveReport(

@@ -1,0 +1,220 @@
+"""``quattro bench SUITE``: the benchmark suites. Each writes JSON to ``--out-dir`` and its
+table to BENCHMARKS.md (with the machine it ran on). Timings are medians over many
+calls, measured side by side in one process; compare ratios, not absolute times,
+across machines.
+
+Suites:
+  iteration   time per iLQR iteration (median, p10, p90, phase split) for each system,
+              derivative provider and solver, replaying one recorded closed-loop run
+  correctness the foundation's acceptance sets: the cart-pole 21x21 grid and 100 quadrotor
+              Latin-hypercube starts, exact iLQR in MuJoCo
+  mpc         end-to-end MPC solve time of the paper's scenarios (cart-pole 15 s, quadrotor
+              10 s / 500 solves), per solver and derivative provider
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..systems import get_system, make_model
+from .benchmarks_md import machine, machine_line, table, write_section
+from .factory import make_mpc
+
+SUITES = ("iteration", "correctness", "mpc", "tf", "graph", "fpga")
+START = {"cartpole": np.array([0.3, 0.0, 0.4, 0.0]),
+         "quadrotor": np.array([0.2, -0.2, 0.3, 0, 0, 0, 0.1, -0.1, 0.3, 0, 0, 0])}
+CONTROL_DT = {"cartpole": 0.01, "quadrotor": 0.02}
+
+
+def record_states(system_name: str, count: int):
+    """States and times of a closed-loop exact-iLQR run on the analytic model (the replay script)."""
+    system = get_system(system_name)
+    mpc, _ = make_mpc(system, "ilqr")
+    model = mpc.model
+    dt, sub = CONTROL_DT[system_name], int(round(CONTROL_DT[system_name] / system.dt))
+    x, xs, ts = START[system_name].copy(), [], []
+    for i in range(count):
+        xs.append(x.copy())
+        ts.append(i * dt)
+        u = mpc.solve(x, i * dt).u
+        for _ in range(sub):
+            x = model.step(x, u)
+    return np.array(xs), np.array(ts)
+
+
+def replay(mpc, xs, ts) -> dict:
+    """Solve at every recorded state; per-iteration times and phase split per iteration."""
+    mpc.warmup()
+    mpc.reset()
+    per_it, iters, phases, solve_ms, fallbacks = [], [], [], [], 0
+    for x, t in zip(xs, ts):
+        r = mpc.solve(x, t)
+        total = sum(r.timings_ms.values())
+        per_it.append(total / r.iterations)
+        iters.append(r.iterations)
+        phases.append({k: v / r.iterations for k, v in r.timings_ms.items()})
+        solve_ms.append(r.solve_ms)
+        fallbacks += r.fallbacks
+    per_it = np.array(per_it)
+    return {"median_ms": float(np.median(per_it)), "p10_ms": float(np.percentile(per_it, 10)),
+            "p90_ms": float(np.percentile(per_it, 90)),
+            "phase_ms": {k: float(np.mean([p[k] for p in phases])) for k in phases[0]},
+            "iterations_mean": float(np.mean(iters)), "solves": len(xs), "fallbacks": int(fallbacks),
+            "solve_ms_median": float(np.median(solve_ms)), "solve_ms_total": float(np.sum(solve_ms))}
+
+
+def tf_configs(system_name: str, backends):
+    """(label, backend, model_path) for each shipped model of the system and each backend."""
+    from .factory import default_model_path
+    base = default_model_path(system_name)
+    out = []
+    for path in sorted(base.parent.glob(f"{system_name}*")):
+        if (path / "model_card.json").is_file():
+            for b in backends:
+                out.append((f"{path.name}/{b}", b, path))
+    return out
+
+
+def bench_iteration(args) -> dict:
+    results = []
+    for name in args.systems:
+        xs, ts = record_states(name, args.solves)
+        system = get_system(name)
+        for deriv in args.derivatives:
+            configs = [("ilqr", "ilqr", None, None)] + [
+                (f"ilqr_tf {label}", "ilqr_tf", b, path) for label, b, path in tf_configs(name, args.backends)]
+            for label, solver, backend, path in configs:
+                mpc, notes = make_mpc(system, solver, deriv, backend=backend or "torch", model_path=path)
+                if notes:
+                    print(f"skip {name}/{deriv}/{label}: {notes[0]}", file=sys.stderr)
+                    continue
+                r = replay(mpc, xs, ts)
+                r.update(system=name, derivatives=deriv, solver=label, horizon=mpc.settings.horizon)
+                results.append(r)
+                print(f"{name:9s} {deriv:8s} {label:32s} {r['median_ms']:8.3f} ms/iter "
+                      f"(p10 {r['p10_ms']:.3f}, p90 {r['p90_ms']:.3f}) iters {r['iterations_mean']:.2f}",
+                      file=sys.stderr)
+    # Speed-up of each row against exact iLQR with the same system and derivatives.
+    for r in results:
+        base = next(b for b in results if b["system"] == r["system"] and b["derivatives"] == r["derivatives"]
+                    and b["solver"] == "ilqr")
+        r["speedup_vs_ilqr"] = base["median_ms"] / r["median_ms"]
+    rows = [(r["system"], r["horizon"], r["derivatives"], r["solver"], f"{r['median_ms']:.3f}",
+             f"{r['p10_ms']:.3f} / {r['p90_ms']:.3f}",
+             " / ".join(f"{r['phase_ms'][k]:.3f}" for k in ("linearize", "backward", "predict", "forward")),
+             f"{r['iterations_mean']:.2f}", f"{r['speedup_vs_ilqr']:.2f}x") for r in results]
+    body = (f"## Time per iteration\n\n`quattro bench iteration --solves {args.solves}`: one recorded closed-loop "
+            "run per system, replayed through each configuration (warm-started MPC solves; time per iteration = "
+            "solve time / iterations).\n\n"
+            + table(["system", "T", "derivatives", "solver", "median ms/iter", "p10 / p90",
+                     "phases ms/iter: linearize / backward / predict / forward", "iters/solve", "vs ilqr"], rows))
+    return {"results": results, "markdown": body}
+
+
+def bench_correctness(args) -> dict:
+    from sim_bridge.closed_loop import run_closed_loop
+    from ..control.metrics import evaluate_run
+    from ..control.policies import MPCPolicy
+    from ..learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
+    out = {}
+    for name in args.systems:
+        system = get_system(name)
+        starts = cartpole_grid_starts() if name == "cartpole" else quadrotor_lhs_starts(100, seed=args.seed)
+        mpc, _ = make_mpc(system, "ilqr")
+        mpc.warmup()
+        ok, worst, settle = 0, 0.0, []
+        t0 = time.time()
+        for x0 in starts:
+            mpc.reset()
+            run = run_closed_loop(system, MPCPolicy(mpc), x0, 5.0 if name == "cartpole" else 6.0)
+            m = evaluate_run(name, np.append(run.t, run.t_final), np.vstack([run.X, run.x_final]),
+                             np.vstack([run.Xref, run.Xref[-1:]]))
+            ok += m["success"]
+            worst = max(worst, m["final_state_error"])
+            settle.append(m["settle_time_s"])
+        out[name] = {"starts": len(starts), "success": int(ok), "worst_final_error": worst,
+                     "settle_s_max": float(np.max(settle)), "settle_s_median": float(np.median(settle)),
+                     "wall_s": time.time() - t0}
+        print(name, out[name], file=sys.stderr)
+    rows = [(k, v["starts"], v["success"], f"{v['settle_s_median']:.2f} / {v['settle_s_max']:.2f}",
+             f"{v['worst_final_error']:.2e}") for k, v in out.items()]
+    body = ("## Closed-loop correctness (exact iLQR in MuJoCo)\n\n`quattro bench correctness`: cart-pole from all "
+            "441 grid starts (x, theta in [-0.5, 0.5], 5 s; success = |theta| < 0.01 rad and |x| < 0.05 m "
+            "from some time <= 5 s on); quadrotor from 100 Latin-hypercube starts (seed "
+            f"{args.seed}, 6 s; success = position error < 1 cm from some time <= 5 s on and mean error over the "
+            "last second < 5 mm).\n\n"
+            + table(["system", "starts", "successes", "settle s (median / max)", "worst final state error"], rows))
+    return {"results": out, "markdown": body}
+
+
+def bench_mpc(args) -> dict:
+    from sim_bridge.closed_loop import run_closed_loop
+    from ..control.policies import MPCPolicy
+    durations = {"cartpole": 15.0, "quadrotor": 10.0}
+    results = []
+    for name in args.systems:
+        system = get_system(name)
+        configs = [("ilqr", "ilqr", None, None)] + [
+            (f"ilqr_tf {label}", "ilqr_tf", b, path) for label, b, path in tf_configs(name, args.backends)]
+        for deriv in args.derivatives:
+            for label, solver, backend, path in configs:
+                mpc, notes = make_mpc(system, solver, deriv, backend=backend or "torch", model_path=path)
+                if notes:
+                    continue
+                mpc.warmup()
+                run = run_closed_loop(system, MPCPolicy(mpc), START[name], durations[name])
+                ms = np.array([i["solve_ms"] for i in run.infos])
+                its = np.array([i["iterations"] for i in run.infos])
+                err = float(np.linalg.norm(run.x_final - system.x_goal))
+                results.append({"system": name, "derivatives": deriv, "solver": label, "solves": int(ms.size),
+                                "compute_s": float(ms.sum() / 1e3), "solve_ms_median": float(np.median(ms)),
+                                "solve_ms_p99": float(np.percentile(ms, 99)), "iterations_mean": float(its.mean()),
+                                "final_state_error": err,
+                                "fallbacks": int(sum(i["fallbacks"] for i in run.infos))})
+                print(results[-1], file=sys.stderr)
+    rows = [(r["system"], r["derivatives"], r["solver"], r["solves"], f"{r['compute_s']:.3f}",
+             f"{r['solve_ms_median']:.3f} / {r['solve_ms_p99']:.3f}", f"{r['iterations_mean']:.2f}",
+             r["fallbacks"], f"{r['final_state_error']:.1e}") for r in results]
+    body = ("## MPC end to end\n\n`quattro bench mpc`: the paper's scenarios in MuJoCo from the default start "
+            "(cart-pole 15 s, a solve every 10 ms; quadrotor 10 s, a solve every 20 sim steps = 500 solves).\n\n"
+            + table(["system", "derivatives", "solver", "solves", "total solve s", "solve ms median / p99",
+                     "iters/solve", "fallbacks", "final error"], rows))
+    return {"results": results, "markdown": body}
+
+
+def configure(p):
+    p.add_argument("suite", choices=SUITES)
+    p.add_argument("--systems", nargs="+", default=["cartpole", "quadrotor"])
+    p.add_argument("--derivatives", nargs="+", default=["analytic", "mujoco", "fd"])
+    p.add_argument("--backends", nargs="+", default=["torch", "onnxruntime"])
+    p.add_argument("--solves", type=int, default=200, help="recorded states replayed per configuration")
+    p.add_argument("--seed", type=int, default=1, help="seed of the quadrotor's held-out starts")
+    p.add_argument("--starts", type=int, default=0, help="closed-loop starts per system (0: the full sets)")
+    p.add_argument("--skip-closed-loop", action="store_true")
+    p.add_argument("--out-dir", default="bench_results")
+    p.add_argument("--no-markdown", action="store_true", help="do not touch BENCHMARKS.md")
+
+
+def run(args) -> int:
+    suites = {"iteration": bench_iteration, "correctness": bench_correctness, "mpc": bench_mpc}
+    if args.suite not in suites:
+        from importlib import import_module
+        fn = import_module(f"quattro_ros.tools.bench_{args.suite}").run_suite
+    else:
+        fn = suites[args.suite]
+    info = machine()
+    t0 = time.time()
+    out = fn(args)
+    out.update(machine=info, wall_s=time.time() - t0, command="quattro bench " + " ".join(sys.argv[2:]))
+    out_dir = Path(args.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md = out.pop("markdown")
+    (out_dir / f"{args.suite}.json").write_text(json.dumps(out, indent=2, default=float))
+    if not args.no_markdown:
+        write_section(args.suite, md + "\n\n" + machine_line(info))
+    print(md)
+    return 0

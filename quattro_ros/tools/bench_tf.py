@@ -1,0 +1,226 @@
+"""``quattro bench tf``: iLQR-TF against exact iLQR, measured side by side.
+
+- accuracy: validation MSE of normalized gains (from each model card), and the
+  paper's metric: the MSE between the input sequence after one iLQR-TF
+  iteration and after one exact iteration (both at step size 1, predicted gains
+  used as they are, no safety net), from the same warm start at every state of
+  a recorded closed-loop run; plus the raw gain MSE;
+- latency: batch-1 inference per backend and model (median, p99);
+- closed loop: iLQR-TF vs exact iLQR from the cart-pole grid and held-out
+  quadrotor starts: success, iterations per MPC call, closed-loop cost;
+- prompt-length sweep (models under models/sweep/): time per iteration and
+  control MSE per iLQR/TF split, as the paper's bar-and-scatter figure.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..control import Problem, SolverSettings
+from ..control.ilqr import backward, forward_pass, partial_backward_pass, predict_gains
+from ..paths import models_dir
+from ..systems import get_system
+from .bench import record_states, replay
+from .benchmarks_md import table
+from .factory import make_mpc, make_predictor
+
+
+def shipped_models(system_name: str):
+    return [p for p in sorted(models_dir().glob(f"{system_name}*")) if (p / "model_card.json").is_file()]
+
+
+def control_mse(system_name: str, model_path, xs, ts, backend: str = "torch") -> dict:
+    """Per-state MSE (N^2) between one iLQR-TF and one exact iteration from the same warm start."""
+    system = get_system(system_name)
+    card = json.loads((Path(model_path) / "model_card.json").read_text())
+    p = int(card["prompt_len"])
+    exact_mpc, _ = make_mpc(system, "ilqr")
+    settings = exact_mpc.settings.replace(prompt_len=p)
+    predictor = make_predictor(system, settings, backend, model_path)
+    T, n, m = settings.horizon, system.n, system.m
+    u_mse, gain_mse = [], []
+    for x, t in zip(xs, ts):
+        U0 = exact_mpc.warm_start(t)
+        Xref = exact_mpc.reference.sample(t, system.dt, T + 1)
+        prob = Problem(exact_mpc.model, exact_mpc.cost, Xref, np.tile(system.u_goal, (T, 1)), system.u_min,
+                       system.u_max)
+        X = prob.model.rollout(x, U0)
+        A, B = prob.model.linearize(X[:-1], U0)
+        k, K = np.zeros((T, m)), np.zeros((T, m, n))
+        backward(prob, A, B, X, U0, settings.mu_init, 0, k, K)
+        _, Xe, Ue, _, _ = forward_pass(prob, X, U0, k, K, np.inf, (1.0,))
+        kt, Kt = np.zeros((T, m)), np.zeros((T, m, n))
+        _, kt[T - p:], Kt[T - p:], _, _ = partial_backward_pass(prob, X, U0, p, settings.mu_init)
+        predict_gains(predictor, prob, X, kt, Kt, p, 0.0)
+        _, Xt, Ut, _, _ = forward_pass(prob, X, U0, kt, Kt, np.inf, (1.0,))
+        u_mse.append(float(np.mean((Ut - Ue) ** 2)))
+        gain_mse.append(float(np.mean(np.concatenate([(kt - k).ravel(), (Kt - K).ravel()]) ** 2)))
+        exact_mpc.solve(x, t)  # advance the exact warm start along the recorded run
+    u = np.array(u_mse)
+    return {"prompt_len": p, "u_mse_median": float(np.median(u)), "u_mse_p10": float(np.percentile(u, 10)),
+            "u_mse_p90": float(np.percentile(u, 90)), "u_mse_mean": float(u.mean()),
+            "gain_mse_median": float(np.median(gain_mse)),
+            "val_mse_normalized": card.get("metrics", {}).get("val_mse_normalized",
+                                                              card.get("metrics", {}).get("val_loss"))}
+
+
+def latency(system_name: str, model_path, backends, calls: int) -> list:
+    from ..inference.latency import measure_latency
+    system = get_system(system_name)
+    card = json.loads((Path(model_path) / "model_card.json").read_text())
+    settings = SolverSettings(horizon=int(card["horizon"]), prompt_len=int(card["prompt_len"]))
+    out = []
+    for b in backends:
+        try:
+            pred = make_predictor(system, settings, b, model_path)
+        except Exception as exc:  # report, do not hide, a backend that cannot run here
+            out.append({"backend": b, "error": str(exc)})
+            continue
+        r = measure_latency(pred, n_calls=calls)
+        out.append({"backend": b, "median_ms": r["median_ms"], "p99_ms": r["p99_ms"]})
+    return out
+
+
+def closed_loop(system_name: str, model_path, backend: str, starts, duration: float) -> dict:
+    """Exact iLQR and iLQR-TF from the same starts in MuJoCo: success, iterations, cost."""
+    from sim_bridge.closed_loop import run_closed_loop
+    from ..control.metrics import closed_loop_cost, evaluate_run
+    from ..control.policies import MPCPolicy
+    system = get_system(system_name)
+    out = {}
+    for solver in ("ilqr", "ilqr_tf"):
+        mpc, notes = make_mpc(system, solver, model_path=model_path, backend=backend)
+        if notes:
+            return {"error": notes[0]}
+        mpc.warmup()
+        ok, iters, costs, fallbacks, worst, compute = 0, [], [], 0, 0.0, 0.0
+        for x0 in starts:
+            mpc.reset()
+            run = run_closed_loop(system, MPCPolicy(mpc), x0, duration)
+            m = evaluate_run(system_name, np.append(run.t, run.t_final), np.vstack([run.X, run.x_final]),
+                             np.vstack([run.Xref, run.Xref[-1:]]))
+            ok += m["success"]
+            worst = max(worst, m["final_state_error"])
+            iters.append(np.mean([i["iterations"] for i in run.infos]))
+            costs.append(closed_loop_cost(run.X, run.U, run.Xref, system.u_goal, system.cost.Q, system.cost.R))
+            fallbacks += sum(i["fallbacks"] for i in run.infos)
+            compute += sum(i["solve_ms"] for i in run.infos) / 1e3
+        out[solver] = {"starts": len(starts), "success": int(ok), "iterations_mean": float(np.mean(iters)),
+                       "cost_total": float(np.sum(costs)), "worst_final_error": worst, "fallbacks": int(fallbacks),
+                       "compute_s": compute}
+    out["iteration_ratio"] = out["ilqr_tf"]["iterations_mean"] / out["ilqr"]["iterations_mean"]
+    out["cost_ratio"] = out["ilqr_tf"]["cost_total"] / out["ilqr"]["cost_total"]
+    return out
+
+
+def sweep(system_name: str, xs, ts, derivatives) -> list:
+    rows = []
+    paths = sorted((models_dir() / "sweep").glob(f"{system_name}_p*")) + [models_dir() / f"{system_name}_small"]
+    for path in paths:
+        if not (path / "model_card.json").is_file():
+            continue
+        acc = control_mse(system_name, path, xs, ts)
+        system = get_system(system_name)
+        for deriv in derivatives:
+            mpc, notes = make_mpc(system, "ilqr_tf", deriv, prompt_len=acc["prompt_len"], model_path=path)
+            if notes:
+                continue
+            r = replay(mpc, xs, ts)
+            rows.append({"model": path.name, "derivatives": deriv, **acc, "per_iteration_ms": r["median_ms"]})
+    return rows
+
+
+def plot_sweep(rows, exact_ms: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    systems = sorted({r["system"] for r in rows})
+    fig, axes = plt.subplots(len(systems), 1, figsize=(8, 3.6 * len(systems)), squeeze=False)
+    for ax, name in zip(axes[:, 0], systems):
+        sel = sorted([r for r in rows if r["system"] == name and r["derivatives"] == "mujoco"],
+                     key=lambda r: -r["prompt_len"])
+        T = get_system(name).default_horizon
+        labels = [f"iLQR ({T})\nTF (0)"] + [f"iLQR ({r['prompt_len']})\nTF ({T - r['prompt_len']})" for r in sel]
+        times = [exact_ms.get(name, np.nan)] + [r["per_iteration_ms"] for r in sel]
+        ax.bar(range(len(times)), times, color=["0.5"] + ["tab:blue"] * len(sel))
+        ax.set_xticks(range(len(times)), labels, fontsize=7)
+        ax.set_ylabel("ms / iteration (MuJoCo FD)")
+        ax2 = ax.twinx()
+        for i, r in enumerate(sel, start=1):
+            ax2.errorbar([i], [r["u_mse_median"]], yerr=[[r["u_mse_median"] - r["u_mse_p10"]],
+                                                          [r["u_mse_p90"] - r["u_mse_median"]]],
+                         fmt="o", color="tab:red", capsize=3)
+        ax2.set_yscale("log")
+        ax2.set_ylabel("control MSE vs iLQR [N^2]", color="tab:red")
+        ax.set_title(name)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_suite(args) -> dict:
+    from ..learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
+    out = {"accuracy": [], "latency": [], "closed_loop": {}, "sweep": []}
+    md = ["## iLQR-TF\n", f"`quattro bench tf --solves {args.solves}` (closed-loop starts: cart-pole grid, "
+          f"quadrotor Latin hypercube seed {args.seed}, not used in training).\n"]
+    exact_ms = {}
+    for name in args.systems:
+        xs, ts = record_states(name, args.solves)
+        models = shipped_models(name)
+        for path in models:
+            acc = control_mse(name, path, xs, ts)
+            acc.update(system=name, model=path.name)
+            out["accuracy"].append(acc)
+            for lat in latency(name, path, args.backends, 300):
+                out["latency"].append({"system": name, "model": path.name, **lat})
+            print(acc, file=sys.stderr)
+        if models and not args.skip_closed_loop:
+            starts = cartpole_grid_starts() if name == "cartpole" else quadrotor_lhs_starts(100, seed=args.seed)
+            if args.starts:
+                starts = starts[np.random.default_rng(0).choice(len(starts), min(args.starts, len(starts)),
+                                                                replace=False)]
+            for path in models:
+                out["closed_loop"][f"{path.name}"] = closed_loop(name, path, "torch", starts,
+                                                                 5.0 if name == "cartpole" else 6.0)
+                print(path.name, out["closed_loop"][path.name], file=sys.stderr)
+        exact, _ = make_mpc(get_system(name), "ilqr", "mujoco")
+        exact_ms[name] = replay(exact, xs, ts)["median_ms"]
+        for row in sweep(name, xs, ts, ["mujoco", "analytic"]):
+            out["sweep"].append({"system": name, **row})
+    md.append("### Accuracy\n\nControl MSE: one iteration from the same warm start, iLQR-TF vs exact iLQR "
+              "(N^2; median and p10-p90 over the recorded states).\n")
+    md.append(table(["system", "model", "prompt", "val MSE (normalized gains)", "control MSE median",
+                     "p10 - p90", "gain MSE median"],
+                    [(a["system"], a["model"], a["prompt_len"], f"{a['val_mse_normalized']:.4g}"
+                      if a["val_mse_normalized"] is not None else "-", f"{a['u_mse_median']:.3g}",
+                      f"{a['u_mse_p10']:.3g} - {a['u_mse_p90']:.3g}", f"{a['gain_mse_median']:.3g}")
+                     for a in out["accuracy"]]))
+    md.append("\n### Inference latency (batch 1, 1 thread)\n")
+    md.append(table(["system", "model", "backend", "median ms", "p99 ms"],
+                    [(r["system"], r["model"], r["backend"], f"{r['median_ms']:.3f}" if "median_ms" in r else
+                      r.get("error", "-"), f"{r['p99_ms']:.3f}" if "p99_ms" in r else "-") for r in out["latency"]]))
+    if out["closed_loop"]:
+        md.append("\n### Closed loop: iLQR-TF against exact iLQR from the same starts (MuJoCo, torch backend)\n")
+        md.append(table(["model", "starts", "success TF / exact", "iters/solve TF / exact (ratio)",
+                         "closed-loop cost ratio TF/exact", "fallbacks", "worst final error TF"],
+                        [(k, v["ilqr_tf"]["starts"], f"{v['ilqr_tf']['success']} / {v['ilqr']['success']}",
+                          f"{v['ilqr_tf']['iterations_mean']:.2f} / {v['ilqr']['iterations_mean']:.2f} "
+                          f"({v['iteration_ratio']:.2f}x)", f"{v['cost_ratio']:.4f}", v["ilqr_tf"]["fallbacks"],
+                          f"{v['ilqr_tf']['worst_final_error']:.1e}") for k, v in out["closed_loop"].items()
+                         if "ilqr" in v]))
+    if out["sweep"]:
+        png = Path(args.out_dir) / "tf_prompt_sweep.png"
+        png.parent.mkdir(parents=True, exist_ok=True)
+        plot_sweep(out["sweep"], exact_ms, png)
+        md.append(f"\n### Prompt-length sweep (small models: d64, 2 layers; models/sweep/ and models/*_small)\n\n![sweep]({png})\n")
+        md.append(table(["system", "model", "derivatives", "ms/iter", "control MSE median (p10-p90)"],
+                        [(r["system"], r["model"], r["derivatives"], f"{r['per_iteration_ms']:.3f}",
+                          f"{r['u_mse_median']:.3g} ({r['u_mse_p10']:.2g}-{r['u_mse_p90']:.2g})")
+                         for r in out["sweep"]]))
+        md.append(f"\nExact iLQR with MuJoCo FD, same states: " +
+                  ", ".join(f"{k} {v:.3f} ms/iter" for k, v in exact_ms.items()))
+    return {"results": out, "markdown": "\n".join(md)}

@@ -1,0 +1,50 @@
+"""Write benchmark results into BENCHMARKS.md between per-suite markers, with the machine."""
+from __future__ import annotations
+
+import os
+import platform
+import re
+from pathlib import Path
+
+HEADER = "# Benchmarks\n\nEvery table here is written by `quattro bench ...` (the command is above each table).\n"
+
+
+def machine() -> dict:
+    cpu = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    versions = {}
+    for mod in ("numpy", "numba", "scipy", "mujoco", "torch", "onnxruntime"):
+        try:
+            versions[mod] = __import__(mod).__version__
+        except Exception:  # optional packages: report what is there
+            pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "platform": platform.platform(), **versions}
+
+
+def machine_line(info: dict) -> str:
+    libs = ", ".join(f"{k} {info[k]}" for k in ("numpy", "numba", "mujoco", "torch", "onnxruntime") if k in info)
+    return f"Machine: {info['cpu']}, {info['cores']} cores, Python {info['python']}; {libs}."
+
+
+def table(headers, rows) -> str:
+    out = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(out)
+
+
+def write_section(suite: str, body: str, path: Path = Path("BENCHMARKS.md")) -> Path:
+    """Replace (or append) the section of ``suite`` in BENCHMARKS.md."""
+    start, end = f"<!-- bench:{suite}:start -->", f"<!-- bench:{suite}:end -->"
+    text = path.read_text() if path.exists() else HEADER
+    block = f"{start}\n{body.strip()}\n{end}"
+    pattern = re.compile(re.escape(start) + ".*?" + re.escape(end), re.S)
+    text = pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
+    path.write_text(text)
+    return path

@@ -1,0 +1,97 @@
+"""Exact iLQR in closed loop with the MuJoCo plant: the foundation's acceptance sets.
+
+CI runs a seeded subsample of the cart-pole grid and of the quadrotor's
+Latin-hypercube starts; ``quattro bench correctness`` runs the full sets.
+"""
+import numpy as np
+import pytest
+
+from quattro_ros.control.metrics import closed_loop_cost, evaluate_run
+from quattro_ros.control.policies import MPCPolicy
+from quattro_ros.learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
+from quattro_ros.systems import get_system
+from quattro_ros.tools.factory import make_mpc, make_policy
+from sim_bridge.closed_loop import run_closed_loop
+
+
+def evaluate(name, run):
+    return evaluate_run(name, np.append(run.t, run.t_final), np.vstack([run.X, run.x_final]),
+                        np.vstack([run.Xref, run.Xref[-1:]]))
+
+
+@pytest.fixture(scope="module")
+def cartpole_mpc():
+    system = get_system("cartpole")
+    mpc, _ = make_mpc(system, "ilqr")
+    mpc.warmup()
+    return system, mpc
+
+
+@pytest.fixture(scope="module")
+def quad_mpc():
+    system = get_system("quadrotor")
+    mpc, _ = make_mpc(system, "ilqr")
+    mpc.warmup()
+    return system, mpc
+
+
+def test_grid_has_the_papers_441_starts():
+    grid = cartpole_grid_starts()
+    assert grid.shape == (441, 4)
+    assert np.isclose(grid[:, 0].min(), -0.5) and np.isclose(grid[:, 2].max(), 0.5)
+    assert np.all(grid[:, [1, 3]] == 0)
+
+
+def test_cartpole_stabilizes_from_grid_starts(cartpole_mpc):
+    system, mpc = cartpole_mpc
+    grid = cartpole_grid_starts()
+    corners = [0, 20, 420, 440]  # the hardest: |x| = |theta| = 0.5
+    sample = sorted(set(corners) | set(np.random.default_rng(7).choice(len(grid), 8, replace=False).tolist()))
+    for i in sample:
+        mpc.reset()
+        run = run_closed_loop(system, MPCPolicy(mpc), grid[i], 5.0)
+        m = evaluate("cartpole", run)
+        assert m["success"], f"start {grid[i]} did not settle within 5 s: {m}"
+        assert abs(run.x_final[2]) < 0.01 and abs(run.x_final[0]) < 0.05
+
+
+def test_quadrotor_hovers_from_latin_hypercube_starts(quad_mpc):
+    system, mpc = quad_mpc
+    starts = quadrotor_lhs_starts(100, seed=1)
+    for x0 in starts[np.random.default_rng(3).choice(100, 4, replace=False)]:
+        mpc.reset()
+        run = run_closed_loop(system, MPCPolicy(mpc), x0, 6.0)
+        m = evaluate("quadrotor", run)
+        assert m["success"], f"start {x0} did not hover: {m}"
+        assert m["steady_state_error"] < 0.005 and m["settle_time_s"] <= 5.0
+        # Hover height reached exactly: no sag from a wrong mass.
+        assert abs(run.x_final[2] - 0.5) < 1e-3
+
+
+def test_quadrotor_ten_second_hover_costs_under_a_second_of_solving(quad_mpc):
+    system, mpc = quad_mpc
+    mpc.reset()
+    run = run_closed_loop(system, MPCPolicy(mpc), quadrotor_lhs_starts(1, seed=5)[0], 10.0)
+    solves = [i["solve_ms"] for i in run.infos]
+    assert len(solves) == 500
+    # The budget is 1 s; a loaded shared CI machine gets 3x slack here, BENCHMARKS.md has the real number.
+    assert sum(solves) / 1e3 < 3.0
+
+
+def test_figure_eight_tracking():
+    policy, mpc, _ = make_policy("quadrotor", "ilqr", reference="figure8")
+    system = mpc.system
+    x0 = mpc.reference.sample(0.0, system.dt, 1)[0]
+    run = run_closed_loop(system, policy, x0, 8.0, reference=mpc.reference)
+    m = evaluate_run("quadrotor", run.t, run.X, run.Xref, tracking=True)
+    assert m["success"] and m["tracking_rms_error"] < 0.05, m
+
+
+def test_lqr_and_blend_controllers_also_stabilize_the_cartpole():
+    system = get_system("cartpole")
+    for controller in ("lqr", "blend"):
+        policy, _, _ = make_policy("cartpole", controller, model_path="/nonexistent")
+        run = run_closed_loop(system, policy, np.array([0.1, 0.0, 0.15, 0.0]), 5.0)
+        assert abs(run.x_final[2]) < 0.01, controller
+        cost = closed_loop_cost(run.X, run.U, run.Xref, system.u_goal, system.cost.Q, system.cost.R)
+        assert np.isfinite(cost)

@@ -1,0 +1,47 @@
+"""``quattro sim`` as a user runs it: JSON fields, plot, and clear errors for bad input."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def quattro(*args, timeout=180):
+    return subprocess.run([sys.executable, "-m", "quattro_ros.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_sim_json_and_plot(tmp_path):
+    png = tmp_path / "run.png"
+    r = quattro("sim", "--system", "cartpole", "--controller", "ilqr", "--duration", "4", "--json",
+                "--plot", str(png), "--x0", "0.2,0,-0.3,0")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for key in ("final_state_error", "closed_loop_cost", "solve_ms", "iterations", "compute_s", "success"):
+        assert key in out
+    assert out["success"] is True and out["final_state_error"] < 0.05
+    assert set(out["solve_ms"]) >= {"median", "p99"} and out["iterations"]["mean"] >= 1
+    assert out["x0"] == [0.2, 0.0, -0.3, 0.0]
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--system", "cartpole", "--x0", "0,0,0"], "needs 4 values"),
+    (["--system", "quadrotor", "--x0", "0,0,0,0"], "needs 12 values"),
+    (["--system", "cartpole", "--x0", "0,nan,0,0"], "must be finite"),
+    (["--system", "cartpole", "--x0", "a,b,c,d"], "comma-separated numbers"),
+    (["--system", "cartpole", "--horizon", "1"], "horizon must be an integer >= 2"),
+    (["--system", "cartpole", "--duration", "0"], "--duration must be > 0"),
+])
+def test_sim_bad_input_is_named(args, needle):
+    r = quattro("sim", *args)
+    assert r.returncode == 2
+    assert needle in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_unknown_system_and_command():
+    r = quattro("sim", "--system", "boat")
+    assert r.returncode == 2 and "invalid choice: 'boat'" in r.stderr
+    r = quattro("fly")
+    assert r.returncode == 2 and "unknown command 'fly'" in r.stderr
