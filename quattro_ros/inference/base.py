@@ -78,3 +78,31 @@ class PredictorBase:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def load_model(label: str, model_path=None, model=None, expect=None, error=PredictorError):
+    """(model in eval mode with frozen weights, card) from a checkpoint path or a model object.
+
+    A checkpoint is loaded without executing code and checked against ``expect``;
+    a model object is checked the same way (except for the system, which it does not
+    know). Failures raise ``error`` with the checkpoint's own message.
+    """
+    from quattro_ros.learning.checkpoint import CheckpointError, check_expectations, load_checkpoint
+    if model is None:
+        if model_path is None:
+            raise error(f"{label} backend: give model_path or model")
+        try:
+            model, card = load_checkpoint(model_path, expect=expect)
+        except CheckpointError as exc:
+            raise error(str(exc)) from exc
+    else:
+        card = {"system": getattr(model, "system", None), "horizon": model.horizon,
+                "prompt_len": model.prompt_len, "n": model.n, "m": model.m, "architecture": model.config()}
+        try:
+            check_expectations(card, {k: v for k, v in (expect or {}).items() if k != "system"}, where="model")
+        except CheckpointError as exc:
+            raise error(str(exc)) from exc
+    model = model.eval()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    return model, card

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from quattro_ros.control.predictor import PredictorError
-from quattro_ros.inference.base import PredictorBase
+from quattro_ros.inference.base import PredictorBase, load_model
 from quattro_ros.inference.fpga_layout import FpgaError, KernelDims, dims_from_header, dims_from_model, flatten_weights
 from quattro_ros.inference.fpga_transports import TRANSPORTS, CosimTransport, PynqTransport, XrtTransport
 
@@ -59,34 +59,15 @@ class FpgaBackend(PredictorBase):
                  device_index: int = 0, kernel_name: str = "quattro_decoder", kernel_config=None):
         import torch
 
-        from quattro_ros.learning.checkpoint import CheckpointError, check_expectations, load_checkpoint
-
         self._torch = torch
         transport = fpga_transport or transport
         if transport not in TRANSPORTS:
             raise FpgaError(f"fpga backend: unknown fpga_transport '{transport}'; choose from {', '.join(TRANSPORTS)}")
         if threads and threads > 0:
             torch.set_num_threads(int(threads))
-        if model is None:
-            if model_path is None:
-                raise FpgaError("fpga backend: give model_path or model")
-            try:
-                model, self.card = load_checkpoint(model_path, expect=expect)
-            except CheckpointError as exc:
-                raise FpgaError(str(exc)) from exc
-        else:
-            self.card = {"system": getattr(model, "system", None), "horizon": model.horizon,
-                         "prompt_len": model.prompt_len, "n": model.n, "m": model.m,
-                         "architecture": model.config()}
-            try:
-                check_expectations(self.card, {k: v for k, v in (expect or {}).items() if k != "system"},
-                                   where="model")
-            except CheckpointError as exc:
-                raise FpgaError(str(exc)) from exc
+        model, self.card = load_model("fpga", model_path, model, expect, FpgaError)
         self.model_path = str(model_path) if model_path is not None else None
-        self.model = model.cpu().eval()
-        for p in self.model.parameters():
-            p.requires_grad_(False)
+        self.model = model.cpu()
         self.kernel_dims = dims_from_model(self.model)
         self.number_type = number_type
         width, ibits = (int(fixed_width), int(fixed_int_bits)) if number_type == "fixed" else (None, None)

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from quattro_ros.control.predictor import PredictorError
-from quattro_ros.inference.base import PredictorBase
+from quattro_ros.inference.base import PredictorBase, load_model
 
 
 class TorchBackend(PredictorBase):
@@ -26,7 +26,6 @@ class TorchBackend(PredictorBase):
                  jit: bool = True, model=None):
         import torch
 
-        from quattro_ros.learning.checkpoint import CheckpointError, check_expectations, load_checkpoint
 
         self._torch = torch
         dev = torch.device(device)
@@ -38,27 +37,10 @@ class TorchBackend(PredictorBase):
         self.threads = int(threads)
         if self.threads > 0:
             torch.set_num_threads(self.threads)
-        if model is None:
-            if model_path is None:
-                raise PredictorError("torch backend: give model_path or model")
-            try:
-                model, self.card = load_checkpoint(model_path, expect=expect)
-            except CheckpointError as exc:
-                raise PredictorError(str(exc)) from exc
-        else:
-            self.card = {"system": getattr(model, "system", None), "horizon": model.horizon,
-                         "prompt_len": model.prompt_len, "n": model.n, "m": model.m,
-                         "architecture": model.config()}
-            try:
-                check_expectations(self.card, {k: v for k, v in (expect or {}).items() if k != "system"},
-                                   where="model")
-            except CheckpointError as exc:
-                raise PredictorError(str(exc)) from exc
+        model, self.card = load_model("torch", model_path, model, expect)
         self.model_path = str(model_path) if model_path is not None else None
         self.device = dev
-        self.model = model.to(dev).eval()
-        for p in self.model.parameters():
-            p.requires_grad_(False)
+        self.model = model.to(dev)
 
         # Preallocated inputs: on CPU the numpy buffers are views of the tensors.
         xt = torch.zeros(1, model.horizon + 1, model.n, dtype=torch.float32)
