@@ -62,6 +62,7 @@ import signal
 import threading
 
 _CHOICES = ("rclpy", "dds")
+_init_argv = None
 
 
 def backend_name() -> str:
@@ -84,6 +85,8 @@ def _impl():
 
 def init(argv=None) -> None:
     """Initialize the middleware (rclpy.init; for dds: SIGTERM/SIGINT end ``spin()`` cleanly)."""
+    global _init_argv
+    _init_argv = argv
     impl = _impl()
     if hasattr(impl, "init"):
         impl.init(argv)
@@ -100,10 +103,10 @@ def ok() -> bool:
 
 
 def create_node(name: str, namespace: str | None = None, argv=None, domain_id: int | None = None):
-    """A node on the selected middleware (see the module docstring)."""
+    """A node on the selected middleware (see the module docstring); argv defaults to init's, then sys.argv[1:]."""
     impl = _impl()
     cls = impl.RclpyNode if hasattr(impl, "RclpyNode") else impl.DdsNode
-    return cls(name, namespace=namespace, argv=argv, domain_id=domain_id)
+    return cls(name, namespace=namespace, argv=argv if argv is not None else _init_argv, domain_id=domain_id)
 
 
 __all__ = ["backend_name", "create_node", "init", "ok", "shutdown"]

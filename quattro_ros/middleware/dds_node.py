@@ -109,7 +109,7 @@ class Timer:
         self.reset()
 
     def reset(self) -> None:
-        self._next = self._node._clock_now() + self.period
+        self._next = self._node._timer_clock() + self.period
 
     def cancel(self) -> None:
         self.cancelled = True
@@ -267,7 +267,7 @@ class DdsNode:
         if self._destroyed:
             raise RuntimeError(f"node {self.fully_qualified_name} is destroyed")
         wait = float("inf") if timeout_s is None else max(0.0, timeout_s)
-        now = self._clock_now()
+        now = self._timer_clock()
         if self._sim_time is None and self._clock_sub is None:
             for timer in self._timers:
                 if not timer.cancelled:
@@ -283,7 +283,7 @@ class DdsNode:
                     if getattr(sample, "sample_info", None) is not None and sample.sample_info.valid_data:
                         sub.callback(sample)
                         count += 1
-        now = self._clock_now()
+        now = self._timer_clock()
         for timer in list(self._timers):
             if not timer.cancelled and self._timers_running() and timer._due(now):
                 timer._advance(now)
@@ -303,6 +303,10 @@ class DdsNode:
     # ------------------------------------------------------------ internals
     def _timers_running(self) -> bool:
         return self._clock_sub is None or self._sim_time is not None
+
+    def _timer_clock(self) -> float:
+        """What timers count in: ROS time with use_sim_time, else the monotonic clock (immune to NTP steps)."""
+        return self._clock_now() if self._clock_sub is not None else time.monotonic()
 
     def _clock_now(self) -> float:
         if self._clock_sub is not None:

@@ -1,0 +1,137 @@
+"""The rclpy adapter against a minimal stand-in for rclpy's documented API (rclpy is not installable here).
+
+This checks the adapter's own logic - QoS mapping, descriptors, the (ok, reason) callback wrapping,
+choices, the int-for-float override leniency - not rclpy itself.
+"""
+import enum
+import sys
+import types as pytypes
+from dataclasses import dataclass, field
+
+import pytest
+
+
+@dataclass
+class _Msg:
+    successful: bool = True
+    reason: str = ""
+
+
+@dataclass
+class _Descriptor:
+    description: str = ""
+    read_only: bool = False
+    additional_constraints: str = ""
+    floating_point_range: list = field(default_factory=list)
+    integer_range: list = field(default_factory=list)
+
+
+@dataclass
+class _Range:
+    from_value: float = 0
+    to_value: float = 0
+    step: float = 0
+
+
+class _Parameter:
+    class Type(enum.Enum):
+        INTEGER = 2
+        DOUBLE = 3
+
+    def __init__(self, name, value=None):
+        self.name, self.value = name, value
+        self.type_ = self.Type.INTEGER if isinstance(value, int) and not isinstance(value, bool) else self.Type.DOUBLE
+
+
+class _Node:
+    def __init__(self, name, namespace=""):
+        self._name, self._ns = name, namespace or "/"
+        self._parameter_overrides = {"dt": _Parameter("dt", 1)}
+        self._params, self._callbacks, self.created = {}, [], []
+
+    def get_name(self): return self._name
+    def get_namespace(self): return self._ns
+    def get_fully_qualified_name(self): return self._ns.rstrip("/") + "/" + self._name
+
+    def declare_parameter(self, name, value, descriptor):
+        if name in self._parameter_overrides:
+            value = self._parameter_overrides[name].value
+        self._params[name] = _Parameter(name, value)
+        self.created.append(("descriptor", name, descriptor))
+        return self._params[name]
+
+    def get_parameter(self, name): return self._params[name]
+    def add_on_set_parameters_callback(self, cb): self._callbacks.append(cb)
+
+    def set_parameters_atomically(self, params):
+        for cb in self._callbacks:
+            result = cb(params)
+            if not result.successful:
+                return result
+        for p in params:
+            self._params[p.name] = p
+        return _Msg(True, "")
+
+    def create_publisher(self, cls, topic, qos):
+        self.created.append(("pub", cls, topic, qos))
+        return object()
+
+
+@pytest.fixture
+def adapter(monkeypatch):
+    qos_mod = pytypes.ModuleType("rclpy.qos")
+
+    class _Enum(enum.Enum):
+        KEEP_LAST = 1
+        RELIABLE = 2
+        BEST_EFFORT = 3
+        VOLATILE = 4
+        TRANSIENT_LOCAL = 5
+    qos_mod.HistoryPolicy = qos_mod.ReliabilityPolicy = qos_mod.DurabilityPolicy = _Enum
+    qos_mod.QoSProfile = lambda **kw: kw
+    rclpy = pytypes.ModuleType("rclpy")
+    rclpy._ok = False
+    rclpy.ok = lambda: rclpy._ok
+    rclpy.init = lambda args=None, domain_id=None: setattr(rclpy, "_ok", True)
+    modules = {
+        "rclpy": rclpy, "rclpy.qos": qos_mod,
+        "rclpy.node": pytypes.SimpleNamespace(Node=_Node),
+        "rclpy.parameter": pytypes.SimpleNamespace(Parameter=_Parameter),
+        "rclpy.executors": pytypes.SimpleNamespace(ExternalShutdownException=RuntimeError),
+        "rcl_interfaces.msg": pytypes.SimpleNamespace(ParameterDescriptor=_Descriptor, SetParametersResult=_Msg,
+                                                      FloatingPointRange=_Range, IntegerRange=_Range),
+        "rcl_interfaces": pytypes.ModuleType("rcl_interfaces"),
+        "std_msgs": pytypes.ModuleType("std_msgs"),
+        "std_msgs.msg": pytypes.SimpleNamespace(Float64MultiArray="Float64MultiArrayClass"),
+    }
+    for name, mod in modules.items():
+        monkeypatch.setitem(sys.modules, name, mod)
+    monkeypatch.delitem(sys.modules, "quattro_ros.middleware.rclpy_node", raising=False)
+    monkeypatch.setenv("QUATTRO_MIDDLEWARE", "rclpy")
+    from quattro_ros import middleware
+    yield middleware
+    sys.modules.pop("quattro_ros.middleware.rclpy_node", None)
+
+
+def test_rclpy_adapter(adapter):
+    from quattro_msgs_py import qos
+    node = adapter.create_node("mpc_node", namespace="/cartpole")
+    assert node.backend == "rclpy" and node.fully_qualified_name == "/cartpole/mpc_node"
+    assert node.declare_parameter("dt", 0.01, "step", value_range=(0.001, 1.0)) == 1.0   # int override -> float
+    assert node.declare_parameter("horizon", 30, value_range=(1, 100, 1)) == 30
+    assert node.declare_parameter("solver", "ilqr", choices=["ilqr", "ilqr_tf"]) == "ilqr"
+    descriptors = {name: d for kind, name, d in node._node.created if kind == "descriptor"}
+    assert [(r.from_value, r.to_value) for r in descriptors["dt"].floating_point_range] == [(0.001, 1.0)]
+    assert descriptors["horizon"].integer_range[0].step == 1
+    assert descriptors["solver"].additional_constraints == "one of: ilqr, ilqr_tf"
+
+    node.add_on_set_parameters_callback(lambda new: (new.get("horizon") != 13, "no 13"))
+    assert node.set_parameters({"horizon": 40}) == (True, "") and node.get_parameter("horizon") == 40
+    assert node.set_parameters({"horizon": 13}) == (False, "no 13") and node.get_parameter("horizon") == 40
+    ok, reason = node.set_parameters({"solver": "sqp"})
+    assert not ok and "not one of" in reason
+
+    node.create_publisher("std_msgs/Float64MultiArray", "mpc/command", qos.CLOCK_SUB)
+    _, cls, topic, profile = node._node.created[-1]
+    assert (cls, topic, profile["depth"], profile["reliability"].name) == \
+        ("Float64MultiArrayClass", "mpc/command", 1, "BEST_EFFORT")
