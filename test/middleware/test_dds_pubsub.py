@@ -59,7 +59,7 @@ def test_qos_best_effort_reader_matches_reliable_writer(domain_id):
     while not got and time.time() < deadline:
         pub.publish(cv.clock_msg(a.types, 1.5))
         b.spin_once(0.05)
-    assert got and got[0] == 1.5
-    assert pub.get_subscription_count() == 1
+    assert 1.5 in got, got
+    assert pub.get_subscription_count() >= 1   # >= : another team's test may share the random domain
     a.destroy()
     b.destroy()
