@@ -1,0 +1,38 @@
+# Cart-pole graph parameters (ROS 2 params-file format). Keys match the nodes in any
+# namespace (`/**/<node>`), so `ros2 launch quattro_ros cartpole.launch.py` and
+# `quattro launch cartpole` read the same file. `quattro launch -p name:=value` overrides.
+/**/sim_node:
+  ros__parameters:
+    system: cartpole
+    initial_state: [0.3, 0.0, 0.4, 0.0]     # x [m], xdot, theta [rad from upright], thetadot
+    sim_mode: realtime                      # or lockstep
+    lockstep_timeout: 1.0                   # wall s
+    duration: 0.0                           # sim s, 0 = forever
+    control_every: 1                        # 1 MuJoCo step of 10 ms per control period (100 Hz)
+    wait_for_subscribers: 2                 # mpc_node + blender_node
+/**/mpc_node:
+  ros__parameters:
+    use_sim_time: true
+    system: cartpole
+    horizon: 30
+    dt: 0.01
+    solver: ilqr_tf
+    prompt_len: 5
+    inference_backend: torch
+    fpga_transport: cosim
+    model_path: ""                          # "" = models/cartpole
+    max_iterations: 10
+    tolerance: 1.0e-4
+    rate_hz: 0.0                            # 0 = solve on each state
+    stale_timeout: 0.2                      # s of ROS time
+    derivatives: analytic
+    reference: hover
+/**/blender_node:
+  ros__parameters:
+    use_sim_time: true
+    system: cartpole
+    eps_low: 0.05
+    eps_high: 1.0
+    stale_timeout: 0.1                      # s of ROS time
+    mpc_wait: 0.0                           # quattro launch --mode lockstep sets 0.5
+    reference: hover

@@ -1,0 +1,37 @@
+# Quadrotor graph parameters (ROS 2 params-file format); see config/cartpole.yaml.
+/**/sim_node:
+  ros__parameters:
+    system: quadrotor
+    # p [m], v [m/s] world, roll, pitch, yaw [rad], body rates [rad/s]
+    initial_state: [0.2, -0.2, 0.3, 0.0, 0.0, 0.0, 0.1, -0.1, 0.3, 0.0, 0.0, 0.0]
+    sim_mode: realtime
+    lockstep_timeout: 1.0
+    duration: 0.0
+    control_every: 20                       # 20 MuJoCo steps of 1 ms per control period (50 Hz)
+    wait_for_subscribers: 2
+/**/mpc_node:
+  ros__parameters:
+    use_sim_time: true
+    system: quadrotor
+    horizon: 50
+    dt: 0.01
+    solver: ilqr_tf
+    prompt_len: 1
+    inference_backend: torch
+    fpga_transport: cosim
+    model_path: ""                          # "" = models/quadrotor
+    max_iterations: 10
+    tolerance: 1.0e-4
+    rate_hz: 0.0
+    stale_timeout: 0.2
+    derivatives: analytic
+    reference: hover                        # or figure8
+/**/blender_node:
+  ros__parameters:
+    use_sim_time: true
+    system: quadrotor
+    eps_low: 0.05
+    eps_high: 1.0
+    stale_timeout: 0.1
+    mpc_wait: 0.0
+    reference: hover

@@ -1,0 +1,349 @@
+"""``mpc_node``: receding-horizon iLQR / iLQR-TF on the graph.
+
+Subscribes ``state`` (and ``reference``: a Float64MultiArray of n values,
+label ``reference``, holds that state as a fixed goal until the ``reference``
+parameter is set again); publishes ``mpc/cost`` then ``mpc/command`` for each
+solve, ``mpc/predicted_path`` (quadrotor positions over the horizon) and
+``/diagnostics`` (solve time and phases, iterations, fallbacks, rejected
+messages, active backend and solver).
+
+Solves on each valid state (``rate_hz`` = 0) or on a ROS-time timer from the
+newest state. A state whose stamp is older than ``stale_timeout`` (ROS time)
+gets the safe hold command (the system's ``u_goal``) instead of a solve.
+
+Runtime changes of ``solver``, ``inference_backend``, ``model_path`` and
+``fpga_transport`` load the new predictor on a worker thread; solves keep the
+old one until the new one is built and warmed up, then swap at the next
+solve. A load that fails leaves exact iLQR in charge, and the diagnostics say why.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from quattro_msgs_py import MessageError, conversions as cv, qos, topics
+from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, run_main, stamp_of
+
+BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
+TRANSPORTS = ("cosim", "pynq", "xrt")
+RELOAD_ON = ("solver", "inference_backend", "model_path", "fpga_transport")
+
+PARAMETERS = (
+    Param("system", "cartpole", "system to control", read_only=True, choices=("cartpole", "quadrotor")),
+    Param("horizon", 0, "MPC horizon in model steps (0 = the system's default)", read_only=True,
+          value_range=(0, 1000, 1)),
+    Param("dt", 0.01, "model step in s; must equal the system's model dt", read_only=True),
+    Param("solver", "ilqr_tf", "ilqr (exact) or ilqr_tf (transformer-predicted backward pass)",
+          choices=("ilqr", "ilqr_tf")),
+    Param("prompt_len", 0, "exact final steps prompting the predictor (0 = the system's default)",
+          read_only=True, value_range=(0, 1000, 1)),
+    Param("inference_backend", "torch", "gain predictor backend: torch, onnxruntime or fpga", choices=BACKENDS),
+    Param("fpga_transport", "cosim", "fpga backend transport: cosim (C simulation), pynq or xrt",
+          choices=TRANSPORTS),
+    Param("model_path", "", "checkpoint directory ('' = the shipped models/<system>)"),
+    Param("max_iterations", 10, "iLQR iterations per solve", value_range=(1, 1000, 1)),
+    Param("tolerance", 1e-4, "relative cost change that ends the iterations", value_range=(1e-12, 1.0)),
+    Param("predictor_budget_ms", 0.0, "discard predictions slower than this (0 = no budget)",
+          value_range=(0.0, 1e6)),
+    Param("rate_hz", 0.0, "solve rate on ROS time (0 = solve on each state message)", read_only=True,
+          value_range=(0.0, 10000.0)),
+    Param("stale_timeout", 0.2, "s (ROS time): an older state gets the safe hold command",
+          value_range=(1e-4, 3600.0)),
+    Param("derivatives", "analytic", "Jacobians: analytic, fd or mujoco", read_only=True,
+          choices=("analytic", "fd", "mujoco")),
+    Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
+    Param("record_path", "", "write per-solve timings to this .npz at exit ('' = off)", read_only=True),
+)
+
+
+def _percentiles(values) -> dict:
+    if not values:
+        return {}
+    a = np.asarray(values)
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "mean": float(a.mean()),
+            "max": float(a.max())}
+
+
+class MpcNode:
+    def __init__(self, argv=None):
+        from quattro_ros import middleware
+        from quattro_ros.systems import get_system
+        from quattro_ros.tools.factory import make_mpc, make_reference
+
+        self.node = middleware.create_node("mpc_node", argv=argv)
+        log = self.node.get_logger()
+        p = declare_all(self.node, PARAMETERS)
+        self.system = get_system(p["system"])
+        if abs(p["dt"] - self.system.dt) > 1e-12:
+            raise ValueError(f"dt={p['dt']} s but the {self.system.name} model steps dt={self.system.dt} s; "
+                             f"the MPC's model dt is fixed by the system: set dt:={self.system.dt} or leave it out")
+        self.derivatives = p["derivatives"]
+        self.mpc, notes = make_mpc(self.system, "ilqr", self.derivatives, horizon=p["horizon"] or None,
+                                   prompt_len=p["prompt_len"] or None, reference=make_reference(
+                                       self.system, p["reference"]),
+                                   max_iterations=p["max_iterations"], tolerance=p["tolerance"],
+                                   predictor_budget_ms=p["predictor_budget_ms"])
+        self.label = topics.COMMAND_LABELS[self.system.name]
+        self.rejections = Rejections(log)
+        self.stats = {"solves": 0, "stale_holds": 0, "fallbacks": 0, "predicted_iterations": 0, "swaps": 0,
+                      "load_failures": 0, "reference_updates": 0}
+        self.solve_ms, self.callback_ms, self.iterations, self.stamps = [], [], [], []
+        self.phase_sum = {}
+        self.last = None
+        self.notes = list(notes)
+        self._lock = threading.Lock()
+        self._generation = 0
+        self._ready = None                 # (generation, predictor or None, solver, description, error)
+        self._loading = None               # description of the configuration being loaded
+        self.backend_status = "exact iLQR"
+        self.backend_error = ""
+        self.latest_state = None           # (x, stamp)
+
+        # Load the requested predictor now (blocking is fine before we subscribe), then warm up.
+        config = self._config({})
+        result = self._load(config)
+        self._apply(result, initial=True)
+        warm_s = self.mpc.warmup()
+        log.info(f"warmed up in {warm_s:.2f} s: solver {self.mpc.settings.solver}, backend {self.backend_status}")
+
+        self.cost_pub = self.node.create_publisher(topics.FLOAT64, topics.MPC_COST, qos.COST)
+        self.cmd_pub = self.node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.MPC_COMMAND, qos.COMMAND)
+        self.path_pub = (self.node.create_publisher(topics.PATH, topics.PREDICTED_PATH, qos.PATH)
+                         if self.system.name == "quadrotor" else None)
+        self.diag = Diagnostics(self.node)
+        self.node.add_on_set_parameters_callback(self.on_set_parameters)
+        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
+                                      qos.REFERENCE)
+        rate = p["rate_hz"]
+        if rate > 0:
+            self.node.create_timer(1.0 / rate, self.on_timer)
+        # Subscribing to state last: a matched state subscription means "warmed up and ready".
+        self.node.create_subscription(topics.STATE_TYPES[self.system.name], topics.STATE, self.on_state,
+                                      qos.STATE)
+
+    # ------------------------------------------------------------ predictor loading
+    def _config(self, changes: dict) -> dict:
+        get = self.node.get_parameter
+        return {k: changes.get(k, get(k)) for k in RELOAD_ON}
+
+    @staticmethod
+    def _describe(config: dict) -> str:
+        if config["solver"] == "ilqr":
+            return "exact iLQR"
+        extra = f"/{config['fpga_transport']}" if config["inference_backend"] == "fpga" else ""
+        return f"{config['inference_backend']}{extra} ({config['model_path'] or 'shipped model'})"
+
+    def _load(self, config: dict):
+        """(predictor or None, solver to run, description, error): never raises."""
+        from quattro_ros.control import MPCController
+        from quattro_ros.systems import make_model
+        from quattro_ros.tools.factory import make_predictor
+
+        desc = self._describe(config)
+        if config["solver"] == "ilqr":
+            return None, "ilqr", desc, ""
+        options = {"fpga_transport": config["fpga_transport"]} if config["inference_backend"] == "fpga" else {}
+        settings = self.mpc.settings.replace(solver="ilqr_tf")
+        try:
+            predictor = make_predictor(self.system, settings, config["inference_backend"],
+                                       config["model_path"] or None, **options)
+            # Warm the new predictor on a private controller (own model buffers): its first,
+            # slow call must not land on a control period.
+            MPCController(self.system, make_model(self.system, self.derivatives), settings, predictor,
+                          self.mpc.reference).warmup()
+        except Exception as exc:  # noqa: BLE001 - any failure leaves exact iLQR in charge
+            return None, "ilqr", desc, f"{desc} unavailable ({type(exc).__name__}: {exc}); running exact iLQR"
+        return predictor, "ilqr_tf", desc, ""
+
+    def _apply(self, result, initial: bool = False) -> None:
+        predictor, solver, desc, error = result
+        old = self.mpc.predictor
+        self.mpc.set_predictor(predictor)
+        self.mpc.set_settings(self.mpc.settings.replace(solver=solver))
+        if old is not None and old is not predictor and hasattr(old, "close"):
+            try:
+                old.close()
+            except Exception:  # noqa: BLE001
+                pass
+        log = self.node.get_logger()
+        if error:
+            self.stats["load_failures"] += 1
+            self.backend_status, self.backend_error = "exact iLQR (fallback)", error
+            log.warning(error)
+        else:
+            self.backend_status, self.backend_error = desc, ""
+            if not initial:
+                log.info(f"now solving with {desc}")
+        if not initial:
+            self.stats["swaps"] += 1
+
+    def _load_in_background(self, config: dict) -> None:
+        with self._lock:
+            self._generation += 1
+            gen = self._generation
+            self._loading = self._describe(config)
+
+        def work():
+            result = self._load(config)
+            with self._lock:
+                if gen != self._generation:          # superseded by a newer change: drop it
+                    if result[0] is not None and hasattr(result[0], "close"):
+                        result[0].close()
+                    return
+                self._ready = result
+                self._loading = None
+
+        threading.Thread(target=work, name="predictor-loader", daemon=True).start()
+
+    def _swap_if_ready(self) -> None:
+        if self._ready is None:
+            return
+        with self._lock:
+            result, self._ready = self._ready, None
+        if result is not None:
+            self._apply(result)
+
+    # ------------------------------------------------------------ callbacks
+    def on_set_parameters(self, changes: dict):
+        from quattro_ros.inference.registry import list_backends
+        from quattro_ros.tools.factory import make_reference
+
+        backend = changes.get("inference_backend")
+        if backend is not None and backend not in list_backends():
+            return False, f"unknown inference_backend '{backend}'; available: {', '.join(list_backends())}"
+        settings = {k: changes[k] for k in ("max_iterations", "tolerance", "predictor_budget_ms") if k in changes}
+        try:
+            new_settings = self.mpc.settings.replace(**settings) if settings else None
+            reference = make_reference(self.system, changes["reference"]) if "reference" in changes else None
+        except ValueError as exc:
+            return False, str(exc)
+        if new_settings is not None:
+            self.mpc.set_settings(new_settings)
+        if reference is not None:
+            self.mpc.set_reference(reference)
+            self.stats["reference_updates"] += 1
+        if any(k in changes for k in RELOAD_ON):
+            config = self._config(changes)
+            self.node.get_logger().info(f"loading {self._describe(config)} in the background")
+            self._load_in_background(config)
+        return True, ""
+
+    def on_reference(self, msg) -> None:
+        from quattro_ros.control import ConstantReference
+        try:
+            x = cv.multiarray_to_array(msg, self.system.n, "reference", what="reference")
+        except MessageError as exc:
+            self.rejections.reject(topics.REFERENCE, exc)
+            return
+        self.mpc.set_reference(ConstantReference(x))
+        self.stats["reference_updates"] += 1
+
+    def on_state(self, msg) -> None:
+        received = time.perf_counter()
+        try:
+            x = cv.msg_to_state(self.system.name, msg)
+        except MessageError as exc:
+            self.rejections.reject(topics.STATE, exc)
+            return
+        stamp = stamp_of(msg)
+        self.latest_state = (x, stamp if stamp > 0 else self.node.now(), received)
+        if self.node.get_parameter("rate_hz") == 0:
+            self.control(received)
+
+    def on_timer(self) -> None:
+        self.control(time.perf_counter())
+
+    def control(self, received: float) -> None:
+        if self.latest_state is None:
+            return
+        x, t, _ = self.latest_state
+        age = self.node.now() - t
+        if age > self.node.get_parameter("stale_timeout"):
+            self.stats["stale_holds"] += 1
+            if self.stats["stale_holds"] == 1 or self.stats["stale_holds"] % 100 == 0:
+                self.node.get_logger().warning(f"state is {age:.3f} s old (> stale_timeout); holding u_goal")
+            self.cmd_pub.publish(cv.command_to_msg(self.node.types, self.system.u_goal, self.label))
+            return
+        self._swap_if_ready()
+        try:
+            report = self.mpc.solve(x, t)
+        except Exception as exc:  # noqa: BLE001 - the node never dies on a solve
+            self.rejections.reject("solve", exc)
+            self.cmd_pub.publish(cv.command_to_msg(self.node.types, self.system.u_goal, self.label))
+            return
+        self.cost_pub.publish(cv.cost_to_msg(self.node.types, report.cost))
+        self.cmd_pub.publish(cv.command_to_msg(self.node.types, report.u, self.label))
+        self.callback_ms.append((time.perf_counter() - received) * 1e3)
+        if self.path_pub is not None:
+            self.path_pub.publish(cv.path_from_positions(self.node.types, report.X[:, :3], stamp=t))
+        self.last = report
+        self.stats["solves"] += 1
+        self.stats["fallbacks"] += report.fallbacks
+        self.stats["predicted_iterations"] += report.predicted_iterations
+        self.solve_ms.append(report.solve_ms)
+        self.iterations.append(report.iterations)
+        self.stamps.append(t)
+        for k, v in report.timings_ms.items():
+            self.phase_sum[k] = self.phase_sum.get(k, 0.0) + v
+
+    # ------------------------------------------------------------ diagnostics
+    def diagnostic_values(self):
+        s = self.mpc.settings
+        values = {"system": self.system.name, "solver": s.solver, "solver_requested": self.node.get_parameter(
+            "solver"), "backend": self.mpc.predictor.name if (self.mpc.predictor is not None and s.solver ==
+                                                               "ilqr_tf") else "none",
+                  "backend_requested": self.node.get_parameter("inference_backend"),
+                  "backend_status": self.backend_status, "horizon": s.horizon, **self.stats,
+                  **self.rejections.values()}
+        if self._loading:
+            values["loading"] = self._loading
+        if self.backend_error:
+            values["backend_error"] = self.backend_error
+        if self.notes:
+            values["notes"] = "; ".join(self.notes)
+        recent = self.solve_ms[-1000:]
+        for k, v in _percentiles(recent).items():
+            values[f"solve_ms_{k}"] = f"{v:.4f}"
+        for k, v in _percentiles(self.callback_ms[-1000:]).items():
+            values[f"callback_ms_{k}"] = f"{v:.4f}"
+        if self.iterations:
+            values["iterations_mean"] = f"{np.mean(self.iterations):.3f}"
+        if self.stats["solves"]:
+            for k, v in self.phase_sum.items():
+                values[f"phase_ms_mean[{k}]"] = f"{v / self.stats['solves']:.4f}"
+        if self.last is not None:
+            values.update(cost_last=f"{self.last.cost:.6g}", iterations_last=self.last.iterations,
+                          solve_ms_last=f"{self.last.solve_ms:.4f}")
+        level, message = cv.OK, f"{s.solver} via {self.backend_status}"
+        if self.backend_error:
+            level, message = cv.WARN, self.backend_error
+        elif self.stats["stale_holds"]:
+            level, message = cv.WARN, f"{self.stats['stale_holds']} stale states held with u_goal"
+        return values, level, message
+
+    def run(self) -> None:
+        from quattro_ros import middleware
+        while middleware.ok():
+            self.node.spin_once(0.05)
+            self.diag.maybe_publish(self.diagnostic_values)
+
+    def destroy(self) -> None:
+        path = self.node.get_parameter("record_path")
+        if path:
+            np.savez(path, solve_ms=np.array(self.solve_ms), callback_ms=np.array(self.callback_ms),
+                     iterations=np.array(self.iterations), t=np.array(self.stamps))
+        try:
+            self.diag.maybe_publish(self.diagnostic_values, force=True)
+        except Exception:  # noqa: BLE001
+            pass
+        self.node.destroy()
+
+
+def main(argv=None) -> int:
+    return run_main("mpc_node", MpcNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

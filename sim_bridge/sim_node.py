@@ -1,0 +1,252 @@
+"""``sim_node``: the MuJoCo plant on the graph.
+
+Publishes ``/clock`` then ``state`` (JointState for the cart-pole, Odometry for
+the quadrotor) once per control period (``control_every`` MuJoCo steps,
+default ``sim_bridge.closed_loop.CONTROL_EVERY``), applies the latest valid
+``command`` (clipped to the actuators' range), and resets to a state sent on
+``reset``. Malformed commands / resets are rejected and counted, never fatal.
+
+Modes (``sim_mode``):
+
+- ``realtime``: periods paced to the wall clock (``realtime_factor`` x);
+  each period applies the newest command received; a period in which no
+  new command arrived counts as *missed*.
+- ``lockstep``: publish the state, wait for one valid command, advance one
+  period. If none arrives within ``lockstep_timeout`` wall seconds it
+  advances holding the last command and counts a timeout. Deterministic: the
+  plant sees exactly one command per state.
+
+Both modes first wait (up to ``start_timeout`` wall s) until ``state`` has
+``wait_for_subscribers`` matched subscribers (the MPC and blender subscribe
+only once they are warmed up), so the run starts when the graph is ready.
+``/clock`` stays monotonic across resets (time keeps counting).
+
+``duration`` > 0 sim seconds: publish the final state, diagnostics, exit 0.
+``record_path`` (npz): t, X, U per period and, per step, the wall latency
+from the state's publication to the first valid command (the graph's round trip).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from quattro_msgs_py import MessageError, conversions as cv, qos, topics
+from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, run_main
+
+MODES = ("realtime", "lockstep")
+
+PARAMETERS = (
+    Param("system", "cartpole", "plant to simulate", read_only=True, choices=("cartpole", "quadrotor")),
+    Param("initial_state", [], "start state in our state order ([] = the system's default start)",
+          read_only=True),
+    Param("sim_mode", "realtime", "realtime (wall-clock paced) or lockstep (one command per state)",
+          read_only=True, choices=MODES),
+    Param("lockstep_timeout", 1.0, "lockstep: wall seconds to wait for a command before holding the last one",
+          value_range=(0.001, 3600.0)),
+    Param("start_timeout", 120.0, "wall seconds to wait for the state subscribers before starting anyway",
+          value_range=(0.0, 3600.0)),
+    Param("wait_for_subscribers", 2, "start once the state topic has this many subscribers (mpc, blender)",
+          value_range=(0, 64, 1)),
+    Param("duration", 0.0, "simulated seconds to run, then exit (0 = forever)", value_range=(0.0, 1e9)),
+    Param("control_every", 0, "MuJoCo steps per control period (0 = the system's default)",
+          read_only=True, value_range=(0, 100000, 1)),
+    Param("realtime_factor", 1.0, "realtime mode: simulated seconds per wall second", value_range=(0.01, 100.0)),
+    Param("record_path", "", "write t, X, U and round-trip latencies to this .npz at exit ('' = off)",
+          read_only=True),
+)
+
+DEFAULT_START = {"cartpole": [0.3, 0.0, 0.4, 0.0],
+                 "quadrotor": [0.2, -0.2, 0.3, 0.0, 0.0, 0.0, 0.1, -0.1, 0.3, 0.0, 0.0, 0.0]}
+
+
+class SimNode:
+    def __init__(self, argv=None):
+        from quattro_ros import middleware
+        from sim_bridge.closed_loop import CONTROL_EVERY
+        from sim_bridge.physics import Physics
+
+        self.node = middleware.create_node("sim_node", argv=argv)
+        p = declare_all(self.node, PARAMETERS)
+        self.system = p["system"]
+        self.physics = Physics(self.system)
+        self.n, self.m = self.physics.n, self.physics.m
+        x0 = p["initial_state"]
+        if not list(x0):
+            x0 = DEFAULT_START[self.system]
+        if len(x0) != self.n or not all(math.isfinite(v) for v in x0):
+            raise ValueError(f"initial_state needs {self.n} finite values for {self.system} "
+                             f"(our state order), got {list(x0)}")
+        self.x0 = np.array(x0, dtype=float)
+        self.mode = p["sim_mode"]
+        self.every = p["control_every"] or CONTROL_EVERY[self.system]
+        self.period = self.every * self.physics.timestep
+        self.label = topics.COMMAND_LABELS[self.system]
+
+        self.rejections = Rejections(self.node.get_logger())
+        self.counts = {"steps": 0, "commands": 0, "timeouts": 0, "missed_periods": 0, "clipped": 0,
+                       "resets": 0, "overruns": 0}
+        self.t_offset = 0.0          # /clock keeps counting across resets
+        self.u = np.array(self._hold_command(), dtype=float)
+        self.fresh = False           # a valid command arrived since the last state
+        self.pending_reset = None
+        self.latency_ms, self._published_at = [], None
+        self.log_t, self.log_x, self.log_u = [], [], []
+        self.x = np.empty(self.n)
+        self.physics.reset(self.x0)
+        self.physics.state(self.x)
+
+        self.clock_pub = self.node.create_publisher(topics.CLOCK_TYPE, topics.CLOCK, qos.CLOCK_PUB)
+        self.state_pub = self.node.create_publisher(topics.STATE_TYPES[self.system], topics.STATE, qos.STATE)
+        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, self.on_command, qos.COMMAND)
+        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, qos.RESET)
+        self.diag = Diagnostics(self.node)
+
+    def _hold_command(self):
+        from quattro_ros.systems import get_system
+        return get_system(self.system).u_goal   # hover thrust / zero force until the first command
+
+    # ------------------------------------------------------------ callbacks
+    def on_command(self, msg) -> None:
+        try:
+            u = cv.msg_to_command(msg, self.m, self.label)
+        except MessageError as exc:
+            self.rejections.reject(topics.COMMAND, exc)
+            return
+        if self._published_at is not None and not self.fresh:
+            self.latency_ms.append((time.perf_counter() - self._published_at) * 1e3)
+        self.u = u
+        self.fresh = True
+        self.counts["commands"] += 1
+
+    def on_reset(self, msg) -> None:
+        try:
+            data = list(msg.data)
+            x = self.x0 if not data else cv.multiarray_to_array(msg, self.n, "state", what="reset")
+        except MessageError as exc:
+            self.rejections.reject(topics.RESET, exc)
+            return
+        self.pending_reset = np.array(x, dtype=float)
+
+    # ------------------------------------------------------------ loop
+    @property
+    def t(self) -> float:
+        return self.t_offset + self.physics.time
+
+    def publish_state(self) -> None:
+        if self.pending_reset is not None:
+            self.t_offset, x, self.pending_reset = self.t, self.pending_reset, None
+            self.physics.reset(x)
+            self.counts["resets"] += 1
+            self.node.get_logger().info(f"reset to {x.tolist()} at t={self.t:.3f} s")
+            self.x[:] = x
+        else:
+            self.physics.state(self.x, ref=self.x)
+        t = self.t
+        self.clock_pub.publish(cv.clock_msg(self.node.types, t))
+        self.state_pub.publish(cv.state_to_msg(self.system, self.node.types, self.x, stamp=t))
+        self._published_at = time.perf_counter()
+        self.fresh = False
+
+    def advance(self) -> None:
+        if self.physics.apply(self.u):
+            self.counts["clipped"] += 1
+        self.log_t.append(self.t)
+        self.log_x.append(self.x.copy())
+        self.log_u.append(self.u.copy())
+        self.physics.step(self.every)
+        self.counts["steps"] += 1
+
+    def wait_for_graph(self, ok) -> None:
+        want = self.node.get_parameter("wait_for_subscribers")
+        deadline = time.monotonic() + self.node.get_parameter("start_timeout")
+        while ok() and self.state_pub.get_subscription_count() < want:
+            if time.monotonic() > deadline:
+                self.node.get_logger().warning(
+                    f"only {self.state_pub.get_subscription_count()} of {want} state subscribers after "
+                    f"{self.node.get_parameter('start_timeout')} s; starting anyway")
+                break
+            self.node.spin_once(0.05)
+        # Let the subscribers' own discovery of our writers settle before the first sample.
+        end = time.monotonic() + 0.3
+        while ok() and time.monotonic() < end:
+            self.node.spin_once(0.05)
+
+    def done(self) -> bool:
+        duration = self.node.get_parameter("duration")
+        return duration > 0 and self.physics.time + self.t_offset >= duration - 1e-9
+
+    def run(self) -> None:
+        from quattro_ros import middleware
+
+        ok = middleware.ok
+        self.wait_for_graph(ok)
+        self.node.get_logger().info(f"{self.system} {self.mode}: control period {self.period * 1e3:.1f} ms "
+                                    f"({self.every} MuJoCo steps), start {self.x0.tolist()}")
+        wall0, k = time.monotonic(), 0
+        while ok() and not self.done():
+            self.publish_state()
+            if self.mode == "lockstep":
+                deadline = time.monotonic() + self.node.get_parameter("lockstep_timeout")
+                while ok() and not self.fresh and time.monotonic() < deadline:
+                    self.node.spin_once(max(0.0, min(0.05, deadline - time.monotonic())))
+                if not self.fresh and ok():
+                    self.counts["timeouts"] += 1
+            else:
+                k += 1
+                due = wall0 + k * self.period / self.node.get_parameter("realtime_factor")
+                while ok():
+                    rest = due - time.monotonic()
+                    if rest <= 0:
+                        break
+                    self.node.spin_once(rest)
+                if time.monotonic() - due > self.period:
+                    self.counts["overruns"] += 1
+                    wall0 += time.monotonic() - due      # re-anchor: never burst to catch up
+                if not self.fresh:
+                    self.counts["missed_periods"] += 1
+            self.advance()
+            self.diag.maybe_publish(self.diagnostic_values)
+        if self.done():
+            self.publish_state()                          # the final state, for observers
+            self.node.get_logger().info(f"done: {self.t:.3f} s simulated, {self.counts['steps']} periods")
+        self.diag.maybe_publish(self.diagnostic_values, force=True)
+        self.write_record()
+        end = time.monotonic() + 0.3                      # let reliable writers deliver the last samples
+        while time.monotonic() < end:
+            self.node.spin_once(0.05)
+
+    def diagnostic_values(self):
+        lat = np.array(self.latency_ms[-2000:]) if self.latency_ms else None
+        values = {"system": self.system, "sim_mode": self.mode, "sim_time": f"{self.t:.4f}",
+                  "control_period_ms": f"{self.period * 1e3:.3f}", **self.counts, **self.rejections.values()}
+        if lat is not None:
+            values.update(round_trip_ms_p50=f"{np.percentile(lat, 50):.3f}",
+                          round_trip_ms_p99=f"{np.percentile(lat, 99):.3f}")
+        level, msg = cv.OK, "running"
+        if self.counts["timeouts"] or self.counts["missed_periods"]:
+            level, msg = cv.WARN, (f"{self.counts['timeouts']} lockstep timeouts, "
+                                   f"{self.counts['missed_periods']} missed periods")
+        if self.rejections.total:
+            level = cv.WARN
+            msg += f"; {self.rejections.total} rejected messages"
+        return values, level, msg
+
+    def write_record(self) -> None:
+        path = self.node.get_parameter("record_path")
+        if not path:
+            return
+        np.savez(path, t=np.array(self.log_t), X=np.array(self.log_x).reshape(-1, self.n),
+                 U=np.array(self.log_u).reshape(-1, self.m), latency_ms=np.array(self.latency_ms))
+
+    def destroy(self) -> None:
+        self.node.destroy()
+
+
+def main(argv=None) -> int:
+    return run_main("sim_node", SimNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
