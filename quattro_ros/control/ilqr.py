@@ -19,9 +19,11 @@ then the same forward pass. If the prediction fails (raises, is non-finite,
 has the wrong shape, is over its time budget) or no step size lowers the cost,
 that iteration falls back to the exact backward pass and counts a fallback.
 
-``solve`` stops when the relative cost change is below ``tolerance``
-(converged), after ``max_iterations``, or when regularization exceeds
-``mu_max`` without an accepted step.
+``solve`` stops when the cost change passes ``SolverSettings.converged``
+(for an iLQR-TF step that does not lower the cost: when the cost it reaches
+is within that tolerance of the current one), after
+``max_iterations``, or when regularization exceeds ``mu_max`` without an
+accepted step.
 """
 from __future__ import annotations
 
@@ -111,14 +113,17 @@ def partial_backward_pass(problem: Problem, X, U, p: int, mu: float = 0.0):
 def forward_pass(problem: Problem, X, U, k, K, J: float, alphas):
     """Line search: the first alpha whose closed-loop rollout lowers the cost.
 
-    Returns (accepted, X_new, U_new, J_new, alpha).
+    Returns (accepted, X_new, U_new, J_new, alpha); when nothing is accepted,
+    J_new is the lowest cost any trial reached (for the convergence test).
     """
+    best = np.inf
     for alpha in alphas:
         Xn, Un = problem.model.rollout_feedback(X, U, k, K, alpha, problem.u_min, problem.u_max)
         Jn = evaluate(problem, Xn, Un)
         if Jn < J:
             return True, Xn, Un, Jn, alpha
-    return False, X, U, J, 0.0
+        best = min(best, Jn)
+    return False, X, U, best, 0.0
 
 
 def predict_gains(predictor, problem: Problem, X, k, K, p: int, budget_ms: float):
@@ -195,6 +200,14 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
                 timings["predict"] += t3 - t2
                 accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
                 timings["forward"] += clock() - t3
+                if not accepted and settings.converged(Jn - J, J):
+                    # The paper's test |J_new - J| < eps on the predicted step: at the
+                    # optimum no step lowers the cost, and this one changes it by less
+                    # than the tolerance, so the plan is converged (and kept as it is).
+                    result.predicted_iterations += 1
+                    result.converged = True
+                    result.reason = "converged (predicted step within tolerance)"
+                    break
                 if not accepted:
                     raise PredictorError(f"no step size >= {settings.tf_min_alpha} lowered the cost with the "
                                          "predicted gains")
@@ -234,7 +247,7 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
         X, U, J = Xn, Un, Jn
         have_A = 0
         mu = max(mu / settings.mu_factor, settings.mu_min)
-        if dJ <= settings.tolerance * max(abs(J), 1e-9):
+        if settings.converged(dJ, J):
             result.converged = True
             result.reason = "converged"
             break

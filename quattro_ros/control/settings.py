@@ -13,7 +13,10 @@ TERMINAL_COSTS = ("lqr", "paper")
 class SolverSettings:
     """Everything that shapes one MPC solve.
 
-    ``tolerance`` is relative: iterations stop once |J_new - J| <= tolerance * max(|J|, 1e-9).
+    Iterations stop once |J_new - J| <= max(tolerance * |J|, tolerance_abs): the
+    paper's absolute test (``tolerance_abs``, in cost units), with a relative one
+    (``tolerance``) for large costs. Near the goal the cost tends to zero and a
+    purely relative test would demand ever more exact steps of the solver.
     ``prompt_len`` is the number of final steps whose gains come from the exact
     partial backward pass when ``solver == "ilqr_tf"``; the predictor gives the rest.
     ``terminal_cost`` is ``lqr`` (the infinite-horizon LQR cost-to-go at the goal,
@@ -32,6 +35,7 @@ class SolverSettings:
     prompt_len: int = 5
     max_iterations: int = 10
     tolerance: float = 1e-4
+    tolerance_abs: float = 1e-5
     mu_init: float = 1e-6
     mu_min: float = 1e-8
     mu_max: float = 1e8
@@ -41,6 +45,10 @@ class SolverSettings:
     terminal_cost: str = "lqr"
     tf_min_alpha: float = 0.25
     alphas: tuple = field(init=False, repr=False)
+
+    def converged(self, dJ: float, J: float) -> bool:
+        """The stopping test on a cost change dJ at cost J."""
+        return abs(dJ) <= max(self.tolerance * abs(J), self.tolerance_abs)
 
     @property
     def tf_alphas(self) -> tuple:
@@ -64,6 +72,8 @@ class SolverSettings:
             raise InputError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
         if not self.tolerance > 0:
             raise InputError(f"tolerance must be > 0, got {self.tolerance!r}")
+        if not self.tolerance_abs >= 0:
+            raise InputError(f"tolerance_abs must be >= 0, got {self.tolerance_abs!r}")
         if not 1 <= self.line_search_steps <= 30:
             raise InputError(f"line_search_steps must be in [1, 30], got {self.line_search_steps!r}")
         if not (0 < self.mu_min <= self.mu_init <= self.mu_max and self.mu_factor > 1):

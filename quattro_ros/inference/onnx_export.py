@@ -127,9 +127,7 @@ def export_onnx(model_path, out=None, tol: float = DEFAULT_TOL, n_checks: int = 
     gen = torch.Generator().manual_seed(seed)
 
     def draw():
-        x = model.x_mean + model.x_std * torch.randn(1, T + 1, n, generator=gen)
-        g = model.g_mean + model.g_std * torch.randn(1, p, td, generator=gen)
-        return x.float(), g.float()
+        return model.random_inputs(gen)
 
     example = draw()
     tmp = out.with_name(out.name + ".tmp")
@@ -139,7 +137,6 @@ def export_onnx(model_path, out=None, tol: float = DEFAULT_TOL, n_checks: int = 
     export_s = time.monotonic() - t0
 
     sess = ort.InferenceSession(str(tmp), sess_options=session_options(threads), providers=["CPUExecutionProvider"])
-    g_std = model.g_std.numpy().astype(np.float64)
     worst_norm, worst_raw = 0.0, 0.0
     for i in range(max(1, n_checks)):
         x, g = example if i == 0 else draw()
@@ -151,7 +148,7 @@ def export_onnx(model_path, out=None, tol: float = DEFAULT_TOL, n_checks: int = 
                               f"torch {ref.shape}")
         err = np.abs(got - ref)
         worst_raw = max(worst_raw, float(err.max()))
-        worst_norm = max(worst_norm, float((err / g_std).max()))
+        worst_norm = max(worst_norm, model.normalized_gap(torch.from_numpy(got), torch.from_numpy(ref)))
     del sess
     report = dict(onnx=str(out), exporter=exporter, opset=OPSET, export_s=round(export_s, 2), checks=n_checks,
                   max_abs_err_normalized=worst_norm, max_abs_err_raw=worst_raw, tol=tol,

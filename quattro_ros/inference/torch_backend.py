@@ -70,15 +70,15 @@ class TorchBackend(PredictorBase):
         try:
             gen = torch.Generator().manual_seed(0)
             m = self.model
-            x = (m.x_mean.cpu() + m.x_std.cpu() * torch.randn(self._xt.shape, generator=gen)).to(self.device)
-            p = (m.g_mean.cpu() + m.g_std.cpu() * torch.randn(self._pt.shape, generator=gen)).to(self.device)
+            x, p = (t.to(self.device) for t in m.cpu().random_inputs(gen))
+            m.to(self.device)
             with torch.inference_mode(), warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # torch.jit is deprecated in favour of torch.compile; it still works
                 traced = torch.jit.freeze(torch.jit.trace(self._fn, (self._xt, self._pt), check_trace=False).eval())
                 for _ in range(2):  # the profiling executor optimizes on the second call
                     got = traced(x, p)
                 ref = self._fn(x, p)
-            err = float(((got - ref).abs() / m.g_std).max())
+            err = m.normalized_gap(got, ref)
             if not err <= 1e-5:
                 raise RuntimeError(f"traced model differs from eager by {err:.3g} (normalized units)")
         except Exception as exc:  # fall back to eager mode

@@ -76,11 +76,23 @@ class GainDataset:
                            self.m, self.horizon, self.prompt_len, self.meta)
 
     def normalizer_stats(self) -> dict:
-        """Mean/std of state errors [n] and of all gain tokens (prompt and target) [token_dim]."""
+        """The model's normalizer from this data (``GainTransformer.set_normalizer``'s arguments).
+
+        State errors and feedforward gains k are compressed by asinh(v / s) with s
+        the median |v| of each feature (see ``GainTransformer.compress``); feedback
+        gains K stay linear. Mean/std are taken after compression, over the state
+        errors [n] and over all gain tokens (prompt and target) [token_dim].
+        """
         x = self.x_err.reshape(-1, self.n).astype(np.float64)
         g = np.concatenate([self.prompt.reshape(-1, self.token_dim), self.target.reshape(-1, self.token_dim)])
         g = g.astype(np.float64)
-        return dict(x_mean=x.mean(0), x_std=x.std(0), g_mean=g.mean(0), g_std=g.std(0))
+        x_asinh = np.maximum(np.median(np.abs(x), axis=0), 1e-12)
+        g_asinh = np.zeros(self.token_dim)
+        g_asinh[:self.m] = np.maximum(np.median(np.abs(g[:, :self.m]), axis=0), 1e-12)
+        xc = np.arcsinh(x / x_asinh)
+        gc = np.where(g_asinh > 0, np.arcsinh(g / np.where(g_asinh > 0, g_asinh, 1.0)), g)
+        return dict(x_mean=xc.mean(0), x_std=xc.std(0), g_mean=gc.mean(0), g_std=gc.std(0), x_asinh=x_asinh,
+                    g_asinh=g_asinh)
 
 
 def tokens_from_gains(k: np.ndarray, K: np.ndarray) -> np.ndarray:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -94,6 +95,9 @@ class GainTransformer(nn.Module):
         self.register_buffer("x_std", torch.ones(self.n))
         self.register_buffer("g_mean", torch.zeros(self.token_dim))
         self.register_buffer("g_std", torch.ones(self.token_dim))
+        # Per-feature asinh scales (0: linear). See ``compress``.
+        self.register_buffer("x_asinh", torch.zeros(self.n))
+        self.register_buffer("g_asinh", torch.zeros(self.token_dim))
 
     # ------------------------------------------------------------------ config
     def config(self) -> dict:
@@ -112,25 +116,64 @@ class GainTransformer(nn.Module):
         return sum(p.numel() for p in self.parameters())
 
     # ------------------------------------------------------------------ normalizer
-    def set_normalizer(self, x_mean, x_std, g_mean, g_std) -> None:
-        """Store mean/std of state errors [n] and gain tokens [token_dim]; std is floored."""
+    def set_normalizer(self, x_mean, x_std, g_mean, g_std, x_asinh=None, g_asinh=None) -> None:
+        """Store the normalizer: asinh scales (0 = linear) and the mean/std after compression.
+
+        State errors [n] and gain tokens [token_dim]; std is floored.
+        """
+        def put(buf, value, size):
+            buf.copy_(torch.as_tensor(value, dtype=torch.float32).expand(size) if np.ndim(value) == 0
+                      else torch.as_tensor(value, dtype=torch.float32).reshape(size))
+
         with torch.no_grad():
-            self.x_mean.copy_(torch.as_tensor(x_mean, dtype=torch.float32).reshape(self.n))
+            put(self.x_mean, x_mean, self.n)
             self.x_std.copy_(floored_std(torch.as_tensor(x_std, dtype=torch.float32).reshape(self.n)))
-            self.g_mean.copy_(torch.as_tensor(g_mean, dtype=torch.float32).reshape(self.token_dim))
+            put(self.g_mean, g_mean, self.token_dim)
             self.g_std.copy_(floored_std(torch.as_tensor(g_std, dtype=torch.float32).reshape(self.token_dim)))
+            put(self.x_asinh, 0.0 if x_asinh is None else x_asinh, self.n)
+            put(self.g_asinh, 0.0 if g_asinh is None else g_asinh, self.token_dim)
 
     def normalizer(self) -> dict:
-        return {k: getattr(self, k).tolist() for k in ("x_mean", "x_std", "g_mean", "g_std")}
+        return {k: getattr(self, k).tolist() for k in ("x_mean", "x_std", "g_mean", "g_std", "x_asinh", "g_asinh")}
+
+    @staticmethod
+    def compress(values: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+        """asinh(v / s) where s > 0, v elsewhere.
+
+        Feedforward gains (and state errors) span ten orders of magnitude between
+        a cold start and a converged warm start; with s near the typical size,
+        asinh keeps relative precision at every scale, where a z-score alone would
+        flatten every converged sample to zero.
+        """
+        safe = torch.where(scale > 0, scale, torch.ones_like(scale))
+        return torch.where(scale > 0, torch.asinh(values / safe), values)
+
+    @staticmethod
+    def expand(values: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+        """Inverse of ``compress``."""
+        safe = torch.where(scale > 0, scale, torch.ones_like(scale))
+        return torch.where(scale > 0, torch.sinh(values) * safe, values)
+
+    def random_inputs(self, generator, batch: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
+        """Raw (x_err [B, T+1, n], prompt [B, p, token_dim]) drawn from the normalizer's
+        distribution, for checking an exported or traced model against this one."""
+        T, p = self.horizon, self.prompt_len
+        xn = self.x_mean + self.x_std * torch.randn(batch, T + 1, self.n, generator=generator)
+        gn = self.g_mean + self.g_std * torch.randn(batch, p, self.token_dim, generator=generator)
+        return self.expand(xn, self.x_asinh).float(), self.expand(gn, self.g_asinh).float()
+
+    def normalized_gap(self, a: torch.Tensor, b: torch.Tensor) -> float:
+        """Largest difference of two raw gain tensors in normalized units."""
+        return float((self.normalize_gains(a) - self.normalize_gains(b)).abs().max())
 
     def normalize_states(self, x_err: torch.Tensor) -> torch.Tensor:
-        return (x_err - self.x_mean) / self.x_std
+        return (self.compress(x_err, self.x_asinh) - self.x_mean) / self.x_std
 
     def normalize_gains(self, tokens: torch.Tensor) -> torch.Tensor:
-        return (tokens - self.g_mean) / self.g_std
+        return (self.compress(tokens, self.g_asinh) - self.g_mean) / self.g_std
 
     def denormalize_gains(self, tokens_n: torch.Tensor) -> torch.Tensor:
-        return tokens_n * self.g_std + self.g_mean
+        return self.expand(tokens_n * self.g_std + self.g_mean, self.g_asinh)
 
     # ------------------------------------------------------------------ the network
     def tokens(self, x_err_n: torch.Tensor, prompt_n: torch.Tensor) -> torch.Tensor:

@@ -48,7 +48,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _evaluate(model, x, p, y, g_std, batch_size: int) -> tuple[float, float]:
+def _evaluate(model, x, p, y, batch_size: int) -> tuple[float, float]:
     """(normalized-gain MSE, raw-gain MSE) over a split."""
     import torch
 
@@ -56,10 +56,10 @@ def _evaluate(model, x, p, y, g_std, batch_size: int) -> tuple[float, float]:
     se_n, se_raw, count = 0.0, 0.0, 0
     with torch.inference_mode():
         for i in range(0, x.shape[0], batch_size):
-            err = model(x[i:i + batch_size], p[i:i + batch_size]) - y[i:i + batch_size]
-            se_n += float((err ** 2).sum())
-            se_raw += float(((err * g_std) ** 2).sum())
-            count += err.numel()
+            out, ref = model(x[i:i + batch_size], p[i:i + batch_size]), y[i:i + batch_size]
+            se_n += float(((out - ref) ** 2).sum())
+            se_raw += float(((model.denormalize_gains(out) - model.denormalize_gains(ref)) ** 2).sum())
+            count += out.numel()
     return se_n / max(count, 1), se_raw / max(count, 1)
 
 
@@ -132,7 +132,6 @@ def train(args: argparse.Namespace, log=print) -> dict:
     xt, pt, yt = xt.to(device), pt.to(device), yt.to(device)
     if xv is not None:
         xv, pv, yv = xv.to(device), pv.to(device), yv.to(device)
-    g_std = model.g_std.clone()
 
     opt = torch.optim.Adam(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     warmup = max(0, args.warmup_steps)
@@ -171,9 +170,9 @@ def train(args: argparse.Namespace, log=print) -> dict:
         bar.close()
         train_loss = total / max(seen, 1)
         if xv is not None:
-            val_n, val_raw = _evaluate(model, xv, pv, yv, g_std, 4 * bs)
+            val_n, val_raw = _evaluate(model, xv, pv, yv, 4 * bs)
         else:  # no validation split: select on the training loss
-            val_n, val_raw = _evaluate(model, xt, pt, yt, g_std, 4 * bs)
+            val_n, val_raw = _evaluate(model, xt, pt, yt, 4 * bs)
         history.append(dict(epoch=epoch, train_loss=train_loss, val_loss=val_n, val_raw_mse=val_raw,
                             time_s=time.monotonic() - t0))
         improved = val_n < best

@@ -27,8 +27,7 @@ def get_system(name: str) -> System:
 
 
 def analytic_model(system: System, integrator: str | None = None) -> AnalyticModel:
-    ex = system.extras
-    return AnalyticModel(ex["dynamics"], ex["jacobian"], ex["params"], system.n, system.m, system.dt,
+    return AnalyticModel(system.name, system.extras["params"], system.n, system.m, system.dt,
                          integrator or system.integrator)
 
 

@@ -81,5 +81,5 @@ def make_system() -> System:
         integrator="rk4",
         default_horizon=30,
         default_prompt_len=5,
-        extras={"params": PARAMS.copy(), "dynamics": dynamics, "jacobian": jacobian},
+        extras={"params": PARAMS.copy()},
     )

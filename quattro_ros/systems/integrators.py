@@ -1,6 +1,7 @@
-"""Discrete steps and their exact Jacobians for any continuous model, in numba.
+"""Discrete steps and their exact Jacobians for the compiled continuous models, in numba.
 
-A continuous model is a pair of numba functions over a parameter vector ``p``:
+A continuous model is a pair of numba functions over a parameter vector ``p``,
+reached through the table in ``kernels`` by a system id ``sid``:
 
     f(x [n], u [m], p, out [n])                 writes xdot
     jac(x [n], u [m], p, fx [n, n], fu [n, m])  writes df/dx, df/du
@@ -8,16 +9,17 @@ A continuous model is a pair of numba functions over a parameter vector ``p``:
 ``jac`` writes every entry that can be non-zero, always the same ones; the
 kernels hand it buffers zeroed once, so it need not clear them per call.
 
-They are passed to the kernels below as first-class functions, so one
-compiled kernel per system serves every horizon and parameter set (and numba
-caches it on disk). ``method`` is 0 for explicit Euler and 1 for classic RK4;
-the RK4 Jacobian is the chain rule through the four stages, so it is the
-exact derivative of the discrete step, not of the continuous flow.
+``method`` is 0 for explicit Euler and 1 for classic RK4; the RK4 Jacobian is
+the chain rule through the four stages, so it is the exact derivative of the
+discrete step, not of the continuous flow.
 """
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
+
+from .kernels import continuous as f
+from .kernels import continuous_jacobian as jac
 
 EULER, RK4 = 0, 1
 METHODS = {"euler": EULER, "rk4": RK4}
@@ -37,35 +39,35 @@ def _matmul_sparse_left(Amat, Bmat, out):
 
 
 @nb.njit(cache=True)
-def _step(f, method, x, u, p, h, out, w):
+def _step(sid, method, x, u, p, h, out, w):
     """One step into ``out``; ``w`` [5, n] is scratch space (no allocation)."""
     n = x.shape[0]
     k1, k2, k3, k4, xs = w[0], w[1], w[2], w[3], w[4]
-    f(x, u, p, k1)
+    f(sid, x, u, p, k1)
     if method == EULER:
         for i in range(n):
             out[i] = x[i] + h * k1[i]
         return
     for i in range(n):
         xs[i] = x[i] + 0.5 * h * k1[i]
-    f(xs, u, p, k2)
+    f(sid, xs, u, p, k2)
     for i in range(n):
         xs[i] = x[i] + 0.5 * h * k2[i]
-    f(xs, u, p, k3)
+    f(sid, xs, u, p, k3)
     for i in range(n):
         xs[i] = x[i] + h * k3[i]
-    f(xs, u, p, k4)
+    f(sid, xs, u, p, k4)
     for i in range(n):
         out[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @nb.njit(cache=True)
-def step(f, method, x, u, p, h, out):
-    _step(f, method, x, u, p, h, out, np.empty((5, x.shape[0])))
+def step(sid, method, x, u, p, h, out):
+    _step(sid, method, x, u, p, h, out, np.empty((5, x.shape[0])))
 
 
 @nb.njit(cache=True)
-def _step_jacobian(f, jac, method, x, u, p, h, A, B, wn, wnn, wnm):
+def _step_jacobian(sid, method, x, u, p, h, A, B, wn, wnn, wnm):
     """A = d step / dx [n, n], B = d step / du [n, m] at (x, u).
 
     Scratch: wn [2, n], wnn [4, n, n], wnm [4, n, m]; wnn[0] and wnm[0] (fx, fu)
@@ -75,7 +77,7 @@ def _step_jacobian(f, jac, method, x, u, p, h, A, B, wn, wnn, wnm):
     fx, dkx, sx, dxs = wnn[0], wnn[1], wnn[2], wnn[3]
     fu, dku, su, dus = wnm[0], wnm[1], wnm[2], wnm[3]
     k, xs = wn[0], wn[1]
-    jac(x, u, p, fx, fu)
+    jac(sid, x, u, p, fx, fu)
     if method == EULER:
         for i in range(n):
             for j in range(n):
@@ -89,7 +91,7 @@ def _step_jacobian(f, jac, method, x, u, p, h, A, B, wn, wnn, wnm):
     sx[:, :] = fx
     dku[:, :] = fu
     su[:, :] = fu
-    f(x, u, p, k)
+    f(sid, x, u, p, k)
     for s in range(3):
         c = 1.0 if s == 2 else 0.5
         w = 1.0 if s == 2 else 2.0
@@ -100,8 +102,8 @@ def _step_jacobian(f, jac, method, x, u, p, h, A, B, wn, wnn, wnm):
             dxs[i, i] += 1.0
             for j in range(m):
                 dus[i, j] = c * h * dku[i, j]
-        f(xs, u, p, k)
-        jac(xs, u, p, fx, fu)
+        f(sid, xs, u, p, k)
+        jac(sid, xs, u, p, fx, fu)
         _matmul_sparse_left(fx, dxs, dkx)
         _matmul_sparse_left(fx, dus, dku)
         for i in range(n):
@@ -119,26 +121,26 @@ def _step_jacobian(f, jac, method, x, u, p, h, A, B, wn, wnn, wnm):
 
 
 @nb.njit(cache=True)
-def linearize(f, jac, method, X, U, p, h, A, B):
+def linearize(sid, method, X, U, p, h, A, B):
     """Batched Jacobians: X [N, n], U [N, m] -> A [N, n, n], B [N, n, m]."""
     n, m = X.shape[1], U.shape[1]
     wn = np.empty((2, n))
     wnn = np.zeros((4, n, n))
     wnm = np.zeros((4, n, m))
     for t in range(U.shape[0]):
-        _step_jacobian(f, jac, method, X[t], U[t], p, h, A[t], B[t], wn, wnn, wnm)
+        _step_jacobian(sid, method, X[t], U[t], p, h, A[t], B[t], wn, wnn, wnm)
 
 
 @nb.njit(cache=True)
-def rollout(f, method, x0, U, p, h, X):
+def rollout(sid, method, x0, U, p, h, X):
     w = np.empty((5, x0.shape[0]))
     X[0] = x0
     for t in range(U.shape[0]):
-        _step(f, method, X[t], U[t], p, h, X[t + 1], w)
+        _step(sid, method, X[t], U[t], p, h, X[t + 1], w)
 
 
 @nb.njit(cache=True)
-def rollout_feedback(f, method, Xbar, Ubar, k, K, alpha, u_min, u_max, p, h, X, U):
+def rollout_feedback(sid, method, Xbar, Ubar, k, K, alpha, u_min, u_max, p, h, X, U):
     """The forward pass: u_t = clip(Ubar_t + alpha k_t + K_t (x_t - Xbar_t))."""
     T, m = Ubar.shape
     n = Xbar.shape[1]
@@ -150,4 +152,4 @@ def rollout_feedback(f, method, Xbar, Ubar, k, K, alpha, u_min, u_max, p, h, X, 
             for j in range(n):
                 v += K[t, i, j] * (X[t, j] - Xbar[t, j])
             U[t, i] = min(max(v, u_min[i]), u_max[i])
-        _step(f, method, X[t], U[t], p, h, X[t + 1], w)
+        _step(sid, method, X[t], U[t], p, h, X[t + 1], w)

@@ -169,5 +169,5 @@ def make_system(mjcf: Path | None = None) -> System:
         integrator="rk4",
         default_horizon=50,
         default_prompt_len=1,
-        extras={"params": pack_params(body), "dynamics": dynamics, "jacobian": jacobian, "body": body},
+        extras={"params": pack_params(body), "body": body},
     )
