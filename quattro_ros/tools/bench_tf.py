@@ -162,6 +162,80 @@ def plot_sweep(rows, exact_ms: dict, path: Path) -> None:
     plt.close(fig)
 
 
+class SlowLinearization:
+    """The analytic model with an artificial cost per linearized step (a busy wait).
+
+    Stands in for any black-box model whose derivatives cost ``us_per_step``,
+    to trace the speed-up of iLQR-TF over exact iLQR against derivative cost.
+    """
+
+    def __init__(self, model, us_per_step: float):
+        self.model, self.delay = model, us_per_step * 1e-6
+        self.n, self.m, self.dt = model.n, model.m, model.dt
+
+    def __getattr__(self, name):
+        return getattr(self.model, name)
+
+    def linearize(self, X, U):
+        end = time.perf_counter() + self.delay * U.shape[0]
+        out = self.model.linearize(X, U)
+        while time.perf_counter() < end:
+            pass
+        return out
+
+
+def crossover(system_name: str, model_path, xs, ts, costs_us) -> list:
+    """Per-iteration time of exact iLQR and iLQR-TF as the cost of one step's derivatives grows."""
+    system = get_system(system_name)
+    rows = []
+    for c in costs_us:
+        row = {"us_per_step": c}
+        for solver in ("ilqr", "ilqr_tf"):
+            mpc, _ = make_mpc(system, solver, model_path=model_path)
+            mpc.model = SlowLinearization(mpc.model, c)
+            row[solver] = replay(mpc, xs[: max(20, len(xs) // 4)], ts[: max(20, len(ts) // 4)])["median_ms"]
+        row["speedup"] = row["ilqr"] / row["ilqr_tf"]
+        rows.append(row)
+    return rows
+
+
+def provider_cost_us(system_name: str, derivatives: str) -> float:
+    """Measured cost of one step's Jacobians for a real derivative provider (us)."""
+    from ..systems import make_model
+    system = get_system(system_name)
+    model = make_model(system, derivatives)
+    T = system.default_horizon
+    X = np.tile(system.x_goal, (T, 1)) + 0.01
+    U = np.tile(system.u_goal, (T, 1))
+    model.linearize(X, U)
+    t0 = time.perf_counter()
+    for _ in range(5):
+        model.linearize(X, U)
+    return (time.perf_counter() - t0) / 5 / T * 1e6
+
+
+def plot_crossover(curves: dict, markers: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, rows in curves.items():
+        c = [r["us_per_step"] for r in rows]
+        ax.plot(c, [r["speedup"] for r in rows], "o-", label=f"{name} ({rows[0]['model']})")
+        for label, us in markers.get(name, {}).items():
+            ax.axvline(us, ls=":", color="0.6")
+            ax.text(us, ax.get_ylim()[1] if ax.get_ylim()[1] > 1 else 1, f" {name} {label}", rotation=90,
+                    va="top", fontsize=7)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xscale("symlog", linthresh=1.0)
+    ax.set_xlabel("cost of one step's derivatives [us]")
+    ax.set_ylabel("per-iteration speed-up, iLQR-TF / exact")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def run_suite(args) -> dict:
     from ..learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
     out = {"accuracy": [], "latency": [], "closed_loop": {}, "sweep": []}
@@ -191,6 +265,15 @@ def run_suite(args) -> dict:
         exact_ms[name] = replay(exact, xs, ts)["median_ms"]
         for row in sweep(name, xs, ts, ["mujoco", "analytic"]):
             out["sweep"].append({"system": name, **row})
+        if models:
+            fast = min(models, key=lambda p: json.loads((p / "model_card.json").read_text()).get(
+                "num_parameters", 0) or 0)
+            rows = crossover(name, fast, xs, ts, [0, 3, 10, 30, 100, 300, 1000])
+            for r in rows:
+                r["model"] = fast.name
+            out.setdefault("crossover", {})[name] = rows
+            out.setdefault("provider_us", {})[name] = {d: provider_cost_us(name, d) for d in
+                                                       ("analytic", "mujoco", "fd")}
     md.append("### Accuracy\n\nControl MSE: one iteration from the same warm start, iLQR-TF vs exact iLQR "
               "(N^2; median and p10-p90 over the recorded states).\n")
     md.append(table(["system", "model", "prompt", "val MSE (normalized gains)", "control MSE median",
@@ -223,4 +306,16 @@ def run_suite(args) -> dict:
                          for r in out["sweep"]]))
         md.append(f"\nExact iLQR with MuJoCo FD, same states: " +
                   ", ".join(f"{k} {v:.3f} ms/iter" for k, v in exact_ms.items()))
+    if out.get("crossover"):
+        png = Path(args.out_dir) / "tf_crossover.png"
+        png.parent.mkdir(parents=True, exist_ok=True)
+        plot_crossover(out["crossover"], out["provider_us"], png)
+        md.append("\n### Crossover: speed-up against the cost of derivatives\n\nThe analytic model with an "
+                  "artificial cost per linearized step, exact iLQR vs iLQR-TF on the same recorded states "
+                  f"(per-iteration medians).\n\n![crossover]({png})\n")
+        md.append(table(["system", "model", "us per step"] + ["exact ms/iter", "TF ms/iter", "speed-up"],
+                        [(k, r["model"], r["us_per_step"], f"{r['ilqr']:.3f}", f"{r['ilqr_tf']:.3f}",
+                          f"{r['speedup']:.2f}x") for k, rows in out["crossover"].items() for r in rows]))
+        md.append("\nMeasured cost of one step's derivatives: " + "; ".join(
+            f"{k}: " + ", ".join(f"{d} {v:.1f} us" for d, v in prov.items()) for k, prov in out["provider_us"].items()))
     return {"results": out, "markdown": "\n".join(md)}

@@ -30,12 +30,27 @@ def parse_vector(text: str, size: int, what: str) -> np.ndarray:
     return values
 
 
+def fpga_options(transport, fixed) -> dict | None:
+    """Backend options for the fpga backend from the CLI flags (None when neither is given)."""
+    options = {}
+    if transport:
+        options["fpga_transport"] = transport
+    if fixed:
+        w, i = (int(v) for v in parse_vector(fixed, 2, "--fpga-fixed"))
+        if not 0 < i < w <= 64:
+            raise InputError(f"--fpga-fixed needs 0 < I < W <= 64, got {fixed!r}")
+        options.update(number_type="fixed", fixed_width=w, fixed_int_bits=i)
+    return options or None
+
+
 def configure(p):
     p.add_argument("--system", choices=SYSTEMS, default="cartpole")
     p.add_argument("--controller", choices=CONTROLLERS, default="ilqr")
     p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic")
     p.add_argument("--backend", default="torch", help="inference backend for ilqr_tf / blend")
     p.add_argument("--fpga-transport", default=None, help="transport of the fpga backend (cosim, pynq, xrt)")
+    p.add_argument("--fpga-fixed", default=None, metavar="W,I",
+                   help="fpga backend: run the kernel in ap_fixed<W,I> instead of float (e.g. 16,6)")
     p.add_argument("--model", default=None, help="checkpoint (default: the shipped model for the system)")
     p.add_argument("--x0", default=None, help="initial state, comma-separated (4 values cart-pole, 12 quadrotor)")
     p.add_argument("--duration", type=float, default=5.0, help="simulated seconds")
@@ -110,7 +125,7 @@ def run(args) -> int:
         x0 = parse_vector(args.x0, system.n, "--x0") if args.x0 else np.array(DEFAULT_X0[system.name])
         if not args.duration > 0:
             raise InputError(f"--duration must be > 0 s, got {args.duration}")
-        options = {"fpga_transport": args.fpga_transport} if args.fpga_transport else None
+        options = fpga_options(args.fpga_transport, args.fpga_fixed)
         policy, mpc, notes = make_policy(
             system.name, args.controller, derivatives=args.derivatives, backend=args.backend,
             model_path=args.model, reference=args.reference, eps_low=args.eps_low, eps_high=args.eps_high,

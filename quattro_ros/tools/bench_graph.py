@@ -1,0 +1,168 @@
+"""``quattro bench graph``: what the ROS graph costs on top of the solver.
+
+1. Graph overhead (lockstep, cart-pole, exact iLQR): for every control period
+   the simulator times state published -> command received (sim -> MPC ->
+   blender -> sim, plus sim -> blender); the MPC node records the solve time
+   of the same state (one solve per state in lockstep, so the samples pair up
+   one to one) and the overhead is the round trip minus that solve. p50 / p99
+   over ``OVERHEAD_SAMPLES`` periods.
+2. Sustained closed loop in realtime mode at 100 Hz for ``duration`` s: the
+   cart-pole with iLQR-TF (the shipped model; exact iLQR with a note if it is
+   absent) and the quadrotor with exact iLQR (control every 10 MuJoCo steps of
+   1 ms = 100 Hz, instead of its default 50 Hz). Missed control periods = periods in
+   which no new command reached the simulator; CPU per node from
+   ``/proc/<pid>/stat`` (utime + stime over the run's wall time, % of one core).
+3. The launch check: ``quattro launch cartpole`` with its defaults (realtime,
+   10 s): did the pole come up within 5 s.
+
+The realtime duration: ``--graph-duration`` where ``quattro bench`` offers it,
+else ``QUATTRO_BENCH_GRAPH_DURATION``, else 120 s; or run this module directly:
+``python -m quattro_ros.tools.bench_graph --duration 20 [--out FILE]``.
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .launch import NODES, Graph
+
+OVERHEAD_SAMPLES = 1200
+DEFAULT_DURATION = 120.0
+CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process (and its reaped children) in s, from /proc/<pid>/stat."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    # fields[0] is state (field 3); utime, stime, cutime, cstime are fields 14..17
+    return sum(int(v) for v in fields[11:15]) / CLK_TCK
+
+
+def _pct(a, q) -> float:
+    return float(np.percentile(a, q)) if len(a) else float("nan")
+
+
+def graph_overhead(samples: int = OVERHEAD_SAMPLES, tmp: Path | None = None) -> dict:
+    import tempfile
+    tmp = Path(tmp or tempfile.mkdtemp(prefix="bench-graph-"))
+    sim_rec, mpc_rec = tmp / "sim.npz", tmp / "mpc.npz"
+    duration = samples * 0.01
+    g = Graph("cartpole", "lockstep", ["solver:=ilqr", f"sim_node:record_path:={sim_rec}",
+                                       f"mpc_node:record_path:={mpc_rec}"], duration=duration, log_dir=tmp / "logs")
+    t0 = time.monotonic()
+    try:
+        g.start()
+        g.wait_for(lambda: g.exit_codes["sim_node"] == [0], 600, "the overhead run")
+        wall = time.monotonic() - t0
+    finally:
+        g.stop()
+    rt = np.load(sim_rec)["latency_ms"]
+    solve = np.load(mpc_rec)["solve_ms"]
+    callback = np.load(mpc_rec)["callback_ms"]
+    n = min(len(rt), len(solve))
+    overhead = rt[:n] - solve[:n]
+    return {"samples": int(n), "round_trip_ms_p50": _pct(rt[:n], 50), "round_trip_ms_p99": _pct(rt[:n], 99),
+            "solve_ms_p50": _pct(solve[:n], 50), "solve_ms_p99": _pct(solve[:n], 99),
+            "mpc_callback_ms_p50": _pct(callback[:n], 50),
+            "overhead_ms_p50": _pct(overhead, 50), "overhead_ms_p99": _pct(overhead, 99),
+            "overhead_ms_max": float(overhead.max()) if n else float("nan"), "wall_s": wall}
+
+
+def sustained(system: str, solver: str, duration: float, extra=()) -> dict:
+    g = Graph(system, "realtime", [f"solver:={solver}", *extra], duration=duration)
+    try:
+        g.start()
+        g.wait_for(lambda: g.sim_time() >= 0, 300, "the first state")
+        t_start = time.monotonic()
+        cpu0 = {n: cpu_seconds(p.pid) for n, p in g.procs.items()}
+        g.wait_for(lambda: g.sim_time() >= duration - 1e-6, duration * 3 + 60, "the realtime run")
+        wall = time.monotonic() - t_start
+        cpu = {n: cpu_seconds(p.pid) - cpu0[n] for n, p in g.procs.items() if n in cpu0}
+        time.sleep(0.6)                                   # the last diagnostics
+        summary = g.summary()
+        sim, mpc = g.diag("sim_node"), g.diag("mpc_node")
+    finally:
+        g.stop()
+    steps = int(sim.get("steps", 0)) or 1
+    return {"system": system, "solver": solver, "rate_hz": 100, "duration_s": duration, "wall_s": wall,
+            "periods": steps, "missed_periods": int(sim.get("missed_periods", 0)),
+            "missed_pct": 100.0 * int(sim.get("missed_periods", 0)) / steps,
+            "overruns": int(sim.get("overruns", 0)),
+            "cpu_pct": {n: 100.0 * c / wall for n, c in cpu.items()},
+            "solve_ms_p50": float(mpc.get("solve_ms_p50", "nan")), "solve_ms_p99": float(mpc.get("solve_ms_p99", "nan")),
+            "backend": mpc.get("backend"), "backend_status": mpc.get("backend_status"),
+            "success": summary.get("success"), "final_state_error": summary.get("final_state_error"),
+            "crashed": summary.get("crashed")}
+
+
+def launch_check(duration: float = 10.0) -> dict:
+    g = Graph("cartpole", "realtime", [], duration=duration)
+    t0 = time.monotonic()
+    try:
+        g.start()
+        g.wait_for(lambda: g.sim_time() >= 0, 300, "the first state")
+        started = time.monotonic() - t0
+        g.wait_for(lambda: g.exit_codes["sim_node"] == [0], duration * 3 + 60, "the launch run")
+        time.sleep(0.6)
+        s = g.summary()
+    finally:
+        g.stop()
+    return {"start_wall_s": started, "success": s.get("success"), "pole_up_within_5s": s.get("pole_up_within_5s"),
+            "settle_time_s": s.get("settle_time_s"), "final_state_error": s.get("final_state_error"),
+            "solver": s["solve"]["solver"], "backend": s["solve"]["backend"], "crashed": s.get("crashed")}
+
+
+def _duration(args) -> float:
+    value = getattr(args, "graph_duration", None) or getattr(args, "duration", None)
+    return float(value or os.environ.get("QUATTRO_BENCH_GRAPH_DURATION", DEFAULT_DURATION))
+
+
+def run_suite(args) -> dict:
+    duration = _duration(args)
+    over = graph_overhead()
+    runs = [sustained("cartpole", "ilqr_tf", duration),
+            sustained("quadrotor", "ilqr", duration, ["sim_node:control_every:=10"])]
+    check = launch_check()
+    rows = [("graph overhead (lockstep)", over["samples"], f"{over['round_trip_ms_p50']:.3f} / "
+             f"{over['round_trip_ms_p99']:.3f}", f"{over['solve_ms_p50']:.3f} / {over['solve_ms_p99']:.3f}",
+             f"{over['overhead_ms_p50']:.3f} / {over['overhead_ms_p99']:.3f}")]
+    from .benchmarks_md import table
+    body = ("## ROS graph\n\n`quattro bench graph`: the three nodes as processes on the DDS middleware "
+            "(loopback). Overhead = simulator-timed round trip state -> command minus the MPC's solve time of "
+            "the same state (lockstep, exact iLQR, one pair per control period).\n\n"
+            + table(["measurement", "samples", "round trip ms p50 / p99", "solve ms p50 / p99",
+                     "overhead ms p50 / p99"], rows)
+            + f"\n\nSustained realtime closed loop at 100 Hz, {duration:g} s each (CPU: % of one core):\n\n"
+            + table(["system", "solver (backend)", "periods", "missed %", "overruns", "solve ms p50 / p99",
+                     "CPU sim / mpc / blender %", "success"],
+                    [(r["system"], f"{r['solver']} ({r['backend']})", r["periods"], f"{r['missed_pct']:.2f}",
+                      r["overruns"], f"{r['solve_ms_p50']:.3f} / {r['solve_ms_p99']:.3f}",
+                      " / ".join(f"{r['cpu_pct'].get(n, float('nan')):.0f}" for n in NODES), r["success"])
+                     for r in runs])
+            + f"\n\nLaunch check (`quattro launch cartpole`, defaults, 10 s): pole up within 5 s: "
+              f"**{check['pole_up_within_5s']}** (settled at {check['settle_time_s']} s, {check['solver']} / "
+              f"{check['backend']}, graph up {check['start_wall_s']:.1f} s after launch).")
+    return {"results": {"overhead": over, "sustained": runs, "launch_check": check, "duration_s": duration},
+            "markdown": body}
+
+
+def main(argv=None) -> int:
+    import argparse
+    import json
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--duration", type=float, default=DEFAULT_DURATION, help="realtime run seconds (default 120)")
+    p.add_argument("--out", default=None, help="write the JSON here")
+    args = p.parse_args(argv)
+    out = run_suite(args)
+    print(out["markdown"])
+    if args.out:
+        Path(args.out).write_text(json.dumps(out["results"], indent=2, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
