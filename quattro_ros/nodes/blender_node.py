@@ -69,6 +69,7 @@ class BlenderNode:
         self.last_by_answer = True           # our last output was triggered by the MPC's answer
         self.deadline = None
         self.mode = "lqr"
+        self.transition_t = None             # ROS time of the last blend <-> LQR transition
         self.w_last, self.w_sum = 0.0, 0.0
 
         self.pub = self.node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, qos.COMMAND)
@@ -173,7 +174,7 @@ class BlenderNode:
             self.node.get_logger().info(
                 f"t={self.t_state:.3f}: " + ("MPC command stale (" + age + "): pure LQR" if mode == "lqr"
                                              else "fresh MPC commands: blending again"))
-            self.mode = mode
+            self.mode, self.transition_t = mode, self.t_state
         if fresh:
             w = self._weight()
             u = np.clip(w * self.u_mpc + (1.0 - w) * u_lqr, s.u_min, s.u_max)
@@ -205,6 +206,8 @@ class BlenderNode:
                   "blend_weight_last": f"{self.w_last:.4f}", "blend_weight_mean": f"{self.w_sum / n:.4f}",
                   "mpc_cost_last": f"{self.J:.6g}",
                   "mpc_age_s": "none" if self.t_mpc is None else f"{self.node.now() - self.t_mpc:.4f}",
+                  "mpc_last_t": "none" if self.t_mpc is None else f"{self.t_mpc:.4f}",
+                  "last_transition_t": "none" if self.transition_t is None else f"{self.transition_t:.4f}",
                   **self.rejections.values()}
         level, message = cv.OK, f"mode {self.mode}"
         if self.mode == "lqr" and self.counts["outputs"]:

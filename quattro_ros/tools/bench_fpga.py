@@ -50,7 +50,7 @@ def run_suite(args) -> dict:
         for path in shipped_models(name):
             r = run_fpga_bench(path, widths=DEFAULT_WIDTHS)
             r["system"], r["model_name"] = name, path.name
-            if not args.skip_closed_loop:
+            if not args.skip_closed_loop and path.name == name:  # the paper-size model only: fixed-point C-sim is slow
                 r["closed_loop"] = {label: closed_loop_width(name, path, w) for label, w in
                                     [("float", None)] + [(f"ap_fixed<{w},{i}>", (w, i)) for w, i in DEFAULT_WIDTHS]}
             out.append(r)
