@@ -1,8 +1,8 @@
 """``mpc_node``: receding-horizon iLQR / iLQR-TF on the graph.
 
-Subscribes ``state`` (and ``reference``: a Float64MultiArray of n values,
-label ``reference``, holds that state as a fixed goal until the ``reference``
-parameter is set again); publishes ``mpc/cost`` then ``mpc/command`` for each
+Subscribes ``state``, ``reset`` (a plant reset drops the warm start) and
+``reference`` (a Float64MultiArray of n values, label ``reference``: holds
+that state as a fixed goal until the ``reference`` parameter is set again); publishes ``mpc/cost`` then ``mpc/command`` for each
 solve, ``mpc/predicted_path`` (quadrotor positions over the horizon) and
 ``/diagnostics`` (solve time and phases, iterations, fallbacks, rejected
 messages, active backend and solver).
@@ -116,6 +116,9 @@ class MpcNode:
         self.node.add_on_set_parameters_callback(self.on_set_parameters)
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
                                       qos.REFERENCE)
+        # A plant reset makes the warm start (the plan from the old state) worthless: forget it.
+        self.reset_pending = False
+        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, qos.RESET)
         rate = p["rate_hz"]
         if rate > 0:
             self.node.create_timer(1.0 / rate, self.on_timer)
@@ -137,8 +140,6 @@ class MpcNode:
 
     def _load(self, config: dict):
         """(predictor or None, solver to run, description, error): never raises."""
-        from quattro_ros.control import MPCController
-        from quattro_ros.systems import make_model
         from quattro_ros.tools.factory import make_predictor
 
         desc = self._describe(config)
@@ -149,10 +150,10 @@ class MpcNode:
         try:
             predictor = make_predictor(self.system, settings, config["inference_backend"],
                                        config["model_path"] or None, **options)
-            # Warm the new predictor on a private controller (own model buffers): its first,
-            # slow call must not land on a control period.
-            MPCController(self.system, make_model(self.system, self.derivatives), settings, predictor,
-                          self.mpc.reference).warmup()
+            # Its first (slow) call happens here, not on a control period. Zero inputs of the
+            # protocol's shapes: no dynamics model, so nothing is compiled under the GIL meanwhile.
+            T, p, n, m = settings.horizon, settings.prompt_len, self.system.n, self.system.m
+            predictor.predict(np.zeros((T + 1, n)), np.zeros((p, m * (1 + n))))
         except Exception as exc:  # noqa: BLE001 - any failure leaves exact iLQR in charge
             return None, "ilqr", desc, f"{desc} unavailable ({type(exc).__name__}: {exc}); running exact iLQR"
         return predictor, "ilqr_tf", desc, ""
@@ -240,6 +241,9 @@ class MpcNode:
         self.mpc.set_reference(ConstantReference(x))
         self.stats["reference_updates"] += 1
 
+    def on_reset(self, msg) -> None:
+        self.reset_pending = True
+
     def on_state(self, msg) -> None:
         received = time.perf_counter()
         try:
@@ -267,6 +271,9 @@ class MpcNode:
             self.cmd_pub.publish(cv.command_to_msg(self.node.types, self.system.u_goal, self.label))
             return
         self._swap_if_ready()
+        if self.reset_pending:
+            self.reset_pending = False
+            self.mpc.reset()
         try:
             report = self.mpc.solve(x, t)
         except Exception as exc:  # noqa: BLE001 - the node never dies on a solve

@@ -1,0 +1,252 @@
+"""Cart-pole over topics: stabilization (exact iLQR and iLQR-TF), determinism, backend swaps,
+malformed input, a killed MPC node, and the wire format seen by an independent subscriber."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import MIDDLEWARES, diag_int, fresh_domain, theta_max
+
+from quattro_ros.control.metrics import evaluate_run
+
+X0 = [0.3, 0.0, 0.4, 0.0]
+START_S = 90.0          # wall s for a graph to start on a loaded machine
+# The tiny fixture model plans well enough for iLQR-TF alone (settles in ~2.5 s) but, mixed with LQR
+# by the default blend thresholds, its higher-cost plans keep w near 1 without settling. The iLQR-TF
+# graphs therefore run the blender MPC-only (w = 1 whenever J > 1e-6); the blend law itself is
+# exercised by the exact-iLQR runs and by the MPC kill / restart case (pure LQR, then back).
+MPC_ONLY = ["blender_node:eps_low:=0.0", "blender_node:eps_high:=1e-6"]
+
+
+def settled(graph, since=-1.0) -> dict:
+    t, X = graph.trajectory(since)
+    return evaluate_run("cartpole", t - t[0], X, np.zeros_like(X))
+
+
+@pytest.mark.parametrize("middleware", MIDDLEWARES)
+def test_quattro_launch_realtime_exact_ilqr(middleware):
+    """`quattro launch cartpole` (realtime, exact iLQR): the JSON says the pole came up within 5 s."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain()), QUATTRO_MIDDLEWARE=middleware)
+    proc = subprocess.run([sys.executable, "-m", "quattro_ros.cli", "launch", "cartpole", "--duration", "5",
+                           "--json", "-p", "solver:=ilqr"], env=env, capture_output=True, text=True,
+                          timeout=150)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout)
+    assert out["success"] and out["pole_up_within_5s"], out
+    assert out["settle_time_s"] <= 5.0
+    assert out["crashed"] == {} and out["states_received"] >= 400
+    assert out["solve"]["solver"] == "ilqr" and out["solve"]["solves"] > 100
+    assert out["solve"]["ms_p50"] > 0
+    assert all(v == 0 for v in out["rejected"].values())
+    assert all(n["exit_code"] == 0 for n in out["nodes"].values()), out["nodes"]
+
+
+@pytest.mark.parametrize("middleware", MIDDLEWARES)
+def test_ilqr_tf_fpga_at_launch_stabilizes_and_lockstep_is_deterministic(graph_factory, tiny_model, middleware):
+    """Two lockstep runs, iLQR-TF on the fpga backend (cosim) set at launch: both stabilize and
+    their state and command sequences, read off the topics, are identical."""
+    params = ["solver:=ilqr_tf", "inference_backend:=fpga", "fpga_transport:=cosim", f"model_path:={tiny_model}",
+              *MPC_ONLY]
+    graphs = [graph_factory("cartpole", "lockstep", params, duration=3.0, middleware=middleware) for _ in range(2)]
+    for g in graphs:
+        g.wait_for(lambda: g.exit_codes["sim_node"] == [0], START_S + 60, "the run to end")
+        time.sleep(0.3)
+    runs = []
+    for g in graphs:
+        t, X = g.trajectory()
+        assert len(t) == 301 and t[0] == 0.0 and abs(t[-1] - 3.0) < 1e-9
+        m = settled(g)
+        assert m["success"], m
+        mpc = g.diag("mpc_node")
+        assert mpc["solver"] == "ilqr_tf" and mpc["backend"] == "fpga", mpc
+        assert int(mpc["predicted_iterations"]) > 0
+        assert diag_int(g, "sim_node", "timeouts") == 0
+        runs.append((t, X, [c for c, _ in g.monitor.commands]))
+    (t1, X1, U1), (t2, X2, U2) = runs
+    assert np.array_equal(t1, t2)
+    assert np.array_equal(X1, X2), np.abs(X1 - X2).max()
+    assert U1 == U2
+
+
+@pytest.fixture(scope="module", params=MIDDLEWARES)
+def tf_graph(request, graph_factory, tiny_model):
+    """One long-running lockstep cart-pole graph, iLQR-TF with onnxruntime set at launch."""
+    g = graph_factory("cartpole", "lockstep", ["solver:=ilqr_tf", "inference_backend:=onnxruntime",
+                                               f"model_path:={tiny_model}", *MPC_ONLY], duration=0.0,
+                      middleware=request.param)
+    g.wait_sim_time(0.0, START_S)
+    return g
+
+
+def run_from(graph, x0, seconds=3.0, timeout=60.0) -> float:
+    """Reset the plant to x0, run ``seconds`` of sim time; returns the sim time of the reset."""
+    t_before = graph.sim_time()
+    graph.monitor.publish_reset(x0)
+    graph.wait_for(lambda: any(t > t_before and np.allclose(x, x0) for t, x, _ in graph.monitor.states[-50:]),
+                   timeout, "the reset")
+    t_reset = next(t for t, x, _ in reversed(graph.monitor.states) if np.allclose(x, x0))
+    graph.wait_sim_time(t_reset + seconds, timeout)
+    return t_reset
+
+
+def upright(graph):
+    """Put the pole near upright and let it settle (each case starts from a known state)."""
+    t_reset = run_from(graph, [0.0, 0.0, 0.05, 0.0], seconds=1.5)
+    assert theta_max(graph, t_reset + 1.0) < 0.02
+
+
+def test_ilqr_tf_onnxruntime_at_launch_stabilizes(tf_graph):
+    t_reset = run_from(tf_graph, X0)
+    m = settled(tf_graph, t_reset)
+    assert m["success"], m
+    mpc = tf_graph.diag("mpc_node")
+    assert mpc["backend"] == "onnxruntime" and mpc["solver"] == "ilqr_tf", mpc
+    assert int(mpc["predicted_iterations"]) > 0
+
+
+def test_runtime_backend_swaps(tf_graph, tiny_model):
+    """onnxruntime -> fpga (cosim) -> torch through the parameter service, a failing load, an unknown name."""
+    g = tf_graph
+    ok, reason = g.set_param("mpc_node", "inference_backend", "tpu")
+    assert not ok and "tpu" in reason and "onnxruntime" in reason, reason
+
+    for backend, transport in (("fpga", "cosim"), ("torch", None)):
+        upright(g)
+        swaps = diag_int(g, "mpc_node", "swaps")
+        timeouts = diag_int(g, "sim_node", "timeouts")
+        t_set = g.sim_time()
+        if transport:
+            assert g.set_param("mpc_node", "fpga_transport", transport)[0]
+        assert g.set_param("mpc_node", "inference_backend", backend) == (True, "")
+        g.wait_for(lambda: g.diag("mpc_node").get("backend") == backend and
+                   diag_int(g, "mpc_node", "swaps") > swaps, 60, f"the swap to {backend}")
+        assert theta_max(g, t_set) < 0.05                       # no upset while loading and swapping
+        t_reset = run_from(g, X0)
+        assert settled(g, t_reset)["success"]
+        assert diag_int(g, "sim_node", "timeouts") == timeouts   # no control period dropped
+        assert g.diag("mpc_node")["solver"] == "ilqr_tf"
+
+    # A checkpoint that cannot load: exact iLQR keeps control and the diagnostics say why.
+    upright(g)
+    assert g.set_param("mpc_node", "model_path", "/nonexistent/model")[0]
+    g.wait_for(lambda: "unavailable" in g.diag("mpc_node").get("backend_error", ""), 60, "the failed load")
+    assert g.diag("mpc_node")["solver"] == "ilqr" and g.diag("mpc_node")["backend"] == "none"
+    t_fail = g.sim_time()
+    g.wait_sim_time(t_fail + 1.0, 30)
+    assert theta_max(g, t_fail) < 0.05
+    assert g.set_param("mpc_node", "model_path", str(tiny_model))[0]
+    g.wait_for(lambda: g.diag("mpc_node").get("backend") == "torch", 60, "the recovery")
+
+
+def test_malformed_input_is_rejected_and_counted(tf_graph):
+    from quattro_msgs_py import conversions as cv, qos, topics
+    from quattro_ros import middleware
+
+    g = tf_graph
+    node = middleware.create_node("injector", namespace=g.namespace, argv=[], domain_id=g.domain_id)
+    T = node.types
+    pubs = {name: node.create_publisher(tk, name, qos.COMMAND) for name, tk in (
+        (topics.STATE, topics.JOINT_STATE), (topics.COMMAND, topics.FLOAT64_MULTI_ARRAY),
+        (topics.MPC_COMMAND, topics.FLOAT64_MULTI_ARRAY))}
+
+    def joint_state(names, pos, vel):
+        m = T.JointState()
+        m.name, m.position, m.velocity = names, pos, vel
+        return m
+
+    names = ["cart_slider", "pole_hinge"]
+    bad = {
+        topics.STATE: [joint_state(names, [0.0], [0.0, 0.0]), joint_state(names, [np.nan, 0.0], [0.0, 0.0]),
+                       joint_state(names, [0.0, 0.0], [np.inf, 0.0]), joint_state([], [], []),
+                       joint_state(["a", "b"], [0.0, 0.0], [0.0, 0.0]), joint_state(names, [], [])],
+        topics.COMMAND: [cv.array_to_multiarray(T, v, "force") for v in ([], [1.0, 2.0], [np.nan], [-np.inf])],
+        topics.MPC_COMMAND: [cv.array_to_multiarray(T, v, "force") for v in ([], [0.0, 0.0, 0.0], [np.inf],
+                                                                             [np.nan])],
+    }
+    deadline = time.monotonic() + 30
+    readers = {topics.STATE: 3, topics.COMMAND: 2, topics.MPC_COMMAND: 2}     # nodes + the monitor
+    while not all(p.get_subscription_count() >= readers[t] for t, p in pubs.items()):
+        assert time.monotonic() < deadline, "injector never matched the graph"
+        time.sleep(0.05)
+    upright(g)
+    before = {n: {k: v for k, v in g.diag(n).items() if k.startswith("rejected")} for n in
+              ("sim_node", "mpc_node", "blender_node")}
+    steps_before, t_start = diag_int(g, "sim_node", "steps"), g.sim_time()
+    rounds, longest = 40, max(len(m) for m in bad.values())
+    for i in range(rounds * longest):        # one message per topic every 4 ms: 750 bad messages a second
+        for topic, msgs in bad.items():
+            if i // longest < rounds and i % longest < len(msgs):
+                pubs[topic].publish(msgs[i % longest])
+        time.sleep(0.004)
+
+    def count(node, topic):
+        return int(g.diag(node).get(f"rejected[{topic}]", 0)) - int(before[node].get(f"rejected[{topic}]", 0))
+
+    sent = {t: rounds * len(m) for t, m in bad.items()}
+    want = {("sim_node", "command"): sent[topics.COMMAND], ("mpc_node", "state"): sent[topics.STATE],
+            ("blender_node", "state"): sent[topics.STATE], ("blender_node", "mpc/command"): sent[topics.MPC_COMMAND]}
+    try:
+        try:
+            g.wait_for(lambda: all(count(n, tp) == c for (n, tp), c in want.items()), 20, "every rejection counted")
+        except RuntimeError:
+            raise AssertionError({k: (count(*k), c) for k, c in want.items()})
+    finally:
+        node.destroy()
+    assert not g.poll(), "a node exited"
+    assert diag_int(g, "sim_node", "steps") > steps_before            # control continued
+    g.wait_sim_time(g.sim_time() + 1.0, 30)
+    assert theta_max(g, t_start) < 0.05
+
+
+def test_wire_format_read_by_independent_subscriber(tf_graph):
+    """A plain cyclonedds reader with its own IDL structs (ROS 2 type names and layouts) decodes
+    ``state`` (sensor_msgs/JointState) and ``command`` (std_msgs/Float64MultiArray)."""
+    script = os.path.join(os.path.dirname(__file__), "wire_idl.py")
+    proc = subprocess.run([sys.executable, script, str(tf_graph.domain_id), tf_graph.namespace, "10", "30"],
+                          capture_output=True, text=True, timeout=60,
+                          env={k: v for k, v in os.environ.items() if k != "CYCLONEDDS_URI"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout)
+    states, commands = got["states"], got["commands"]
+    assert len(states) >= 10 and len(commands) >= 10
+    for s in states:
+        assert s["name"] == ["cart_slider", "pole_hinge"] and s["effort"] == []
+        assert len(s["position"]) == 2 and len(s["velocity"]) == 2 and all(np.isfinite(s["position"]))
+        assert s["stamp"][0] >= 0 and 0 <= s["stamp"][1] < 1_000_000_000
+    stamps = [a + b * 1e-9 for a, b in (s["stamp"] for s in states)]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))          # one state per control period, in order
+    for c in commands:
+        assert c["dim"] == [["force", 1, 1]] and c["data_offset"] == 0
+        assert len(c["data"]) == 1 and np.isfinite(c["data"][0])
+
+
+def test_killed_mpc_falls_back_to_lqr_then_blends_again(tf_graph):
+    g = tf_graph
+    upright(g)
+    stale = 0.1                                              # blender stale_timeout (config)
+    to_lqr, to_blend = diag_int(g, "blender_node", "to_lqr"), diag_int(g, "blender_node", "to_blend")
+    assert g.diag("blender_node")["mode"] == "blend"
+    t_kill = g.sim_time()
+    g.kill_node("mpc_node", signal.SIGKILL)
+    g.wait_for(lambda: diag_int(g, "blender_node", "to_lqr") > to_lqr and
+               g.diag("blender_node")["mode"] == "lqr", 60, "the fallback to LQR")
+    d = g.diag("blender_node")
+    # Measured in ROS time: LQR alone from the first state more than stale_timeout after the last MPC command.
+    assert float(d["last_transition_t"]) - float(d["mpc_last_t"]) <= stale + 0.011
+    g.wait_sim_time(g.sim_time() + 2.0, 60)
+    # Up to stale_timeout the blender still mixes in the last (held) MPC command; the pole stays up.
+    assert theta_max(g, t_kill) < 0.2
+
+    g.start_node("mpc_node")
+    g.wait_for(lambda: diag_int(g, "blender_node", "to_blend") > to_blend and
+               g.diag("blender_node")["mode"] == "blend", START_S, "blending to resume")
+    g.wait_sim_time(g.sim_time() + 1.0, 60)
+    assert theta_max(g, t_kill) < 0.2
+    assert int(g.diag("blender_node")["mpc_commands"]) > 0
+    assert g.exit_codes["mpc_node"] == [-signal.SIGKILL]      # the kill is visible, not hidden
