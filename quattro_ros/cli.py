@@ -23,6 +23,19 @@ COMMANDS = {
 }
 
 
+def join_vector_values(argv, options):
+    """``--x0 -0.3,0,0.2,0`` -> ``--x0=-0.3,0,0.2,0``: argparse would take the value for an option."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in options and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = argparse.ArgumentParser(prog="quattro", description=__doc__.splitlines()[0])
@@ -40,7 +53,7 @@ def main(argv=None) -> int:
     module = importlib.import_module(COMMANDS[name][0])
     cmd_parser = argparse.ArgumentParser(prog=f"quattro {name}", description=COMMANDS[name][1])
     module.configure(cmd_parser)
-    args = cmd_parser.parse_args(argv[1:])
+    args = cmd_parser.parse_args(join_vector_values(argv[1:], getattr(module, "VECTOR_OPTIONS", ())))
     return int(module.run(args) or 0)
 
 

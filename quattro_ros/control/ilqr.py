@@ -20,8 +20,9 @@ has the wrong shape, is over its time budget) or no step size lowers the cost,
 that iteration falls back to the exact backward pass and counts a fallback.
 
 ``solve`` stops when the cost change passes ``SolverSettings.converged``
-(for an iLQR-TF step that does not lower the cost: when the cost it reaches
-is within that tolerance of the current one), after
+(after an iLQR-TF step, only if the exact prompt's expected decrease passes
+it too: a prediction that moves the front of the horizon too little must not
+end a solve whose tail still shows a gap), after
 ``max_iterations``, or when regularization exceeds ``mu_max`` without an
 accepted step.
 """
@@ -181,13 +182,22 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
     for it in range(settings.max_iterations):
         result.iterations = it + 1
         accepted = False
+        if use_tf and result.predicted_iterations >= settings.tf_max_predicted:
+            use_tf = False
+            result.fallbacks += 1
+            result.fallback_reasons.append(f"not converged after {settings.tf_max_predicted} predicted iterations; "
+                                           "finishing with exact iLQR")
         if use_tf:
             t0 = clock()
             if have_A < p:
                 A[T - p:], B[T - p:] = model.linearize(X[T - p:T], U[T - p:])
                 have_A = p
             t1 = clock()
-            ok, _, _, _, _ = backward(problem, A, B, X, U, mu, T - p, k, K)
+            ok, dV1, dV2, _, _ = backward(problem, A, B, X, U, mu, T - p, k, K)
+            # The exact prompt's own expected decrease: where the warm start is still
+            # off-optimal the tail shows it, so a predicted step may only end the solve
+            # when the tail is converged too.
+            tail_converged = settings.converged(dV1 + dV2, J)
             t2 = clock()
             timings["linearize"] += t1 - t0
             timings["backward"] += t2 - t1
@@ -200,24 +210,18 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
                 timings["predict"] += t3 - t2
                 accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
                 timings["forward"] += clock() - t3
-                if not accepted and settings.converged(Jn - J, J):
-                    # The paper's test |J_new - J| < eps on the predicted step: at the
-                    # optimum no step lowers the cost, and this one changes it by less
-                    # than the tolerance, so the plan is converged (and kept as it is).
-                    result.predicted_iterations += 1
-                    result.converged = True
-                    result.reason = "converged (predicted step within tolerance)"
-                    break
                 if not accepted:
                     raise PredictorError(f"no step size >= {settings.tf_min_alpha} lowered the cost with the "
                                          "predicted gains")
                 result.predicted_iterations += 1
+                predicted = True
             except PredictorError as exc:
                 if t3 is None:
                     timings["predict"] += clock() - t2
                 result.fallbacks += 1
                 result.fallback_reasons.append(str(exc))
         if not accepted:
+            predicted = False
             t0 = clock()
             if have_A < T:
                 A[:T - have_A], B[:T - have_A] = model.linearize(X[:T - have_A], U[:T - have_A])
@@ -247,7 +251,7 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
         X, U, J = Xn, Un, Jn
         have_A = 0
         mu = max(mu / settings.mu_factor, settings.mu_min)
-        if settings.converged(dJ, J):
+        if settings.converged(dJ, J) and (not predicted or tail_converged):
             result.converged = True
             result.reason = "converged"
             break

@@ -26,6 +26,10 @@ class SolverSettings:
     ``tf_min_alpha``: predicted gains are accepted only with a step size at least
     this large; a prediction that needs a tinier step is a poor one, and the
     exact pass does better with that iteration.
+    ``tf_max_predicted``: after this many predicted iterations in one solve without
+    convergence, the rest of the solve runs exact iLQR. Predictions are worst
+    far from the data (a cold start, a large disturbance), and there a few exact
+    Newton-like steps converge where many small predicted ones would not.
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
     the exact backward pass runs for that iteration (0 disables the budget).
     """
@@ -44,6 +48,7 @@ class SolverSettings:
     predictor_budget_ms: float = 0.0
     terminal_cost: str = "lqr"
     tf_min_alpha: float = 0.25
+    tf_max_predicted: int = 3
     alphas: tuple = field(init=False, repr=False)
 
     def converged(self, dJ: float, J: float) -> bool:
@@ -80,6 +85,8 @@ class SolverSettings:
             raise InputError("regularization needs 0 < mu_min <= mu_init <= mu_max and mu_factor > 1")
         if self.predictor_budget_ms < 0:
             raise InputError(f"predictor_budget_ms must be >= 0, got {self.predictor_budget_ms!r}")
+        if not isinstance(self.tf_max_predicted, int) or self.tf_max_predicted < 1:
+            raise InputError(f"tf_max_predicted must be an integer >= 1, got {self.tf_max_predicted!r}")
         if not 0 < self.tf_min_alpha <= 1:
             raise InputError(f"tf_min_alpha must be in (0, 1], got {self.tf_min_alpha!r}")
         self.alphas = tuple(0.5 ** i for i in range(self.line_search_steps))

@@ -10,6 +10,8 @@ from ..control.metrics import closed_loop_cost, evaluate_run
 from ..systems import DERIVATIVES, SYSTEMS, InputError, get_system
 from .factory import CONTROLLERS, REFERENCES, make_policy
 
+VECTOR_OPTIONS = ("--x0", "--fpga-fixed")  # values may start with '-'
+
 DEFAULT_X0 = {
     "cartpole": [0.3, 0.0, 0.4, 0.0],
     "quadrotor": [0.2, -0.2, 0.3, 0.0, 0.0, 0.0, 0.1, -0.1, 0.3, 0.0, 0.0, 0.0],

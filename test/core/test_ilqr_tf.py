@@ -93,10 +93,44 @@ def test_wrong_predictions_never_raise_the_cost():
     x0 = np.array([0.2, 0.0, 0.3, 0.0])
     settings = SolverSettings(max_iterations=5, solver="ilqr_tf", prompt_len=5)
     res = solve(prob, x0, np.zeros((30, 1)), settings, BrokenPredictor("wrong", 30, 5, 5))
-    # The first iteration's garbage gains find no step >= tf_min_alpha: the exact pass takes over.
-    assert res.fallbacks >= 1 and "lowered the cost with the predicted gains" in res.fallback_reasons[0]
+    # Garbage gains either find no step >= tf_min_alpha, or stall: the exact pass takes over.
+    assert res.fallbacks >= 1
+    assert all("lowered the cost with the predicted gains" in r or "predicted iterations" in r
+               for r in res.fallback_reasons)
+    assert res.predicted_iterations <= settings.tf_max_predicted
     assert res.cost < res.initial_cost and np.isfinite(res.cost)
     assert np.all(res.U <= system.u_max) and np.all(res.U >= system.u_min)
+
+
+def test_stalled_predictions_hand_over_to_exact_ilqr():
+    """A predictor that only ever makes tiny progress cannot hold a solve for max_iterations."""
+    system, prob = cartpole_problem()
+
+    class Timid:
+        """Exact K, but only 2% of the exact k: every step lowers the cost, by little."""
+
+        name = "timid"
+
+        def predict(self, x_err, prompt):
+            X = x_err + prob.Xref
+            U = np.zeros((30, 1))
+            for t in range(30):  # recover the nominal inputs from the states (m = 1, Newton)
+                for _ in range(6):
+                    r = prob.model.step(X[t], U[t]) - X[t + 1]
+                    _, B = prob.model.linearize(X[t:t + 1], U[t:t + 1])
+                    U[t] -= np.linalg.solve(B[0].T @ B[0], B[0].T @ r)
+            A, B = prob.model.linearize(X[:-1], U)
+            k, K = np.zeros((30, 1)), np.zeros((30, 1, 4))
+            backward(prob, A, B, X, U, 1e-6, 0, k, K)
+            return gains_to_tokens(0.02 * k[:25], K[:25])
+
+    x0 = np.array([0.2, 0.0, 0.3, 0.0])
+    settings = SolverSettings(max_iterations=10, solver="ilqr_tf", prompt_len=5, tf_max_predicted=3)
+    exact = solve(prob, x0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
+    res = solve(prob, x0, np.zeros((30, 1)), settings, Timid())
+    assert res.predicted_iterations == 3
+    assert any("predicted iterations" in r for r in res.fallback_reasons)
+    assert res.converged and res.cost <= exact.cost * (1 + 1e-6)
 
 
 def test_mpc_reports_fallbacks_and_backend():
