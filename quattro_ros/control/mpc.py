@@ -78,6 +78,7 @@ class MPCController:
         self._U = None
         self._t = None
         self._last = None
+        self._solves = 0
 
     # -- solving ---------------------------------------------------------------------------------
     def warm_start(self, t: float) -> np.ndarray:
@@ -101,6 +102,10 @@ class MPCController:
         problem = ilqr.Problem(self.model, self.cost, Xref, np.tile(self.system.u_goal, (T, 1)),
                                self.system.u_min, self.system.u_max)
         predictor = self.predictor if s.solver == "ilqr_tf" else None
+        self._solves += 1
+        refresh = predictor is not None and s.tf_refresh_every > 0 and self._solves % s.tf_refresh_every == 0
+        if refresh:
+            predictor = None
         res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward)
         solve_ms = (time.perf_counter() - start) * 1e3
         self._U, self._t = res.U, t
@@ -109,14 +114,15 @@ class MPCController:
             converged=res.converged, reason=res.reason, solver=s.solver, fallbacks=res.fallbacks,
             predicted_iterations=res.predicted_iterations, fallback_reasons=res.fallback_reasons,
             timings_ms=dict(res.timings_ms), solve_ms=solve_ms,
-            backend=getattr(predictor, "name", "none") if predictor is not None else "none")
+            backend=getattr(self.predictor, "name", "none") if s.solver == "ilqr_tf" and self.predictor is not None
+            else "none", extra={"refresh": refresh})
         self._last = report
         return report
 
     def warmup(self) -> float:
         """Run one throw-away solve so numba compilation never lands on a real control step."""
         start = time.perf_counter()
-        saved = (self._U, self._t, self._last)
+        saved = (self._U, self._t, self._last, self._solves)
         self.solve(self.system.x_goal + 1e-3, 0.0)
-        self._U, self._t, self._last = saved
+        self._U, self._t, self._last, self._solves = saved
         return time.perf_counter() - start

@@ -30,6 +30,11 @@ class SolverSettings:
     convergence, the rest of the solve runs exact iLQR. Predictions are worst
     far from the data (a cold start, a large disturbance), and there a few exact
     Newton-like steps converge where many small predicted ones would not.
+    ``tf_refresh_every``: with iLQR-TF, every N-th MPC solve runs exact iLQR (0:
+    never). Within a solve every accepted step lowers the cost, but a weak
+    predictor can stall short of the optimum and still pass the stopping test;
+    an exact solve now and then pulls the warm start back onto the optimum, and
+    the predicted steps that follow can only lower its cost.
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
     the exact backward pass runs for that iteration (0 disables the budget).
     """
@@ -49,6 +54,7 @@ class SolverSettings:
     terminal_cost: str = "lqr"
     tf_min_alpha: float = 0.25
     tf_max_predicted: int = 3
+    tf_refresh_every: int = 5
     alphas: tuple = field(init=False, repr=False)
 
     def converged(self, dJ: float, J: float) -> bool:
@@ -87,6 +93,8 @@ class SolverSettings:
             raise InputError(f"predictor_budget_ms must be >= 0, got {self.predictor_budget_ms!r}")
         if not isinstance(self.tf_max_predicted, int) or self.tf_max_predicted < 1:
             raise InputError(f"tf_max_predicted must be an integer >= 1, got {self.tf_max_predicted!r}")
+        if not isinstance(self.tf_refresh_every, int) or self.tf_refresh_every < 0:
+            raise InputError(f"tf_refresh_every must be an integer >= 0, got {self.tf_refresh_every!r}")
         if not 0 < self.tf_min_alpha <= 1:
             raise InputError(f"tf_min_alpha must be in (0, 1], got {self.tf_min_alpha!r}")
         self.alphas = tuple(0.5 ** i for i in range(self.line_search_steps))
