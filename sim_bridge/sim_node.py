@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
-from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, run_main
+from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main
 
 MODES = ("realtime", "lockstep")
 
@@ -99,7 +99,8 @@ class SimNode:
 
         self.clock_pub = self.node.create_publisher(topics.CLOCK_TYPE, topics.CLOCK, qos.CLOCK_PUB)
         self.state_pub = self.node.create_publisher(topics.STATE_TYPES[self.system], topics.STATE, qos.STATE)
-        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, self.on_command, qos.COMMAND)
+        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, self.on_command,
+                                      input_qos(qos.COMMAND))
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, qos.RESET)
         self.diag = Diagnostics(self.node)
 

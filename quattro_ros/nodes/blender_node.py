@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
-from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, run_main, stamp_of
+from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
 
 PARAMETERS = (
     Param("system", "cartpole", "system to control", read_only=True, choices=("cartpole", "quadrotor")),
@@ -78,11 +78,11 @@ class BlenderNode:
         # Cost before command: when both are pending, the cost of a solve is read before its command.
         self.node.create_subscription(topics.FLOAT64, topics.MPC_COST, self.on_cost, qos.COST)
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.MPC_COMMAND, self.on_mpc_command,
-                                      qos.COMMAND)
+                                      input_qos(qos.COMMAND))
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
                                       qos.REFERENCE)
         # The MPC's command subscription exists before the state one: ready when state matches.
-        self.node.create_subscription(topics.STATE_TYPES[s.name], topics.STATE, self.on_state, qos.STATE)
+        self.node.create_subscription(topics.STATE_TYPES[s.name], topics.STATE, self.on_state, input_qos(qos.STATE))
 
     @staticmethod
     def _check_eps(lo, hi):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from quattro_msgs_py import conversions as cv, qos, topics
 
@@ -32,6 +32,18 @@ def declare_all(node, params) -> dict:
                                            choices=list(p.choices) if p.choices else None,
                                            value_range=p.value_range)
             for p in params}
+
+
+# Reader-side history of the nodes' input topics (state, command, mpc/command). The reader's depth is
+# not part of QoS matching, so the writers keep the quattro_msgs_py.qos profiles. Each sample taken is
+# validated and counted (a flood of malformed messages is rejected one by one, not overwritten unseen
+# in a keep-last 10 cache while the node is busy or descheduled); the MPC solves only the newest
+# valid state of what it took, so a deep queue never turns into a backlog of stale solves.
+INPUT_DEPTH = 200
+
+
+def input_qos(profile):
+    return replace(profile, depth=max(profile.depth, INPUT_DEPTH))
 
 
 def names(params) -> set[str]:

@@ -7,9 +7,10 @@ solve, ``mpc/predicted_path`` (quadrotor positions over the horizon) and
 ``/diagnostics`` (solve time and phases, iterations, fallbacks, rejected
 messages, active backend and solver).
 
-Solves on each valid state (``rate_hz`` = 0) or on a ROS-time timer from the
-newest state. A state whose stamp is older than ``stale_timeout`` (ROS time)
-gets the safe hold command (the system's ``u_goal``) instead of a solve.
+Solves the newest valid state (``rate_hz`` = 0: once per spin, after every
+sample at hand was taken and validated, so a burst never queues stale solves)
+or on a ROS-time timer from the newest state. A state whose stamp is older
+than ``stale_timeout`` (ROS time) gets the safe hold command (the system's ``u_goal``) instead of a solve.
 
 Runtime changes of ``solver``, ``inference_backend``, ``model_path`` and
 ``fpga_transport`` load the new predictor on a worker thread; solves keep the
@@ -24,7 +25,7 @@ import time
 import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
-from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, run_main, stamp_of
+from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
 
 BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
 TRANSPORTS = ("cosim", "pynq", "xrt")
@@ -99,7 +100,8 @@ class MpcNode:
         self._loading = None               # description of the configuration being loaded
         self.backend_status = "exact iLQR"
         self.backend_error = ""
-        self.latest_state = None           # (x, stamp)
+        self.latest_state = None           # (x, stamp, perf_counter when received)
+        self.state_pending = False         # a valid state arrived that has not been solved yet
 
         # Load the requested predictor now (blocking is fine before we subscribe), then warm up.
         config = self._config({})
@@ -124,7 +126,7 @@ class MpcNode:
             self.node.create_timer(1.0 / rate, self.on_timer)
         # Subscribing to state last: a matched state subscription means "warmed up and ready".
         self.node.create_subscription(topics.STATE_TYPES[self.system.name], topics.STATE, self.on_state,
-                                      qos.STATE)
+                                      input_qos(qos.STATE))
 
     # ------------------------------------------------------------ predictor loading
     def _config(self, changes: dict) -> dict:
@@ -253,8 +255,8 @@ class MpcNode:
             return
         stamp = stamp_of(msg)
         self.latest_state = (x, stamp if stamp > 0 else self.node.now(), received)
-        if self.node.get_parameter("rate_hz") == 0:
-            self.control(received)
+        # rate_hz = 0: solved by run() once the samples at hand are all taken, the newest only.
+        self.state_pending = self.node.get_parameter("rate_hz") == 0
 
     def on_timer(self) -> None:
         self.control(time.perf_counter())
@@ -334,6 +336,9 @@ class MpcNode:
         from quattro_ros import middleware
         while middleware.ok():
             self.node.spin_once(0.05)
+            if self.state_pending:
+                self.state_pending = False
+                self.control(self.latest_state[2])
             self.diag.maybe_publish(self.diagnostic_values)
 
     def destroy(self) -> None:

@@ -4,9 +4,9 @@
 
 Each node runs as its own process (``python -m`` of its module, the same
 code as the ``sim_node`` / ``mpc_node`` / ``blender_node`` executables) in
-its own process group, in namespace ``/SYSTEM`` on a fresh random ROS domain
-id (``ROS_DOMAIN_ID`` when set), with ``config/SYSTEM.yaml`` as params file
-and ``use_sim_time`` on for the MPC and the blender. ``-p name:=value`` goes
+its own process group, in namespace ``/SYSTEM`` on a random ROS domain id on
+which no DDS participant answers (``ROS_DOMAIN_ID`` when set: used as is),
+with ``config/SYSTEM.yaml`` as params file and ``use_sim_time`` on for the MPC and the blender. ``-p name:=value`` goes
 to every node that declares ``name`` (``-p mpc_node:name:=value`` to one);
 an unknown name is an error. ``--mode lockstep`` also sets the blender's
 ``mpc_wait`` so that every command answers the MPC's solve of that state.
@@ -48,6 +48,42 @@ DEFAULT_DURATION = 10.0
 
 class LaunchError(ValueError):
     """A bad launch request (unknown parameter, system, mode...)."""
+
+
+DOMAIN_PROBE_S = 0.5        # wall s to listen for other participants before taking a random domain
+
+
+def domain_participants(domain_id: int, wait: float = DOMAIN_PROBE_S) -> int:
+    """How many DDS participants other than a probe of ours are on ``domain_id`` (listens up to
+    ``wait`` s; on loopback an existing participant answers a new one's announcement in ~30 ms)."""
+    from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsParticipant
+    from quattro_ros.middleware.dds_domain import participant
+    from quattro_ros.middleware.dds_node import _delete_entity
+
+    dp = participant(domain_id)
+    try:
+        reader = BuiltinDataReader(dp, BuiltinTopicDcpsParticipant)
+        me, seen = dp.guid, set()
+        deadline = time.monotonic() + wait
+        while True:
+            seen.update(s.key for s in reader.read(N=64) if s.key != me)
+            if seen or time.monotonic() >= deadline:
+                return len(seen)
+            time.sleep(0.02)
+    finally:
+        _delete_entity(dp)
+
+
+def pick_free_domain(exclude=(), wait: float = DOMAIN_PROBE_S, tries: int = 40) -> int:
+    """A random ROS domain id in 1..232, not in ``exclude``, on which no participant answered within
+    ``wait`` s: another graph (a test, a benchmark) on the same domain would mix its topics with ours."""
+    rng = random.SystemRandom()
+    candidates = [d for d in range(1, 233) if d not in set(exclude)]
+    rng.shuffle(candidates)
+    for d in candidates[:tries]:
+        if domain_participants(d, wait) == 0:
+            return d
+    raise LaunchError(f"no empty ROS domain found in {tries} random tries")
 
 
 def node_parameters() -> dict[str, set[str]]:
@@ -177,8 +213,10 @@ class Graph:
         self.system, self.mode, self.duration = system, mode, float(duration)
         self.namespace = namespace or "/" + system
         env_domain = os.environ.get("ROS_DOMAIN_ID", "").strip()
+        # An explicit domain (argument or ROS_DOMAIN_ID) is the caller's choice; a random one is
+        # checked to be empty first.
         self.domain_id = domain_id if domain_id is not None else (
-            int(env_domain) if env_domain else random.SystemRandom().randint(1, 232))
+            int(env_domain) if env_domain else pick_free_domain())
         self.config = data_dir("config") / f"{system}.yaml"
         self.routed = route_overrides(params)
         self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix=f"quattro-{system}-"))
@@ -309,6 +347,32 @@ class Graph:
 
     def wait_sim_time(self, t: float, timeout: float) -> None:
         self.wait_for(lambda: self.sim_time() >= t, timeout, f"sim time {t} s")
+
+    def reset(self, x0, timeout: float = 30.0) -> float:
+        """Reset the plant to ``x0`` through the ``reset`` topic; returns the sim time of the first
+        state the simulator published from ``x0``.
+
+        The reset is recognized in every state recorded since it was sent (a one-time event: a
+        window over the newest states can slide past it while this thread is descheduled, since
+        a lockstep graph publishes hundreds of states per wall second)."""
+        m = self.monitor
+        x0 = np.asarray(x0, dtype=float)
+        # The simulator's reset reader must be matched, else a reliable volatile write goes nowhere.
+        self.wait_for(lambda: m.reset_pub.get_subscription_count() >= 1, timeout, "the reset subscriber")
+        cursor, t_before = [len(m.states)], self.sim_time()
+        m.publish_reset(x0)
+        found = []
+
+        def seen() -> bool:
+            end = len(m.states)
+            for t, x, _ in m.states[cursor[0]:end]:
+                if t > t_before and np.allclose(x, x0, rtol=0.0, atol=1e-9):
+                    found.append(t)
+                    return True
+            cursor[0] = end
+            return False
+        self.wait_for(seen, timeout, f"the reset to {x0.tolist()}")
+        return found[0]
 
     def set_param(self, node: str, name: str, value, timeout: float = 10.0) -> tuple[bool, str]:
         from quattro_ros.middleware.param_client import ParameterClient

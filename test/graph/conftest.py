@@ -8,7 +8,6 @@ is importable, on rclpy.
 from __future__ import annotations
 
 import importlib.util
-import random
 import sys
 from pathlib import Path
 
@@ -27,12 +26,20 @@ MIDDLEWARES = [pytest.param("dds", id="dds"),
 
 
 def fresh_domain() -> int:
-    rng = random.SystemRandom()
-    while True:
-        d = rng.randint(1, 232)
-        if d not in _used:
-            _used.add(d)
-            return d
+    """A random domain id not used by this session and on which no participant answers (another
+    pytest run or benchmark on this machine may be using some)."""
+    from quattro_ros.tools.launch import pick_free_domain
+    d = pick_free_domain(exclude=_used)
+    _used.add(d)
+    return d
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Keep each phase's report on the item (``item.rep_call``) for fixtures that react to failures."""
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, f"rep_{rep.when}", rep)
 
 
 @pytest.fixture(scope="session")

@@ -14,14 +14,15 @@ import pytest
 from conftest import MIDDLEWARES, diag_int, fresh_domain, theta_max
 
 from quattro_ros.control.metrics import evaluate_run
+from quattro_ros.tools.launch import NODES
 
 X0 = [0.3, 0.0, 0.4, 0.0]
 START_S = 90.0          # wall s for a graph to start on a loaded machine
-# The tiny fixture model plans well enough for iLQR-TF alone (settles in ~2.5 s) but, mixed with LQR
-# by the default blend thresholds, its higher-cost plans keep w near 1 without settling. The iLQR-TF
-# graphs therefore run the blender MPC-only (w = 1 whenever J > 1e-6); the blend law itself is
-# exercised by the exact-iLQR runs and by the MPC kill / restart case (pure LQR, then back).
-MPC_ONLY = ["blender_node:eps_low:=0.0", "blender_node:eps_high:=1e-6"]
+# The iLQR-TF graphs run the blender with its default thresholds (config/cartpole.yaml: eps_low 0.05,
+# eps_high 1.0), as shipped. (They used to run it MPC-only, eps_high:=1e-6, because an earlier solver
+# stopped early on predicted steps and the tiny model's plans then kept w near 1 without settling;
+# control/ilqr.py now falls back to the exact pass when a predicted step does not lower the cost.)
+TF_BLEND: list[str] = []
 
 
 def settled(graph, since=-1.0) -> dict:
@@ -52,7 +53,7 @@ def test_ilqr_tf_fpga_at_launch_stabilizes_and_lockstep_is_deterministic(graph_f
     """Two lockstep runs, iLQR-TF on the fpga backend (cosim) set at launch: both stabilize and
     their state and command sequences, read off the topics, are identical."""
     params = ["solver:=ilqr_tf", "inference_backend:=fpga", "fpga_transport:=cosim", f"model_path:={tiny_model}",
-              *MPC_ONLY]
+              *TF_BLEND]
     graphs = [graph_factory("cartpole", "lockstep", params, duration=3.0, middleware=middleware) for _ in range(2)]
     for g in graphs:
         g.wait_for(lambda: g.exit_codes["sim_node"] == [0], START_S + 60, "the run to end")
@@ -75,22 +76,41 @@ def test_ilqr_tf_fpga_at_launch_stabilizes_and_lockstep_is_deterministic(graph_f
 
 
 @pytest.fixture(scope="module", params=MIDDLEWARES)
-def tf_graph(request, graph_factory, tiny_model):
-    """One long-running lockstep cart-pole graph, iLQR-TF with onnxruntime set at launch."""
-    g = graph_factory("cartpole", "lockstep", ["solver:=ilqr_tf", "inference_backend:=onnxruntime",
-                                               f"model_path:={tiny_model}", *MPC_ONLY], duration=0.0,
-                      middleware=request.param)
-    g.wait_sim_time(0.0, START_S)
-    return g
+def tf_graphs(request, graph_factory, tiny_model):
+    """Builds the long-running lockstep cart-pole graph (iLQR-TF, onnxruntime set at launch) that the
+    cases below share, and holds the current one."""
+    def build():
+        g = graph_factory("cartpole", "lockstep", ["solver:=ilqr_tf", "inference_backend:=onnxruntime",
+                                                   f"model_path:={tiny_model}", *TF_BLEND], duration=0.0,
+                          middleware=request.param)
+        g.wait_sim_time(0.0, START_S)
+        return g
+    holder = {"graph": None, "build": build}
+    yield holder
+    if holder["graph"] is not None:
+        holder["graph"].stop()
+
+
+@pytest.fixture
+def tf_graph(request, tf_graphs):
+    """The shared graph, if the previous case left it healthy; else a fresh one. A case that fails
+    (or leaves a node dead) takes the graph with it, so its failure does not cascade into the next."""
+    g = tf_graphs["graph"]
+    if g is not None and (g.poll() or set(g.procs) != set(NODES)):
+        g.stop()
+        g = None
+    if g is None:
+        g = tf_graphs["graph"] = tf_graphs["build"]()
+    yield g
+    rep = getattr(request.node, "rep_call", None)
+    if rep is None or not rep.passed:
+        g.stop()
+        tf_graphs["graph"] = None
 
 
 def run_from(graph, x0, seconds=3.0, timeout=60.0) -> float:
     """Reset the plant to x0, run ``seconds`` of sim time; returns the sim time of the reset."""
-    t_before = graph.sim_time()
-    graph.monitor.publish_reset(x0)
-    graph.wait_for(lambda: any(t > t_before and np.allclose(x, x0) for t, x, _ in graph.monitor.states[-50:]),
-                   timeout, "the reset")
-    t_reset = next(t for t, x, _ in reversed(graph.monitor.states) if np.allclose(x, x0))
+    t_reset = graph.reset(x0, timeout)
     graph.wait_sim_time(t_reset + seconds, timeout)
     return t_reset
 
