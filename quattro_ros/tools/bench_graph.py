@@ -12,8 +12,8 @@
    1 ms = 100 Hz, instead of its default 50 Hz). Missed control periods = periods in
    which no new command reached the simulator; CPU per node from
    ``/proc/<pid>/stat`` (utime + stime over the run's wall time, % of one core).
-3. The launch check: ``quattro launch cartpole`` with its defaults (realtime,
-   10 s): did the pole come up within 5 s.
+3. The launch check: ``quattro launch cartpole --json`` with its defaults
+   (realtime, 10 s) as a subprocess: did its JSON say the pole came up within 5 s.
 
 The realtime duration: ``--graph-duration`` where ``quattro bench`` offers it,
 else ``QUATTRO_BENCH_GRAPH_DURATION``, else 120 s; or run this module directly:
@@ -95,34 +95,53 @@ def sustained(system: str, solver: str, duration: float, extra=()) -> dict:
             "cpu_pct": {n: 100.0 * c / wall for n, c in cpu.items()},
             "solve_ms_p50": float(mpc.get("solve_ms_p50", "nan")), "solve_ms_p99": float(mpc.get("solve_ms_p99", "nan")),
             "backend": mpc.get("backend"), "backend_status": mpc.get("backend_status"),
+            "backend_error": mpc.get("backend_error"),
             "success": summary.get("success"), "final_state_error": summary.get("final_state_error"),
             "crashed": summary.get("crashed")}
 
 
 def launch_check(duration: float = 10.0) -> dict:
-    g = Graph("cartpole", "realtime", [], duration=duration)
+    """``quattro launch cartpole --json`` with its defaults, as a user runs it; reads its JSON summary."""
+    import json
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}     # its own empty random domain
     t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "quattro_ros.cli", "launch", "cartpole", "--json",
+                           "--duration", f"{duration:g}"], env=env, capture_output=True, text=True,
+                          timeout=duration * 3 + 180)
+    wall = time.monotonic() - t0
     try:
-        g.start()
-        g.wait_for(lambda: g.sim_time() >= 0, 300, "the first state")
-        started = time.monotonic() - t0
-        g.wait_for(lambda: g.exit_codes["sim_node"] == [0], duration * 3 + 60, "the launch run")
-        time.sleep(0.6)
-        s = g.summary()
-    finally:
-        g.stop()
-    return {"start_wall_s": started, "success": s.get("success"), "pole_up_within_5s": s.get("pole_up_within_5s"),
+        s = json.loads(proc.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return {"exit_code": proc.returncode, "success": False, "pole_up_within_5s": False, "wall_s": wall,
+                "settle_time_s": None, "solver": None, "backend": None, "start_wall_s": float("nan"),
+                "error": proc.stderr[-2000:]}
+    return {"exit_code": proc.returncode, "wall_s": wall, "start_wall_s": wall - duration,
+            "success": s.get("success"), "pole_up_within_5s": s.get("pole_up_within_5s"),
             "settle_time_s": s.get("settle_time_s"), "final_state_error": s.get("final_state_error"),
-            "solver": s["solve"]["solver"], "backend": s["solve"]["backend"], "crashed": s.get("crashed")}
+            "solver": s["solve"]["solver"], "backend": s["solve"]["backend"],
+            "backend_status": s["solve"]["backend_status"], "crashed": s.get("crashed")}
 
 
 def _duration(args) -> float:
-    value = getattr(args, "graph_duration", None) or getattr(args, "duration", None)
-    return float(value or os.environ.get("QUATTRO_BENCH_GRAPH_DURATION", DEFAULT_DURATION))
+    """``args.graph_duration`` (``quattro bench --graph-duration``, this module's ``--duration``), else
+    ``QUATTRO_BENCH_GRAPH_DURATION``, else 120 s. ``args.duration`` is not read: a ``--duration`` of
+    another suite must not set this one."""
+    value = getattr(args, "graph_duration", None)
+    if value is None:
+        value = os.environ.get("QUATTRO_BENCH_GRAPH_DURATION") or DEFAULT_DURATION
+    value = float(value)
+    if not value > 0:
+        raise ValueError(f"the graph benchmark's realtime duration must be > 0 s, got {value}")
+    return value
 
 
 def run_suite(args) -> dict:
+    from .factory import default_model_path
     duration = _duration(args)
+    model = default_model_path("cartpole")
+    shipped = {"path": str(model), "present": (model / "model.safetensors").exists()}
     over = graph_overhead()
     runs = [sustained("cartpole", "ilqr_tf", duration),
             sustained("quadrotor", "ilqr", duration, ["sim_node:control_every:=10"])]
@@ -145,8 +164,11 @@ def run_suite(args) -> dict:
                      for r in runs])
             + f"\n\nLaunch check (`quattro launch cartpole`, defaults, 10 s): pole up within 5 s: "
               f"**{check['pole_up_within_5s']}** (settled at {check['settle_time_s']} s, {check['solver']} / "
-              f"{check['backend']}, graph up {check['start_wall_s']:.1f} s after launch).")
-    return {"results": {"overhead": over, "sustained": runs, "launch_check": check, "duration_s": duration},
+              f"{check['backend']}, {check['wall_s']:.1f} s wall for the 10 s run, exit {check['exit_code']}).")
+    body += (f"\n\nCart-pole iLQR-TF model: {shipped['path']} "
+             + ("(shipped)." if shipped["present"] else "(absent: exact iLQR ran instead)."))
+    return {"results": {"overhead": over, "sustained": runs, "launch_check": check, "duration_s": duration,
+                        "cartpole_model": shipped},
             "markdown": body}
 
 
@@ -154,7 +176,8 @@ def main(argv=None) -> int:
     import argparse
     import json
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--duration", type=float, default=DEFAULT_DURATION, help="realtime run seconds (default 120)")
+    p.add_argument("--duration", "--graph-duration", dest="graph_duration", type=float, default=None,
+                   help="realtime run seconds (default: $QUATTRO_BENCH_GRAPH_DURATION, else 120)")
     p.add_argument("--out", default=None, help="write the JSON here")
     args = p.parse_args(argv)
     out = run_suite(args)
