@@ -210,6 +210,15 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
                 timings["predict"] += t3 - t2
                 accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
                 timings["forward"] += clock() - t3
+                if not accepted and tail_converged and abs(Jn - J) <= settings.tolerance_abs:
+                    # At the optimum no step lowers the cost. A predicted step that changes it by
+                    # less than the absolute tolerance, with the exact tail converged too, ends the
+                    # solve (the paper's |J_new - J| < eps) instead of paying for an exact pass
+                    # that could not do better; the plan is kept as it is.
+                    result.predicted_iterations += 1
+                    result.converged = True
+                    result.reason = "converged (predicted step within tolerance_abs)"
+                    break
                 if not accepted:
                     raise PredictorError(f"no step size >= {settings.tf_min_alpha} lowered the cost with the "
                                          "predicted gains")
