@@ -8,11 +8,15 @@ plain-data QoS, the ``(ok, reason)`` on-set callbacks, ``choices`` and
 """
 from __future__ import annotations
 
+import copy
 import importlib
+import signal
+import threading
+import time
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node as _RclpyNode
 from rclpy.parameter import Parameter as _RclpyParameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -20,7 +24,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from quattro_msgs_py import qos as q
 from quattro_msgs_py.definitions import MESSAGES, canonical_name
 
-from .params import Parameter, type_of, DOUBLE, DOUBLE_ARRAY, INTEGER, INTEGER_ARRAY
+from .params import Parameter, type_of, BOOL_ARRAY, DOUBLE, DOUBLE_ARRAY, INTEGER, INTEGER_ARRAY, STRING_ARRAY
+
+# rclpy infers BYTE_ARRAY for an empty list (Parameter.Type.from_parameter_value([])); our empty default
+# lists are double arrays (params.type_of), so those are declared with an explicit type.
+_ARRAY_TYPES = {DOUBLE_ARRAY: "DOUBLE_ARRAY", INTEGER_ARRAY: "INTEGER_ARRAY", BOOL_ARRAY: "BOOL_ARRAY",
+                STRING_ARRAY: "STRING_ARRAY"}
 
 
 def rclpy_qos(profile) -> QoSProfile:
@@ -55,27 +64,93 @@ class RclpyTypes:
 types = RclpyTypes()
 
 
+# Contexts of nodes created with a domain id other than the default context's (one rclpy context
+# is on one domain; rclpy.init(domain_id=...) only takes effect for the first node of a process).
+_contexts: dict = {}
+
+
+def _first_sigint_only_shuts_down() -> None:
+    """rclpy's SIGINT handler shuts the contexts down (ok() turns False, spin returns) and then calls the
+    handler it replaced; Python's default one would also raise KeyboardInterrupt wherever the main thread
+    is (in destroy(), say: exit code -2 under ros2 launch). Installed before rclpy.init, so that rclpy
+    chains to it: a SIGINT only shuts down; one more than a second later interrupts as usual (Ctrl-C under
+    ros2 launch reaches each node twice at once: from the terminal and from launch)."""
+    if threading.current_thread() is not threading.main_thread() \
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return
+    first = []
+
+    def on_sigint(signum, frame):
+        if first and time.monotonic() - first[0] > 1.0:
+            signal.default_int_handler(signum, frame)
+        first[:] = first or [time.monotonic()]
+        shutdown()
+    signal.signal(signal.SIGINT, on_sigint)
+
+
 def init(argv=None) -> None:
     if not rclpy.ok():
+        _first_sigint_only_shuts_down()
         rclpy.init(args=argv)
 
 
 def shutdown() -> None:
+    for context in list(_contexts.values()):
+        context.try_shutdown()
+    _contexts.clear()
     if rclpy.ok():
         rclpy.shutdown()
+
+
+def _context_for(argv, domain_id):
+    """The context for a node on ``domain_id``: the default one (initialized here if need be) when the
+    domain is its domain, else one context per extra domain. ``None`` stands for the default context."""
+    if not rclpy.ok():
+        _first_sigint_only_shuts_down()
+        rclpy.init(args=argv, domain_id=domain_id)
+        return None
+    if domain_id is None or int(domain_id) == rclpy.get_default_context().get_domain_id():
+        return None
+    context = _contexts.get(int(domain_id))
+    if context is None or not context.ok():
+        context = rclpy.Context()
+        rclpy.init(args=argv, context=context, domain_id=int(domain_id))
+        _contexts[int(domain_id)] = context
+    return context
 
 
 def ok() -> bool:
     return rclpy.ok()
 
 
+class _Publisher:
+    """An rclpy publisher whose publish() is a no-op once its context is shut down: SIGINT/SIGTERM shut it
+    down asynchronously, so a node's loop may publish once more before it sees ok() turn False."""
+
+    def __init__(self, publisher, context):
+        self._publisher, self._context = publisher, context
+
+    def publish(self, msg) -> None:
+        try:
+            self._publisher.publish(msg)
+        except Exception:   # rclpy's RCLError "publisher's context is invalid"
+            if self._context.ok():
+                raise
+
+    def __getattr__(self, name):
+        return getattr(self._publisher, name)
+
+
 class RclpyNode:
     backend = "rclpy"
 
     def __init__(self, name: str, namespace: str | None = None, argv=None, domain_id: int | None = None):
-        if not rclpy.ok():
-            rclpy.init(args=argv, domain_id=domain_id)
-        self._node = _RclpyNode(name, namespace=namespace or "")
+        context = _context_for(argv, domain_id)
+        self._node = _RclpyNode(name, namespace=namespace or "", context=context)
+        # One executor per node: rclpy.spin_once(node) would share the global executor between threads
+        # (e.g. quattro launch's Monitor thread) and is tied to the default context.
+        self._executor = SingleThreadedExecutor(context=context)
+        self._executor.add_node(self._node)
         self.name = self._node.get_name()
         self.namespace = self._node.get_namespace()
         self.fully_qualified_name = self._node.get_fully_qualified_name()
@@ -99,20 +174,43 @@ class RclpyNode:
                 descriptor.integer_range = [IntegerRange(
                     from_value=int(lo), to_value=int(hi), step=int(step[0] if step else 0))]
         self._accept_int_override_for_float(name, default)
-        value = self._node.declare_parameter(name, default, descriptor).value
+        if isinstance(default, (list, tuple)) and not default and spec.type in _ARRAY_TYPES:
+            value = self._declare_empty_array(name, getattr(_RclpyParameter.Type, _ARRAY_TYPES[spec.type]),
+                                              descriptor)
+        else:
+            value = self._node.declare_parameter(name, default, descriptor).value
         problem = spec.check(value)
         if problem:
             raise ValueError(problem)
         self._constraints[name] = spec
         return value
 
+    def _declare_empty_array(self, name, ptype, descriptor):
+        """Declare a statically typed array whose default is empty: typed declaration (takes an override),
+        then, without one, the empty value set explicitly (read_only applied after that)."""
+        descriptor.type = ptype.value
+        writable = copy.deepcopy(descriptor)   # rclpy keeps the descriptor object it is given
+        writable.read_only = False
+        value = self._node.declare_parameter(name, ptype, writable).value
+        if value is None:
+            self._node.set_parameters([_RclpyParameter(name, ptype, [])])
+            value = []
+        if descriptor.read_only:
+            self._node.set_descriptor(name, descriptor)
+        return list(value)
+
     def _accept_int_override_for_float(self, name, default) -> None:
-        # ROS rejects `-p dt:=1` for a double parameter; the DDS middleware accepts it, so do the same here.
+        # ROS rejects `-p dt:=1` for a double parameter (and `-p x0:=[0, 1]` for a double array); the DDS
+        # middleware accepts both, so do the same here.
         overrides = getattr(self._node, "_parameter_overrides", None)
-        if isinstance(default, float) and overrides and name in overrides:
-            override = overrides[name]
-            if override.type_ == _RclpyParameter.Type.INTEGER:
-                overrides[name] = _RclpyParameter(name, value=float(override.value))
+        if not overrides or name not in overrides:
+            return
+        override = overrides[name]
+        if isinstance(default, float) and override.type_ == _RclpyParameter.Type.INTEGER:
+            overrides[name] = _RclpyParameter(name, value=float(override.value))
+        elif isinstance(default, (list, tuple)) and type_of(default) == DOUBLE_ARRAY \
+                and override.type_ == _RclpyParameter.Type.INTEGER_ARRAY:
+            overrides[name] = _RclpyParameter(name, value=[float(v) for v in override.value])
 
     def get_parameter(self, name):
         return self._node.get_parameter(name).value
@@ -141,7 +239,7 @@ class RclpyNode:
 
     # ------------------------------------------------------------ graph
     def create_publisher(self, type_key, topic, qos=None):
-        return self._node.create_publisher(types[type_key], topic, rclpy_qos(qos))
+        return _Publisher(self._node.create_publisher(types[type_key], topic, rclpy_qos(qos)), self._node.context)
 
     def create_subscription(self, type_key, topic, callback, qos=None):
         return self._node.create_subscription(types[type_key], topic, callback, rclpy_qos(qos))
@@ -161,12 +259,26 @@ class RclpyNode:
     # ------------------------------------------------------------ execution
     def spin(self) -> None:
         try:
-            rclpy.spin(self._node)
+            self._executor.spin()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
 
     def spin_once(self, timeout_s=None) -> None:
-        rclpy.spin_once(self._node, timeout_sec=timeout_s)
+        # SIGINT/SIGTERM make rclpy shut the context down: the executor then raises ExternalShutdownException
+        # (or RCLError, "context is not valid"). Callers loop on ok(), now False, and may spin once more
+        # (e.g. to let writers deliver): after shutdown this only waits, as the DDS middleware's does.
+        if self._node.context.ok():
+            try:
+                self._executor.spin_once(timeout_sec=timeout_s)
+                return
+            except ExternalShutdownException:
+                pass
+            except Exception:
+                if self._node.context.ok():
+                    raise
+        time.sleep(min(max(timeout_s, 0.0), 1.0) if timeout_s is not None else 0.05)
 
     def destroy(self) -> None:
+        self._executor.remove_node(self._node)
+        self._executor.shutdown(timeout_sec=0.0)
         self._node.destroy_node()

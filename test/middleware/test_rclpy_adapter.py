@@ -43,11 +43,19 @@ class _Parameter:
         self.type_ = self.Type.INTEGER if isinstance(value, int) and not isinstance(value, bool) else self.Type.DOUBLE
 
 
+class _Executor:
+    def __init__(self, context=None): self.nodes = []
+    def add_node(self, node): self.nodes.append(node)
+    def remove_node(self, node): self.nodes.remove(node)
+    def shutdown(self, timeout_sec=None): pass
+
+
 class _Node:
-    def __init__(self, name, namespace=""):
+    def __init__(self, name, namespace="", context=None):
         self._name, self._ns = name, namespace or "/"
         self._parameter_overrides = {"dt": _Parameter("dt", 1)}
         self._params, self._callbacks, self.created = {}, [], []
+        self.context = None
 
     def get_name(self): return self._name
     def get_namespace(self): return self._ns
@@ -97,7 +105,8 @@ def adapter(monkeypatch):
         "rclpy": rclpy, "rclpy.qos": qos_mod,
         "rclpy.node": pytypes.SimpleNamespace(Node=_Node),
         "rclpy.parameter": pytypes.SimpleNamespace(Parameter=_Parameter),
-        "rclpy.executors": pytypes.SimpleNamespace(ExternalShutdownException=RuntimeError),
+        "rclpy.executors": pytypes.SimpleNamespace(ExternalShutdownException=RuntimeError,
+                                                   SingleThreadedExecutor=_Executor),
         "rcl_interfaces.msg": pytypes.SimpleNamespace(ParameterDescriptor=_Descriptor, SetParametersResult=_Msg,
                                                       FloatingPointRange=_Range, IntegerRange=_Range),
         "rcl_interfaces": pytypes.ModuleType("rcl_interfaces"),
@@ -109,8 +118,12 @@ def adapter(monkeypatch):
     monkeypatch.delitem(sys.modules, "quattro_ros.middleware.rclpy_node", raising=False)
     monkeypatch.setenv("QUATTRO_MIDDLEWARE", "rclpy")
     from quattro_ros import middleware
+    # `from . import rclpy_node` reuses the package attribute when there is one: drop it (a real rclpy_node
+    # imported earlier comes back at teardown) so the stand-in is imported, and drop the stand-in after.
+    monkeypatch.delattr(middleware, "rclpy_node", raising=False)
     yield middleware
     sys.modules.pop("quattro_ros.middleware.rclpy_node", None)
+    middleware.__dict__.pop("rclpy_node", None)
 
 
 def test_rclpy_adapter(adapter):
