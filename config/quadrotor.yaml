@@ -15,7 +15,7 @@
     system: quadrotor
     horizon: 50
     dt: 0.01
-    solver: ilqr_tf
+    solver: ilqr                            # realtime default: with analytic derivatives exact iLQR is faster than one inference (BENCHMARKS.md); -p solver:=ilqr_tf to use the model
     prompt_len: 1
     inference_backend: torch
     fpga_transport: cosim

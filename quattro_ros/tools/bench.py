@@ -195,6 +195,7 @@ def configure(p):
     p.add_argument("--seed", type=int, default=1, help="seed of the quadrotor's held-out starts")
     p.add_argument("--starts", type=int, default=0, help="closed-loop starts per system (0: the full sets)")
     p.add_argument("--skip-closed-loop", action="store_true")
+    p.add_argument("--graph-duration", type=float, default=None, help="graph suite: seconds of sustained realtime")
     p.add_argument("--out-dir", default="bench_results")
     p.add_argument("--no-markdown", action="store_true", help="do not touch BENCHMARKS.md")
 
