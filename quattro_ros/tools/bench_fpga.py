@@ -77,5 +77,5 @@ def run_suite(args) -> dict:
                          "fallbacks"],
                         [(r["model_name"], k, f"{v.get('final_state_error', float('nan')):.2e}",
                           v.get("duration_s", "-"), f"{v.get('predicted_fraction', 0):.0%}", v.get("fallbacks", "-"))
-                         for r in out for k, v in r["closed_loop"].items()]))
+                         for r in out for k, v in r.get("closed_loop", {}).items()]))
     return {"results": out, "markdown": "\n".join(md)}
