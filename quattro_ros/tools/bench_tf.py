@@ -257,7 +257,7 @@ def run_suite(args) -> dict:
             if args.starts:
                 starts = starts[np.random.default_rng(0).choice(len(starts), min(args.starts, len(starts)),
                                                                 replace=False)]
-            for path in models:
+            for path in [p for p in models if p.name == name]:  # the default (shipped) model of each system
                 out["closed_loop"][f"{path.name}"] = closed_loop(name, path, "torch", starts,
                                                                  5.0 if name == "cartpole" else 6.0)
                 print(path.name, out["closed_loop"][path.name], file=sys.stderr)
