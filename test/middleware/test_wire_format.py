@@ -1,8 +1,10 @@
 """What the DDS middleware puts on the wire, read by a plain cyclonedds subscriber that shares no code
 with the package: its own IDL structs (ROS 2 type names and common_interfaces layouts), its own
 loopback configuration. The middleware side runs in a child process."""
+import importlib.util
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import pytest
 
@@ -16,56 +18,14 @@ from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
 
-CONFIG = """<CycloneDDS><Domain id="any"><General><Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>
-<AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex>
-<MaxAutoParticipantIndex>31</MaxAutoParticipantIndex><Peers><Peer address="127.0.0.1"/></Peers></Discovery>
-</Domain></CycloneDDS>"""
-
-
-@annotate.final
-@dataclass
-class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
-    sec: t.int32 = 0
-    nanosec: t.uint32 = 0
-
-
-@annotate.final
-@dataclass
-class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
-    stamp: Time = field(default_factory=Time)
-    frame_id: str = ""
-
-
-@annotate.final
-@dataclass
-class JointState(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
-    header: Header = field(default_factory=Header)
-    name: t.sequence[str] = field(default_factory=list)
-    position: t.sequence[t.float64] = field(default_factory=list)
-    velocity: t.sequence[t.float64] = field(default_factory=list)
-    effort: t.sequence[t.float64] = field(default_factory=list)
-
-
-@annotate.final
-@dataclass
-class MultiArrayDimension(IdlStruct, typename="std_msgs::msg::dds_::MultiArrayDimension_"):
-    label: str = ""
-    size: t.uint32 = 0
-    stride: t.uint32 = 0
-
-
-@annotate.final
-@dataclass
-class MultiArrayLayout(IdlStruct, typename="std_msgs::msg::dds_::MultiArrayLayout_"):
-    dim: t.sequence[MultiArrayDimension] = field(default_factory=list)
-    data_offset: t.uint32 = 0
-
-
-@annotate.final
-@dataclass
-class Float64MultiArray(IdlStruct, typename="std_msgs::msg::dds_::Float64MultiArray_"):
-    layout: MultiArrayLayout = field(default_factory=MultiArrayLayout)
-    data: t.sequence[t.float64] = field(default_factory=list)
+# The independent structs and loopback config live beside the graph's wire test (test/graph/wire_idl.py,
+# which also runs as a standalone reader); loaded by path, so neither test imports the package.
+_spec = importlib.util.spec_from_file_location("wire_idl", Path(__file__).resolve().parents[1] / "graph" / "wire_idl.py")
+wire_idl = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(wire_idl)
+CONFIG, Time, Header, JointState = wire_idl.CONFIG, wire_idl.Time, wire_idl.Header, wire_idl.JointState
+MultiArrayDimension, MultiArrayLayout = wire_idl.MultiArrayDimension, wire_idl.MultiArrayLayout
+Float64MultiArray = wire_idl.Float64MultiArray
 
 
 @annotate.final
