@@ -217,10 +217,7 @@ class BlenderNode:
         return values, level, message
 
     def destroy(self) -> None:
-        try:
-            self.diag.maybe_publish(self.diagnostic_values, force=True)
-        except Exception:  # noqa: BLE001
-            pass
+        self.diag.publish_final(self.diagnostic_values)
         self.node.destroy()
 
 

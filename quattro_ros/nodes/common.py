@@ -97,6 +97,13 @@ class Diagnostics:
         self.pub.publish(cv.diagnostic_array(self.node.types, self.node.fully_qualified_name, values, level,
                                              message, stamp=max(self.node.now(), 0.0)))
 
+    def publish_final(self, values_fn) -> None:
+        """A last status on the way out; shutting down may already have closed the middleware."""
+        try:
+            self.maybe_publish(values_fn, force=True)
+        except Exception:  # noqa: BLE001
+            pass
+
 
 def stamp_of(msg) -> float:
     """Seconds in the message's header stamp (0.0 when it has none)."""

@@ -346,10 +346,7 @@ class MpcNode:
         if path:
             np.savez(path, solve_ms=np.array(self.solve_ms), callback_ms=np.array(self.callback_ms),
                      iterations=np.array(self.iterations), t=np.array(self.stamps))
-        try:
-            self.diag.maybe_publish(self.diagnostic_values, force=True)
-        except Exception:  # noqa: BLE001
-            pass
+        self.diag.publish_final(self.diagnostic_values)
         self.node.destroy()
 
 
