@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quattro_ros.control.metrics import evaluate_run
 from quattro_ros.systems.base import System
 
 from .physics import Physics
@@ -31,6 +32,11 @@ class ClosedLoopRun:
     t_final: float
     infos: list = field(default_factory=list)
     wall_s: float = 0.0
+
+    def evaluate(self, system_name: str, tracking: bool = False) -> dict:
+        """``control.metrics.evaluate_run`` over the samples plus the final state."""
+        return evaluate_run(system_name, np.append(self.t, self.t_final), np.vstack([self.X, self.x_final]),
+                            np.vstack([self.Xref, self.Xref[-1:]]), tracking=tracking)
 
 
 def run_closed_loop(system: System, policy, x0, duration: float, reference=None,

@@ -1,7 +1,6 @@
 """PyTorch gain predictor (CPU by default, CUDA on request)."""
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 

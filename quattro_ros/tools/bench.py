@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..systems import get_system, make_model
+from ..systems import get_system
 from .benchmarks_md import machine, machine_line, table, write_section
 from .factory import make_mpc
 
@@ -117,7 +117,6 @@ def bench_iteration(args) -> dict:
 
 def bench_correctness(args) -> dict:
     from sim_bridge.closed_loop import run_closed_loop
-    from ..control.metrics import evaluate_run
     from ..control.policies import MPCPolicy
     from ..learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
     out = {}
@@ -131,8 +130,7 @@ def bench_correctness(args) -> dict:
         for x0 in starts:
             mpc.reset()
             run = run_closed_loop(system, MPCPolicy(mpc), x0, 5.0 if name == "cartpole" else 6.0)
-            m = evaluate_run(name, np.append(run.t, run.t_final), np.vstack([run.X, run.x_final]),
-                             np.vstack([run.Xref, run.Xref[-1:]]))
+            m = run.evaluate(name)
             ok += m["success"]
             worst = max(worst, m["final_state_error"])
             settle.append(m["settle_time_s"])

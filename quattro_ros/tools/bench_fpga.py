@@ -24,7 +24,6 @@ CHECK_STARTS = {"cartpole": ([0.3, 0.0, 0.4, 0.0], 2.0),
 
 def closed_loop_width(system_name: str, model_path, width) -> dict:
     from sim_bridge.closed_loop import run_closed_loop
-    from ..control.metrics import evaluate_run
     from ..control.policies import MPCPolicy
     from .factory import make_mpc
     system = get_system(system_name)
@@ -36,8 +35,7 @@ def closed_loop_width(system_name: str, model_path, width) -> dict:
         return {"error": notes[0]}
     x0, duration = CHECK_STARTS[system_name]
     run = run_closed_loop(system, MPCPolicy(mpc), np.array(x0), duration)
-    m = evaluate_run(system_name, np.append(run.t, run.t_final), np.vstack([run.X, run.x_final]),
-                     np.vstack([run.Xref, run.Xref[-1:]]))
+    m = run.evaluate(system_name)
     its = sum(i["iterations"] for i in run.infos)
     return {"final_state_error": m["final_state_error"], "duration_s": duration,
             "predicted_fraction": sum(i["predicted_iterations"] for i in run.infos) / max(its, 1),

@@ -88,7 +88,7 @@ def latency(system_name: str, model_path, backends, calls: int) -> list:
 def closed_loop(system_name: str, model_path, backend: str, starts, duration: float) -> dict:
     """Exact iLQR and iLQR-TF from the same starts in MuJoCo: success, iterations, cost."""
     from sim_bridge.closed_loop import run_closed_loop
-    from ..control.metrics import closed_loop_cost, evaluate_run
+    from ..control.metrics import closed_loop_cost
     from ..control.policies import MPCPolicy
     system = get_system(system_name)
     out = {}
@@ -101,8 +101,7 @@ def closed_loop(system_name: str, model_path, backend: str, starts, duration: fl
         for x0 in starts:
             mpc.reset()
             run = run_closed_loop(system, MPCPolicy(mpc), x0, duration)
-            m = evaluate_run(system_name, np.append(run.t, run.t_final), np.vstack([run.X, run.x_final]),
-                             np.vstack([run.Xref, run.Xref[-1:]]))
+            m = run.evaluate(system_name)
             ok += m["success"]
             worst = max(worst, m["final_state_error"])
             iters.append(np.mean([i["iterations"] for i in run.infos]))
@@ -304,7 +303,7 @@ def run_suite(args) -> dict:
                         [(r["system"], r["model"], r["derivatives"], f"{r['per_iteration_ms']:.3f}",
                           f"{r['u_mse_median']:.3g} ({r['u_mse_p10']:.2g}-{r['u_mse_p90']:.2g})")
                          for r in out["sweep"]]))
-        md.append(f"\nExact iLQR with MuJoCo FD, same states: " +
+        md.append("\nExact iLQR with MuJoCo FD, same states: " +
                   ", ".join(f"{k} {v:.3f} ms/iter" for k, v in exact_ms.items()))
     if out.get("crossover"):
         png = Path(args.out_dir) / "tf_crossover.png"

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from ..control.metrics import closed_loop_cost, evaluate_run
+from ..control.metrics import closed_loop_cost
 from ..systems import DERIVATIVES, SYSTEMS, InputError, get_system
 from .factory import CONTROLLERS, REFERENCES, make_policy
 
@@ -70,8 +70,7 @@ def configure(p):
 
 def summarize(system, run, infos, controller: str, args, notes) -> dict:
     tracking = args.reference != "hover"
-    metrics = evaluate_run(system.name, np.append(run.t, run.t_final), np.vstack([run.X, run.x_final]),
-                           np.vstack([run.Xref, run.Xref[-1:]]), tracking=tracking)
+    metrics = run.evaluate(system.name, tracking=tracking)
     solves = [i for i in infos if "solve_ms" in i]
     solve_ms = np.array([i["solve_ms"] for i in solves]) if solves else np.zeros(0)
     iters = np.array([i["iterations"] for i in solves]) if solves else np.zeros(0)

@@ -14,25 +14,21 @@ from quattro_ros.tools.factory import make_mpc, make_policy
 from sim_bridge.closed_loop import run_closed_loop
 
 
-def evaluate(name, run):
-    return evaluate_run(name, np.append(run.t, run.t_final), np.vstack([run.X, run.x_final]),
-                        np.vstack([run.Xref, run.Xref[-1:]]))
+def warm_exact_mpc(name):
+    system = get_system(name)
+    mpc, _ = make_mpc(system, "ilqr")
+    mpc.warmup()
+    return system, mpc
 
 
 @pytest.fixture(scope="module")
 def cartpole_mpc():
-    system = get_system("cartpole")
-    mpc, _ = make_mpc(system, "ilqr")
-    mpc.warmup()
-    return system, mpc
+    return warm_exact_mpc("cartpole")
 
 
 @pytest.fixture(scope="module")
 def quad_mpc():
-    system = get_system("quadrotor")
-    mpc, _ = make_mpc(system, "ilqr")
-    mpc.warmup()
-    return system, mpc
+    return warm_exact_mpc("quadrotor")
 
 
 def test_grid_has_the_papers_441_starts():
@@ -50,7 +46,7 @@ def test_cartpole_stabilizes_from_grid_starts(cartpole_mpc):
     for i in sample:
         mpc.reset()
         run = run_closed_loop(system, MPCPolicy(mpc), grid[i], 5.0)
-        m = evaluate("cartpole", run)
+        m = run.evaluate("cartpole")
         assert m["success"], f"start {grid[i]} did not settle within 5 s: {m}"
         assert abs(run.x_final[2]) < 0.01 and abs(run.x_final[0]) < 0.05
 
@@ -61,7 +57,7 @@ def test_quadrotor_hovers_from_latin_hypercube_starts(quad_mpc):
     for x0 in starts[np.random.default_rng(3).choice(100, 4, replace=False)]:
         mpc.reset()
         run = run_closed_loop(system, MPCPolicy(mpc), x0, 6.0)
-        m = evaluate("quadrotor", run)
+        m = run.evaluate("quadrotor")
         assert m["success"], f"start {x0} did not hover: {m}"
         assert m["steady_state_error"] < 0.005 and m["settle_time_s"] <= 5.0
         # Hover height reached exactly: no sag from a wrong mass.
@@ -83,7 +79,7 @@ def test_figure_eight_tracking():
     system = mpc.system
     x0 = mpc.reference.sample(0.0, system.dt, 1)[0]
     run = run_closed_loop(system, policy, x0, 8.0, reference=mpc.reference)
-    m = evaluate_run("quadrotor", run.t, run.X, run.Xref, tracking=True)
+    m = evaluate_run("quadrotor", run.t, run.X, run.Xref, tracking=True)  # a moving reference: no final sample
     assert m["success"] and m["tracking_rms_error"] < 0.05, m
 
 

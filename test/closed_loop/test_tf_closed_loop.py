@@ -5,10 +5,9 @@ not fallen back), and the closed loop must meet the same thresholds as exact
 iLQR from the same starts. The full sets and the iteration / cost ratios are
 in ``quattro bench tf``.
 """
-import numpy as np
 import pytest
 
-from quattro_ros.control.metrics import closed_loop_cost, evaluate_run
+from quattro_ros.control.metrics import closed_loop_cost
 from quattro_ros.control.policies import MPCPolicy
 from quattro_ros.learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
 from quattro_ros.systems import get_system
@@ -37,8 +36,7 @@ def test_shipped_model_controls_the_plant(name):
         for label, mpc in (("tf", tf), ("exact", exact)):
             mpc.reset()
             run = run_closed_loop(system, MPCPolicy(mpc), x0, duration)
-            m = evaluate_run(name, np.append(run.t, run.t_final), np.vstack([run.X, run.x_final]),
-                             np.vstack([run.Xref, run.Xref[-1:]]))
+            m = run.evaluate(name)
             its = sum(i["iterations"] for i in run.infos)
             predicted = sum(i["predicted_iterations"] for i in run.infos)
             cost = closed_loop_cost(run.X, run.U, run.Xref, system.u_goal, system.cost.Q, system.cost.R)

@@ -1,6 +1,5 @@
 """The float kernel, through the cosim transport, against PyTorch's decode()."""
 import numpy as np
-import pytest
 import torch
 
 from conftest import float_backend, needs_compiler, recorded_inputs

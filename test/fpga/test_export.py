@@ -4,7 +4,6 @@ import subprocess
 
 import numpy as np
 import pytest
-import torch
 
 from conftest import REPO, needs_compiler
 

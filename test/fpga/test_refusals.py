@@ -1,6 +1,5 @@
 """What the fpga backend refuses, and how it says so."""
 import importlib.util
-import os
 
 import numpy as np
 import pytest
