@@ -16,10 +16,13 @@ import numpy as np
 
 
 @nb.njit(cache=True)
-def _cholesky_solve(H, G, out):
-    """out = H^-1 G for a small SPD H [m, m], G [m, c]; False if H is not positive definite."""
+def _cholesky_solve(H, G, out, L, y):
+    """out = H^-1 G for a small SPD H [m, m], G [m, c]; False if H is not positive definite.
+
+    Scratch (no allocation per step): L [m, m], y [m]. The diagonal of L holds the
+    reciprocals of the factor's pivots, so the solves multiply instead of divide.
+    """
     m = H.shape[0]
-    L = np.zeros((m, m))
     for i in range(m):
         for j in range(i + 1):
             acc = H[i, j]
@@ -28,22 +31,21 @@ def _cholesky_solve(H, G, out):
             if i == j:
                 if not acc > 1e-12:  # also catches NaN
                     return False
-                L[i, i] = np.sqrt(acc)
+                L[i, i] = 1.0 / np.sqrt(acc)
             else:
-                L[i, j] = acc / L[j, j]
+                L[i, j] = acc * L[j, j]
     c = G.shape[1]
-    y = np.empty(m)
     for col in range(c):
         for i in range(m):
             acc = G[i, col]
             for q in range(i):
                 acc -= L[i, q] * y[q]
-            y[i] = acc / L[i, i]
+            y[i] = acc * L[i, i]
         for i in range(m - 1, -1, -1):
             acc = y[i]
             for q in range(i + 1, m):
                 acc -= L[q, i] * out[q, col]
-            out[i, col] = acc / L[i, i]
+            out[i, col] = acc * L[i, i]
     return True
 
 
@@ -141,6 +143,8 @@ def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k,
     G = np.empty((m, 1 + n))
     sol = np.empty((m, 1 + n))
     free = np.empty(m, dtype=np.bool_)
+    L = np.empty((m, m))
+    y = np.empty(m)
     dV1 = 0.0
     dV2 = 0.0
     for t in range(T - 1, t_stop - 1, -1):
@@ -156,7 +160,7 @@ def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k,
             G[i, 0] = Qu[i]
             for j in range(n):
                 G[i, 1 + j] = Qux[i, j]
-        if not _cholesky_solve(H, G, sol):
+        if not _cholesky_solve(H, G, sol, L, y):
             return False, 0.0, 0.0
         # Hold inputs that sit on a bound and would be pushed past it.
         any_clamped = False
@@ -175,7 +179,7 @@ def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k,
                 if not free[i]:
                     for j in range(1 + n):
                         G[i, j] = 0.0
-            if not _cholesky_solve(H, G, sol):
+            if not _cholesky_solve(H, G, sol, L, y):
                 return False, 0.0, 0.0
         kt, Kt = k[t], K[t]
         for i in range(m):

@@ -19,6 +19,7 @@ class AnalyticModel(DynamicsModel):
         self.n, self.m, self.dt = n, m, float(dt)
         self.integrator = integrator
         self._method = ig.METHODS[integrator]
+        self._rows, self._cols = ig.structure(self.sid, n, m, self.p)
 
     def step(self, x, u):
         out = np.empty(self.n)
@@ -31,7 +32,7 @@ class AnalyticModel(DynamicsModel):
         A = np.empty((N, self.n, self.n))
         B = np.empty((N, self.n, self.m))
         ig.linearize(self.sid, self._method, np.ascontiguousarray(X[:N]), np.ascontiguousarray(U),
-                     self.p, self.dt, A, B)
+                     self.p, self.dt, self._rows, self._cols, A, B)
         return A, B
 
     def rollout(self, x0, U):

@@ -33,7 +33,9 @@ def dynamics(x, u, p, out):
 
 
 @nb.njit(cache=True)
-def jacobian(x, u, p, fx, fu):
+def jacobian(x, u, p, out, fx, fu):
+    # xdot from ``dynamics``: with four states the repeated sin and cos cost next to nothing.
+    dynamics(x, u, p, out)
     mc, mp, l, g = p[0], p[1], p[2], p[3]
     M = mc + mp
     s, c = np.sin(x[2]), np.cos(x[2])

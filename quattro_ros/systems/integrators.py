@@ -3,8 +3,8 @@
 A continuous model is a pair of numba functions over a parameter vector ``p``,
 reached through the table in ``kernels`` by a system id ``sid``:
 
-    f(x [n], u [m], p, out [n])                 writes xdot
-    jac(x [n], u [m], p, fx [n, n], fu [n, m])  writes df/dx, df/du
+    f(x [n], u [m], p, out [n])                          writes xdot
+    jac(x [n], u [m], p, out [n], fx [n, n], fu [n, m])  writes xdot, df/dx, df/du
 
 ``jac`` writes every entry that can be non-zero, always the same ones; the
 kernels hand it buffers zeroed once, so it need not clear them per call.
@@ -23,19 +23,6 @@ from .kernels import continuous_jacobian as jac
 
 EULER, RK4 = 0, 1
 METHODS = {"euler": EULER, "rk4": RK4}
-
-
-@nb.njit(cache=True)
-def _matmul_sparse_left(Amat, Bmat, out):
-    """out = Amat @ Bmat, skipping zero entries of Amat (model Jacobians are sparse)."""
-    r, c = Amat.shape[0], Bmat.shape[1]
-    out[:, :] = 0.0
-    for i in range(r):
-        for k in range(Amat.shape[1]):
-            a = Amat[i, k]
-            if a != 0.0:
-                for j in range(c):
-                    out[i, j] += a * Bmat[k, j]
 
 
 @nb.njit(cache=True)
@@ -67,17 +54,45 @@ def step(sid, method, x, u, p, h, out):
 
 
 @nb.njit(cache=True)
-def _step_jacobian(sid, method, x, u, p, h, A, B, wn, wnn, wnm):
+def structure(sid, n, m, p):
+    """Rows and columns of the entries of df/dx that ``jac`` writes (its sparsity pattern).
+
+    Found by filling J [n, n+m] with NaN and seeing what one call overwrites, so a
+    model needs no separate declaration of its pattern (the written entries do not
+    depend on the point).
+    """
+    x, u = np.zeros(n), np.zeros(m)
+    J = np.full((n, n + m), np.nan)
+    jac(sid, x, u, p, np.empty(n), J[:, :n], J[:, n:])
+    count = 0
+    for i in range(n):
+        for q in range(n):
+            if not np.isnan(J[i, q]):
+                count += 1
+    rows = np.empty(count, dtype=np.int64)
+    cols = np.empty(count, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        for q in range(n):
+            if not np.isnan(J[i, q]):
+                rows[count], cols[count] = i, q
+                count += 1
+    return rows, cols
+
+
+@nb.njit(cache=True)
+def _step_jacobian(sid, method, x, u, p, h, A, B, rows, cols, wn, fx, fu, D, Dn, S):
     """A = d step / dx [n, n], B = d step / du [n, m] at (x, u).
 
-    Scratch: wn [2, n], wnn [4, n, n], wnm [4, n, m]; wnn[0] and wnm[0] (fx, fu)
-    must be zero on the first call (see the module docstring).
+    RK4 as the chain rule on the stage derivatives D_s = d k_s / d(x, u) [n, n+m]:
+    k_s = f(x + c_s h k_{s-1}, u) gives D_s = [fx_s | fu_s] + c_s h fx_s D_{s-1}, and
+    [A | B] = [I | 0] + h/6 (D_1 + 2 D_2 + 2 D_3 + D_4). The product with fx_s only
+    visits its structural non-zeros (rows, cols from ``structure``). Scratch: wn [2, n],
+    fx [n, n] and fu [n, m] (zero outside the pattern), D, Dn, S [n, n+m].
     """
     n, m = x.shape[0], u.shape[0]
-    fx, dkx, sx, dxs = wnn[0], wnn[1], wnn[2], wnn[3]
-    fu, dku, su, dus = wnm[0], wnm[1], wnm[2], wnm[3]
     k, xs = wn[0], wn[1]
-    jac(sid, x, u, p, fx, fu)
+    jac(sid, x, u, p, k, fx, fu)
     if method == EULER:
         for i in range(n):
             for j in range(n):
@@ -86,49 +101,51 @@ def _step_jacobian(sid, method, x, u, p, h, A, B, wn, wnn, wnm):
             for j in range(m):
                 B[i, j] = h * fu[i, j]
         return
-    # Stage derivatives dk_s/dx, dk_s/du and the weighted sums that give A, B.
-    dkx[:, :] = fx
-    sx[:, :] = fx
-    dku[:, :] = fu
-    su[:, :] = fu
-    f(sid, x, u, p, k)
-    for s in range(3):
-        c = 1.0 if s == 2 else 0.5
-        w = 1.0 if s == 2 else 2.0
-        for i in range(n):
-            xs[i] = x[i] + c * h * k[i]
-            for j in range(n):
-                dxs[i, j] = c * h * dkx[i, j]
-            dxs[i, i] += 1.0
-            for j in range(m):
-                dus[i, j] = c * h * dku[i, j]
-        f(sid, xs, u, p, k)
-        jac(sid, xs, u, p, fx, fu)
-        _matmul_sparse_left(fx, dxs, dkx)
-        _matmul_sparse_left(fx, dus, dku)
-        for i in range(n):
-            for j in range(n):
-                sx[i, j] += w * dkx[i, j]
-            for j in range(m):
-                dku[i, j] += fu[i, j]
-                su[i, j] += w * dku[i, j]
     for i in range(n):
         for j in range(n):
-            A[i, j] = h / 6.0 * sx[i, j]
+            D[i, j] = S[i, j] = fx[i, j]
+        for j in range(m):
+            D[i, n + j] = S[i, n + j] = fu[i, j]
+    for s in range(3):
+        ch = h if s == 2 else 0.5 * h
+        w = 1.0 if s == 2 else 2.0
+        for i in range(n):
+            xs[i] = x[i] + ch * k[i]
+        jac(sid, xs, u, p, k, fx, fu)
+        for i in range(n):
+            for j in range(n):
+                Dn[i, j] = fx[i, j]
+            for j in range(m):
+                Dn[i, n + j] = fu[i, j]
+        for e in range(rows.shape[0]):
+            i, q = rows[e], cols[e]
+            a = ch * fx[i, q]
+            for j in range(n + m):
+                Dn[i, j] += a * D[q, j]
+        for i in range(n):
+            for j in range(n + m):
+                S[i, j] += w * Dn[i, j]
+        D, Dn = Dn, D
+    for i in range(n):
+        for j in range(n):
+            A[i, j] = h / 6.0 * S[i, j]
         A[i, i] += 1.0
         for j in range(m):
-            B[i, j] = h / 6.0 * su[i, j]
+            B[i, j] = h / 6.0 * S[i, n + j]
 
 
 @nb.njit(cache=True)
-def linearize(sid, method, X, U, p, h, A, B):
-    """Batched Jacobians: X [N, n], U [N, m] -> A [N, n, n], B [N, n, m]."""
+def linearize(sid, method, X, U, p, h, rows, cols, A, B):
+    """Batched Jacobians: X [N, n], U [N, m] -> A [N, n, n], B [N, n, m].
+
+    rows, cols: the pattern of df/dx from ``structure``.
+    """
     n, m = X.shape[1], U.shape[1]
     wn = np.empty((2, n))
-    wnn = np.zeros((4, n, n))
-    wnm = np.zeros((4, n, m))
+    fx, fu = np.zeros((n, n)), np.zeros((n, m))
+    W = np.empty((3, n, n + m))
     for t in range(U.shape[0]):
-        _step_jacobian(sid, method, X[t], U[t], p, h, A[t], B[t], wn, wnn, wnm)
+        _step_jacobian(sid, method, X[t], U[t], p, h, A[t], B[t], rows, cols, wn, fx, fu, W[0], W[1], W[2])
 
 
 @nb.njit(cache=True)

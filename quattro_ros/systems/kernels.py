@@ -6,6 +6,10 @@ kernel's specializations in one index per kernel, and an index whose keys
 hold function objects cannot be written back from a process where one of
 those functions was never loaded. An integer key caches cleanly. Adding a
 system is one id and one branch in each function here.
+
+numba's cache keys a kernel on its own file only: after editing a model's
+``dynamics`` or ``jacobian``, delete quattro_ros/systems/__pycache__ or the
+integrator kernels keep the compiled old model.
 """
 import numba as nb
 
@@ -24,9 +28,10 @@ def continuous(sid, x, u, p, out):
 
 
 @nb.njit(cache=True)
-def continuous_jacobian(sid, x, u, p, fx, fu):
-    """df/dx, df/du of system ``sid`` (only the structurally non-zero entries are written)."""
+def continuous_jacobian(sid, x, u, p, out, fx, fu):
+    """xdot into ``out`` and df/dx, df/du of system ``sid`` (only the structurally
+    non-zero entries are written): the RK4 chain rule needs both at every stage."""
     if sid == 0:
-        cartpole.jacobian(x, u, p, fx, fu)
+        cartpole.jacobian(x, u, p, out, fx, fu)
     else:
-        quadrotor.jacobian(x, u, p, fx, fu)
+        quadrotor.jacobian(x, u, p, out, fx, fu)

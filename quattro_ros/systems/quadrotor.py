@@ -73,16 +73,12 @@ def _torques(u, p):
     return tx, ty, tz
 
 
-@nb.njit(cache=True)
-def dynamics(x, u, p, out):
+@nb.njit(cache=True, inline="always")
+def _rates(x, u, p, sphi, cphi, sth, cth, spsi, cpsi, out):
+    """xdot from the state, the input and the angles' sines and cosines."""
     mass, Ix, Iy, Iz, g = p[0], p[1], p[2], p[3], p[4]
-    phi, th, psi = x[6], x[7], x[8]
     w1, w2, w3 = x[9], x[10], x[11]
-    sphi, cphi = np.sin(phi), np.cos(phi)
-    sth, cth = np.sin(th), np.cos(th)
-    spsi, cpsi = np.sin(psi), np.cos(psi)
-    F = u[0] + u[1] + u[2] + u[3]
-    a = F / mass
+    a = (u[0] + u[1] + u[2] + u[3]) / mass
     out[0], out[1], out[2] = x[3], x[4], x[5]
     out[3] = a * (cpsi * sth * cphi + spsi * sphi)
     out[4] = a * (spsi * sth * cphi - cpsi * sphi)
@@ -98,13 +94,20 @@ def dynamics(x, u, p, out):
 
 
 @nb.njit(cache=True)
-def jacobian(x, u, p, fx, fu):
+def dynamics(x, u, p, out):
+    phi, th, psi = x[6], x[7], x[8]
+    _rates(x, u, p, np.sin(phi), np.cos(phi), np.sin(th), np.cos(th), np.sin(psi), np.cos(psi), out)
+
+
+@nb.njit(cache=True)
+def jacobian(x, u, p, out, fx, fu):
     mass, Ix, Iy, Iz = p[0], p[1], p[2], p[3]
     phi, th, psi = x[6], x[7], x[8]
     w1, w2, w3 = x[9], x[10], x[11]
     sphi, cphi = np.sin(phi), np.cos(phi)
     sth, cth = np.sin(th), np.cos(th)
     spsi, cpsi = np.sin(psi), np.cos(psi)
+    _rates(x, u, p, sphi, cphi, sth, cth, spsi, cpsi, out)  # xdot shares the trigonometry
     a = (u[0] + u[1] + u[2] + u[3]) / mass
     fx[0, 3] = fx[1, 4] = fx[2, 5] = 1.0
     # Thrust direction R e3 and its derivatives by roll, pitch, yaw.
