@@ -45,6 +45,26 @@ def test_batched_jacobians_match_central_differences(name, integrator):
         assert np.abs(B[t] - Bc).max() <= 1e-6 * max(1.0, np.abs(Bc).max())
 
 
+@pytest.mark.parametrize("name", ["cartpole", "quadrotor"])
+def test_structural_pattern_covers_every_nonzero_and_xdot_matches_dynamics(name):
+    """The RK4 chain rule only visits the pattern from ``structure``: a missed entry would be a silent error."""
+    from quattro_ros.systems import integrators as ig
+    from quattro_ros.systems.kernels import continuous, continuous_jacobian
+    system = get_system(name)
+    model = make_model(system)
+    rows, cols = ig.structure(model.sid, system.n, system.m, model.p)
+    pattern = np.zeros((system.n, system.n), dtype=bool)
+    pattern[rows, cols] = True
+    assert 0 < pattern.sum() < system.n ** 2
+    for x, u in random_points(system, np.random.default_rng(2), 20):
+        out, ref = np.empty(system.n), np.empty(system.n)
+        fx, fu = np.zeros((system.n, system.n)), np.zeros((system.n, system.m))
+        continuous_jacobian(model.sid, x, u, model.p, out, fx, fu)
+        continuous(model.sid, x, u, model.p, ref)
+        assert not np.any(fx[~pattern])
+        np.testing.assert_allclose(out, ref, rtol=1e-14, atol=1e-14)
+
+
 def test_rk4_and_euler_differ_and_rk4_is_more_accurate():
     system = get_system("cartpole")
     x, u = np.array([0.1, 0.2, 0.4, -0.3]), np.array([1.5])
