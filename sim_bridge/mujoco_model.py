@@ -78,20 +78,22 @@ class _TangentLayout:
         self.scalar_q, self.scalar_v = np.array(sq, dtype=int), np.array(sv, dtype=int)
         self.quat_q, self.quat_v = qq, qv
 
-    def integrate(self, qpos: np.ndarray, i: int, h: float) -> None:
-        """``qpos [..., nq]`` moved in place by ``h`` along tangent direction ``i``."""
-        hit = np.nonzero(self.scalar_v == i)[0]
-        if hit.size:
-            qpos[..., self.scalar_q[hit[0]]] += h
-            return
-        for qa, va in zip(self.quat_q, self.quat_v):
-            if va <= i < va + 3:
-                dq = np.zeros(4)
-                dq[0] = np.cos(0.5 * h)
-                dq[1 + i - va] = np.sin(0.5 * h)
-                qpos[..., qa:qa + 4] = quat_mul(qpos[..., qa:qa + 4], dq)
-                return
-        raise IndexError(f"tangent index {i} is not in the model")
+    def nudge(self, qpos: np.ndarray, plus: np.ndarray, minus, h: float) -> None:
+        """Move ``qpos [N, K, nq]`` in place along every position tangent direction at once.
+
+        Row ``plus[i]`` moves by ``+h`` along tangent direction ``i`` (``i < nv``), row
+        ``minus[i]`` (if ``minus`` is not None) by ``-h``: ``mj_integratePos`` on each.
+        """
+        for rows, step in ((plus, h), (minus, -h)):
+            if rows is None:
+                continue
+            qpos[:, rows[self.scalar_v], self.scalar_q] += step
+            for qa, va in zip(self.quat_q, self.quat_v):
+                dq = np.zeros((3, 4))
+                dq[:, 0] = np.cos(0.5 * step)
+                dq[[0, 1, 2], [1, 2, 3]] = np.sin(0.5 * step)
+                r = rows[va:va + 3]
+                qpos[:, r, qa:qa + 4] = quat_mul(qpos[:, r, qa:qa + 4], dq)
 
     def differentiate(self, qpos1: np.ndarray, qpos2: np.ndarray, out: np.ndarray, scale: float) -> None:
         """``out [..., nv] = (qpos2 - qpos1) * scale`` in the tangent space."""
@@ -263,7 +265,6 @@ class MujocoModel(DynamicsModel):
                 "models": [self.model] * (N * K),
                 "Atan": np.empty((N, self.ndx, self.ndx)),
                 "Btan": np.empty((N, self.ndx, self.m)),
-                "dv": np.empty((N, self._nv)),
             }
             self._cache = {N: buf}   # keep only the latest horizon's buffers
         return buf
@@ -278,67 +279,56 @@ class MujocoModel(DynamicsModel):
         S0[:, :, 1:1 + nq] = qpos[:, None, :]
         S0[:, :, 1 + nq:1 + nq + nv] = qvel[:, None, :]
         C[:, :, 0, :] = U[:, None, :]
-        signs = (1.0, -1.0) if self.centered else (1.0,)
-        npert = len(signs)
-        # Nudges: block j of the batch perturbs tangent coordinate j (qpos part via the
-        # joint layout, qvel part additively), then the controls.
-        for j in range(ndx):
-            for s, sign in enumerate(signs):
-                k = 1 + npert * j + s
-                if j < nv:
-                    self._layout.integrate(S0[:, k, 1:1 + nq], j, sign * eps)
-                else:
-                    S0[:, k, 1 + nq + (j - nv)] += sign * eps
+        npert = 2 if self.centered else 1
+        # Batch row of each column's nudges: column c (tangent coordinates, then controls)
+        # is row plus[c] (+eps) and row minus[c] (-eps, centred) or the nominal row 0.
+        plus = 1 + npert * np.arange(ndx + m)
+        minus = plus + 1 if self.centered else None
+        self._layout.nudge(S0[:, :, 1:1 + nq], plus[:nv], None if minus is None else minus[:nv], eps)
+        vel = 1 + nq + np.arange(nv)
+        S0[:, plus[nv:ndx], vel] += eps
+        if self.centered:
+            S0[:, minus[nv:ndx], vel] -= eps
         # Controls at a ctrlrange limit get mjd_transitionFD's treatment: a one-sided
         # difference on the side that stays in range, or a zero column if neither does.
-        base_u = 1 + npert * ndx
         lim, lo, hi = self._limited, self.u_min, self.u_max
         fwd = ~lim | ((U >= lo) & (U + eps <= hi))          # [N, m]
         back = ~lim | ((U - eps >= lo) & (U <= hi))
+        cu = np.arange(m)
         if self.centered:
-            for i in range(m):
-                C[:, base_u + 2 * i, 0, i] += eps
-                C[:, base_u + 2 * i + 1, 0, i] -= eps
+            C[:, plus[ndx:], 0, cu] += eps
+            C[:, minus[ndx:], 0, cu] -= eps
         else:
             usign = np.where(fwd, 1.0, -1.0)                 # forward, else backward
-            for i in range(m):
-                C[:, base_u + i, 0, i] += usign[:, i] * eps
+            C[:, plus[ndx:], 0, cu] += usign * eps
         self._roller.rollout(buf["models"], self._datas, S0.reshape(N * K, self._nstate),
                              C.reshape(N * K, 1, m), control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
                              skip_checks=True, nstep=1, state=buf["next"], sensordata=buf["sensor"])
         nxt = buf["next"].reshape(N, K, self._nstate)
         qn = nxt[:, :, 1:1 + nq]
         vn = nxt[:, :, 1 + nq:1 + nq + nv]
-        Atan, Btan, dv = buf["Atan"], buf["Btan"], buf["dv"]
+        Atan, Btan = buf["Atan"], buf["Btan"]
 
-        def column(out, kp, km, scale):
-            # d(next)/d(nudge) in tangent coordinates: [dqpos (nv), dqvel (nv)].
-            self._layout.differentiate(qn[:, km], qn[:, kp], dv, scale)
-            out[:, :nv] = dv
-            out[:, nv:2 * nv] = (vn[:, kp] - vn[:, km]) * scale
+        def columns(kp, km, scale):
+            # d(next)/d(nudge) in tangent coordinates [dqpos (nv), dqvel (nv)], one row per column.
+            out = np.empty((N, kp.size, ndx))
+            self._layout.differentiate(qn[:, km], qn[:, kp], out[:, :, :nv], scale)
+            out[:, :, nv:] = (vn[:, kp] - vn[:, km]) * scale
+            return out
 
-        for j in range(ndx):
-            k = 1 + npert * j
-            if self.centered:
-                column(Atan[:, :, j], k, k + 1, 0.5 / eps)
-            else:
-                column(Atan[:, :, j], k, 0, 1.0 / eps)
-        for i in range(m):
-            k = base_u + npert * i
-            col = Btan[:, :, i]
-            if self.centered:
-                column(col, k, k + 1, 0.5 / eps)
-                only_f, only_b = fwd[:, i] & ~back[:, i], back[:, i] & ~fwd[:, i]
-                if np.any(only_f | only_b):
-                    tmp = np.empty((N, ndx))
-                    column(tmp, k, 0, 1.0 / eps)
-                    col[only_f] = tmp[only_f]
-                    column(tmp, 0, k + 1, 1.0 / eps)
-                    col[only_b] = tmp[only_b]
-            else:
-                column(col, k, 0, 1.0 / eps)
-                col *= usign[:, i, None]
-            col[~fwd[:, i] & ~back[:, i]] = 0.0
+        nominal = np.zeros(ndx + m, dtype=int)
+        cols = columns(plus, minus if self.centered else nominal, 0.5 / eps if self.centered else 1.0 / eps)
+        Atan[:] = cols[:, :ndx].transpose(0, 2, 1)
+        Btan[:] = cols[:, ndx:].transpose(0, 2, 1)
+        if self.centered:
+            only_f, only_b = fwd & ~back, back & ~fwd
+            if np.any(only_f | only_b):
+                one_f = columns(plus[ndx:], nominal[ndx:], 1.0 / eps).transpose(0, 2, 1)
+                one_b = columns(nominal[ndx:], minus[ndx:], 1.0 / eps).transpose(0, 2, 1)
+                Btan[:] = np.where(only_f[:, None, :], one_f, np.where(only_b[:, None, :], one_b, Btan))
+        else:
+            Btan *= usign[:, None, :]
+        Btan[:] = np.where((fwd | back)[:, None, :], Btan, 0.0)
         X_next = self.map.from_mj_batch(qn[:, 0], vn[:, 0], ref=X)
         return Atan, Btan, X_next
 

@@ -328,7 +328,7 @@ class QuadrotorMap(StateMap):
         qvel[3:6] = x[9:12]
 
     def from_mj(self, qpos, qvel, out, ref=None):
-        w, x, y, z = qpos[3], qpos[4], qpos[5], qpos[6]
+        w, x, y, z = qpos[3:7].tolist()   # Python floats: numpy scalars are slow in scalar math
         nrm = math.sqrt(w * w + x * x + y * y + z * z)
         w, x, y, z = w / nrm, x / nrm, y / nrm, z / nrm
         r21 = 2.0 * (w * x + y * z)
@@ -341,7 +341,7 @@ class QuadrotorMap(StateMap):
             r01, r11 = 2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)
             roll = math.atan2(r01, r11) + yaw if pitch > 0.0 else math.atan2(-r01, r11) - yaw
         if ref is not None:
-            roll, pitch, yaw = _nearest_rpy(roll, pitch, yaw, ref[6], ref[7], ref[8])
+            roll, pitch, yaw = _nearest_rpy(roll, pitch, yaw, *np.asarray(ref, dtype=np.float64)[6:9].tolist())
         out[0:3] = qpos[0:3]
         out[3:6] = qvel[0:3]
         out[6] = roll

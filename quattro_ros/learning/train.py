@@ -46,6 +46,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=2, help="torch intra-op threads")
     parser.add_argument("--time-limit-min", type=float, default=None, help="stop after this many minutes of training")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--init", default=None,
+                        help="continue from this checkpoint: its weights and normalizer; the architecture "
+                             "options must match it")
 
 
 def _evaluate(model, x, p, y, batch_size: int) -> tuple[float, float]:
@@ -116,6 +119,9 @@ def train(args: argparse.Namespace, log=print) -> dict:
     model = GainTransformer(data.n, data.m, data.horizon, prompt_len, d_model=args.d_model, nhead=args.nhead,
                             dim_feedforward=ff, num_layers=args.layers, dropout=args.dropout)
     model.set_normalizer(**stats)
+    if args.init:
+        card = _initialize(model, args.init, args.system)
+        log(f"initialized from {args.init} (val MSE {card.get('metrics', {}).get('val_mse_normalized')})")
     log(f"model: d_model {args.d_model}, {args.nhead} heads, ff {ff}, {args.layers} layers, "
         f"{model.num_parameters():,} parameters")
 
@@ -212,12 +218,28 @@ def train(args: argparse.Namespace, log=print) -> dict:
                 training_time_s=elapsed)
 
 
+def _initialize(model, path, system: str) -> dict:
+    """Load ``path``'s weights and normalizer into ``model``; refuse a different architecture."""
+    from quattro_ros.learning.checkpoint import load_checkpoint
+
+    init, card = load_checkpoint(path, expect={"system": system, "horizon": model.horizon,
+                                               "prompt_len": model.prompt_len, "n": model.n, "m": model.m})
+    keys = ("d_model", "nhead", "dim_feedforward", "num_layers")
+    mine, theirs = model.config(), card["architecture"]
+    differ = [f"{k} {theirs.get(k)} (options say {mine[k]})" for k in keys if theirs.get(k) != mine[k]]
+    if differ:
+        raise SystemExit(f"quattro train: --init {path} has {', '.join(differ)}")
+    model.load_state_dict(init.state_dict())
+    return card
+
+
 def _train_config(args, prompt_len, ff, n_train, n_val) -> dict:
     return dict(optimizer="Adam", lr=args.lr, warmup_steps=args.warmup_steps, clip_grad=args.clip_grad,
                 device=args.device, weight_decay=args.weight_decay, batch_size=args.batch_size,
                 epochs=args.epochs, patience=args.patience, val_fraction=args.val_fraction,
                 max_samples=args.max_samples, threads=args.threads, time_limit_min=args.time_limit_min,
-                prompt_len=prompt_len, ff=ff, n_train=n_train, n_val=n_val, loss="MSE on normalized gain tokens")
+                prompt_len=prompt_len, ff=ff, n_train=n_train, n_val=n_val, loss="MSE on normalized gain tokens",
+                init=args.init)
 
 
 def command_line(args: argparse.Namespace) -> str:

@@ -20,3 +20,31 @@ def test_tiny_training_run_lowers_loss(synthetic, tmp_path):
     assert card["architecture"]["num_layers"] == 1 and card["training_time_s"] > 0
     assert (out / "loss_curve.png").stat().st_size > 1000
     assert (out / "model.safetensors").is_file()
+
+
+def _tiny(path, out, *extra, d_model="32"):
+    return cli.main(["train", "--system", "cartpole", "--data", str(path), "--out", str(out), "--prompt-len", "3",
+                     "--d-model", d_model, "--nhead", "4", "--ff", "64", "--layers", "1", "--dropout", "0",
+                     "--batch-size", "32", "--warmup-steps", "5", "--val-fraction", "0.25", "--threads", "1",
+                     "--seed", "0", "--no-progress", *extra])
+
+
+def test_init_continues_from_a_checkpoint_and_refuses_another_architecture(synthetic, tmp_path):
+    import pytest
+    import torch
+
+    from quattro_ros.learning.checkpoint import load_checkpoint
+
+    path, _ = synthetic(n_starts=8, per_start=24)
+    assert _tiny(path, tmp_path / "a", "--epochs", "6", "--lr", "3e-3") == 0
+    first = json.loads((tmp_path / "a" / "model_card.json").read_text())
+    # Zero learning rate: the continued model is the checkpoint, normalizer included.
+    assert _tiny(path, tmp_path / "b", "--epochs", "1", "--lr", "0", "--init", str(tmp_path / "a")) == 0
+    a, _ = load_checkpoint(tmp_path / "a")
+    b, card = load_checkpoint(tmp_path / "b")
+    for (name, ta), tb in zip(a.state_dict().items(), b.state_dict().values()):
+        assert torch.equal(ta, tb), name
+    assert card["training"]["init"] == str(tmp_path / "a")
+    assert abs(card["metrics"]["val_mse_normalized"] - first["metrics"]["val_mse_normalized"]) < 1e-6
+    with pytest.raises(SystemExit, match="d_model 32 \\(options say 64\\)"):
+        _tiny(path, tmp_path / "c", "--epochs", "1", "--init", str(tmp_path / "a"), d_model="64")
