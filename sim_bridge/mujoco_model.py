@@ -39,6 +39,7 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from quattro_ros.systems.base import DynamicsModel, InputError, System
+from quattro_ros.systems.integrators import feedback_control
 
 from .physics import ctrl_limits, load_model
 from .state_maps import quat_conj, quat_log, quat_mul, state_map
@@ -187,15 +188,13 @@ class MujocoModel(DynamicsModel):
         d, model, smap = self.data, self.model, self.map
         smap.to_mj(X[0], d.qpos, d.qvel)
         qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
-        dx = np.empty(self.n)
+        Xbar, Ubar = np.ascontiguousarray(Xbar, dtype=np.float64), np.ascontiguousarray(Ubar, dtype=np.float64)
+        k, K = np.ascontiguousarray(k, dtype=np.float64), np.ascontiguousarray(K, dtype=np.float64)
+        u_min, u_max = np.asarray(u_min, dtype=np.float64), np.asarray(u_max, dtype=np.float64)
+        alpha = float(alpha)
         for t in range(T):
-            np.subtract(X[t], Xbar[t], out=dx)
-            u = U[t]
-            np.dot(K[t], dx, out=u)
-            u += Ubar[t]
-            u += alpha * k[t]
-            np.clip(u, u_min, u_max, out=u)
-            ctrl[:] = u
+            feedback_control(t, X, Xbar, Ubar, k, K, alpha, u_min, u_max, U)
+            ctrl[:] = U[t]
             mujoco.mj_step(model, d)
             smap.from_mj(qpos, qvel, X[t + 1], ref=X[t])
         return X, U

@@ -157,16 +157,20 @@ def rollout(sid, method, x0, U, p, h, X):
 
 
 @nb.njit(cache=True)
+def feedback_control(t, X, Xbar, Ubar, k, K, alpha, u_min, u_max, U):
+    """The forward pass's control law at step t: U_t = clip(Ubar_t + alpha k_t + K_t (X_t - Xbar_t))."""
+    for i in range(U.shape[1]):
+        v = Ubar[t, i] + alpha * k[t, i]
+        for j in range(X.shape[1]):
+            v += K[t, i, j] * (X[t, j] - Xbar[t, j])
+        U[t, i] = min(max(v, u_min[i]), u_max[i])
+
+
+@nb.njit(cache=True)
 def rollout_feedback(sid, method, Xbar, Ubar, k, K, alpha, u_min, u_max, p, h, X, U):
-    """The forward pass: u_t = clip(Ubar_t + alpha k_t + K_t (x_t - Xbar_t))."""
-    T, m = Ubar.shape
-    n = Xbar.shape[1]
-    w = np.empty((5, n))
+    """The forward pass: ``feedback_control`` then one step, for t = 0..T-1."""
+    w = np.empty((5, Xbar.shape[1]))
     X[0] = Xbar[0]
-    for t in range(T):
-        for i in range(m):
-            v = Ubar[t, i] + alpha * k[t, i]
-            for j in range(n):
-                v += K[t, i, j] * (X[t, j] - Xbar[t, j])
-            U[t, i] = min(max(v, u_min[i]), u_max[i])
+    for t in range(Ubar.shape[0]):
+        feedback_control(t, X, Xbar, Ubar, k, K, alpha, u_min, u_max, U)
         _step(sid, method, X[t], U[t], p, h, X[t + 1], w)
