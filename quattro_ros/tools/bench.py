@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..systems import get_system
-from .benchmarks_md import machine, machine_line, table, write_section
+from .benchmarks_md import load_average, machine, machine_line, table, write_section
 from .factory import make_mpc
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "graph", "fpga")
@@ -206,8 +206,10 @@ def run(args) -> int:
     else:
         fn = suites[args.suite]
     info = machine()
+    info["load_start"] = load_average()
     t0 = time.time()
     out = fn(args)
+    info["load_end"] = load_average()
     out.update(machine=info, wall_s=time.time() - t0, command="quattro bench " + " ".join(sys.argv[2:]))
     out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

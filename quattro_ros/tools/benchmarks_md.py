@@ -28,9 +28,20 @@ def machine() -> dict:
             "platform": platform.platform(), **versions}
 
 
+def load_average() -> float | None:
+    """The 1-minute load average (other work on the shared cores), or None where unknown."""
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None
+
+
 def machine_line(info: dict) -> str:
     libs = ", ".join(f"{k} {info[k]}" for k in ("numpy", "numba", "mujoco", "torch", "onnxruntime") if k in info)
-    return f"Machine: {info['cpu']}, {info['cores']} cores, Python {info['python']}; {libs}."
+    line = f"Machine: {info['cpu']}, {info['cores']} cores, Python {info['python']}; {libs}."
+    if info.get("load_start") is not None and info.get("load_end") is not None:
+        line += f" Load average (1 min) {info['load_start']} at the start of the run, {info['load_end']} at its end."
+    return line
 
 
 def table(headers, rows) -> str:
