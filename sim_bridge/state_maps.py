@@ -1,6 +1,6 @@
 """Our state vectors <-> MuJoCo's (qpos, qvel), and the rotation maths between them.
 
-Pure numpy (and ``math`` on the per-step hot path); nothing here imports MuJoCo.
+numpy, and numba for the per-step quadrotor conversion; nothing here imports MuJoCo.
 
 Conventions
 -----------
@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
@@ -64,7 +65,9 @@ def rpy_to_quat(rpy) -> np.ndarray:
     return q
 
 
+@nb.vectorize(["float64(float64, float64)"], cache=True)
 def _nearest(a, ref):
+    """The angle equal to ``a`` modulo 2 pi nearest to ``ref`` (on arrays, and in compiled code)."""
     return ref + (a - ref + math.pi) % TWO_PI - math.pi
 
 
@@ -328,26 +331,10 @@ class QuadrotorMap(StateMap):
         qvel[3:6] = x[9:12]
 
     def from_mj(self, qpos, qvel, out, ref=None):
-        w, x, y, z = qpos[3:7].tolist()   # Python floats: numpy scalars are slow in scalar math
-        nrm = math.sqrt(w * w + x * x + y * y + z * z)
-        w, x, y, z = w / nrm, x / nrm, y / nrm, z / nrm
-        r21 = 2.0 * (w * x + y * z)
-        r22 = 1.0 - 2.0 * (x * x + y * y)
-        roll = math.atan2(r21, r22)
-        pitch = math.atan2(2.0 * (w * y - x * z), math.hypot(r21, r22))
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        if math.hypot(r21, r22) < GIMBAL_EPS:
-            yaw = 0.0 if ref is None else float(ref[8])
-            r01, r11 = 2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)
-            roll = math.atan2(r01, r11) + yaw if pitch > 0.0 else math.atan2(-r01, r11) - yaw
-        if ref is not None:
-            roll, pitch, yaw = _nearest_rpy(roll, pitch, yaw, *np.asarray(ref, dtype=np.float64)[6:9].tolist())
-        out[0:3] = qpos[0:3]
-        out[3:6] = qvel[0:3]
-        out[6] = roll
-        out[7] = pitch
-        out[8] = yaw
-        out[9:12] = qvel[3:6]
+        if ref is None:
+            _quadrotor_from_mj(qpos, qvel, out, out, False)
+        else:
+            _quadrotor_from_mj(qpos, qvel, out, np.asarray(ref, dtype=np.float64), True)
         return out
 
     def to_mj_batch(self, X):
@@ -378,18 +365,34 @@ class QuadrotorMap(StateMap):
         B[:, r, :] = Winv @ B[:, r, :]
 
 
-def _nearest_rpy(roll, pitch, yaw, r0, p0, y0):
-    """The ZYX angles of the same rotation nearest (in the 2-norm) to ``(r0, p0, y0)``."""
-    pi = math.pi
-    a = (r0 + (roll - r0 + pi) % TWO_PI - pi,
-         p0 + (pitch - p0 + pi) % TWO_PI - pi,
-         y0 + (yaw - y0 + pi) % TWO_PI - pi)
-    b = (r0 + (roll + pi - r0 + pi) % TWO_PI - pi,
-         p0 + (pi - pitch - p0 + pi) % TWO_PI - pi,
-         y0 + (yaw + pi - y0 + pi) % TWO_PI - pi)
-    da = (a[0] - r0) ** 2 + (a[1] - p0) ** 2 + (a[2] - y0) ** 2
-    db = (b[0] - r0) ** 2 + (b[1] - p0) ** 2 + (b[2] - y0) ** 2
-    return b if db < da else a
+@nb.njit(cache=True)
+def _quadrotor_from_mj(qpos, qvel, out, ref, use_ref):
+    """``QuadrotorMap.from_mj`` in scalar maths, compiled: it runs once per simulated step."""
+    w, x, y, z = qpos[3], qpos[4], qpos[5], qpos[6]
+    nrm = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / nrm, x / nrm, y / nrm, z / nrm
+    r21 = 2.0 * (w * x + y * z)
+    r22 = 1.0 - 2.0 * (x * x + y * y)
+    roll = math.atan2(r21, r22)
+    pitch = math.atan2(2.0 * (w * y - x * z), math.hypot(r21, r22))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    if math.hypot(r21, r22) < GIMBAL_EPS:
+        yaw = ref[8] if use_ref else 0.0
+        r01, r11 = 2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)
+        roll = math.atan2(r01, r11) + yaw if pitch > 0.0 else math.atan2(-r01, r11) - yaw
+    if use_ref:
+        # The nearest of the two ZYX branches (roll, pitch, yaw) and (roll + pi, pi - pitch, yaw + pi).
+        r0, p0, y0 = ref[6], ref[7], ref[8]
+        a0, a1, a2 = _nearest(roll, r0), _nearest(pitch, p0), _nearest(yaw, y0)
+        b0, b1, b2 = _nearest(roll + math.pi, r0), _nearest(math.pi - pitch, p0), _nearest(yaw + math.pi, y0)
+        da = (a0 - r0) ** 2 + (a1 - p0) ** 2 + (a2 - y0) ** 2
+        db = (b0 - r0) ** 2 + (b1 - p0) ** 2 + (b2 - y0) ** 2
+        roll, pitch, yaw = (b0, b1, b2) if db < da else (a0, a1, a2)
+    for i in range(3):
+        out[i] = qpos[i]
+        out[3 + i] = qvel[i]
+        out[9 + i] = qvel[3 + i]
+    out[6], out[7], out[8] = roll, pitch, yaw
 
 
 MAPS = {"cartpole": CartpoleMap, "quadrotor": QuadrotorMap}
