@@ -53,28 +53,33 @@ def step(sid, method, x, u, p, h, out):
     _step(sid, method, x, u, p, h, out, np.empty((5, x.shape[0])))
 
 
+_UNWRITTEN = -1.2345678901234567e300  # a value no model writes
+
+
 @nb.njit(cache=True)
 def structure(sid, n, m, p):
     """Rows and columns of the entries of df/dx that ``jac`` writes (its sparsity pattern).
 
-    Found by filling J [n, n+m] with NaN and seeing what one call overwrites, so a
-    model needs no separate declaration of its pattern (the written entries do not
-    depend on the point).
+    Found by filling J [n, n+m] with a sentinel and seeing what one call overwrites (at a
+    generic point, so even a NaN written there counts), so a model needs no separate
+    declaration of its pattern: by the contract above the written entries do not depend
+    on the point.
     """
-    x, u = np.zeros(n), np.zeros(m)
-    J = np.full((n, n + m), np.nan)
+    x = 0.1 + 0.01 * np.arange(n)
+    u = 0.1 + 0.01 * np.arange(m)
+    J = np.full((n, n + m), _UNWRITTEN)
     jac(sid, x, u, p, np.empty(n), J[:, :n], J[:, n:])
     count = 0
     for i in range(n):
         for q in range(n):
-            if not np.isnan(J[i, q]):
+            if J[i, q] != _UNWRITTEN:
                 count += 1
     rows = np.empty(count, dtype=np.int64)
     cols = np.empty(count, dtype=np.int64)
     count = 0
     for i in range(n):
         for q in range(n):
-            if not np.isnan(J[i, q]):
+            if J[i, q] != _UNWRITTEN:
                 rows[count], cols[count] = i, q
                 count += 1
     return rows, cols
