@@ -119,8 +119,12 @@ def train(args: argparse.Namespace, log=print) -> dict:
     model = GainTransformer(data.n, data.m, data.horizon, prompt_len, d_model=args.d_model, nhead=args.nhead,
                             dim_feedforward=ff, num_layers=args.layers, dropout=args.dropout)
     model.set_normalizer(**stats)
+    init = None
     if args.init:
         card = _initialize(model, args.init, args.system)
+        # The card keeps what the run started from: the init file may be replaced later.
+        init = dict(path=str(args.init), weights_sha256=card.get("weights_sha256"), metrics=card.get("metrics"),
+                    command=card.get("command"))
         log(f"initialized from {args.init} (val MSE {card.get('metrics', {}).get('val_mse_normalized')})")
     log(f"model: d_model {args.d_model}, {args.nhead} heads, ff {ff}, {args.layers} layers, "
         f"{model.num_parameters():,} parameters")
@@ -189,7 +193,7 @@ def train(args: argparse.Namespace, log=print) -> dict:
             elapsed = time.monotonic() - t0
             save_checkpoint(model, out, system=args.system, data=data.meta, metrics=best_metrics,
                             command=getattr(args, "command_line", None), seed=args.seed, training_time_s=elapsed,
-                            extra=dict(training=_train_config(args, prompt_len, ff, len(train_set), len(val_set))))
+                            extra=dict(training=_train_config(args, prompt_len, ff, len(train_set), len(val_set), init)))
         else:
             stale += 1
         log(f"epoch {epoch:3d}  train {train_loss:.5g}  val {val_n:.5g}  val raw {val_raw:.5g}  "
@@ -209,7 +213,7 @@ def train(args: argparse.Namespace, log=print) -> dict:
     best_model, _ = load_checkpoint(out)
     save_checkpoint(best_model, out, system=args.system, data=data.meta, metrics=best_metrics,
                     command=getattr(args, "command_line", None), seed=args.seed, training_time_s=elapsed,
-                    extra=dict(argv=list(sys.argv), training={**_train_config(args, prompt_len, ff, len(train_set), len(val_set)),
+                    extra=dict(argv=list(sys.argv), training={**_train_config(args, prompt_len, ff, len(train_set), len(val_set), init),
                                          "stop_reason": stop_reason, "epochs_run": len(history),
                                          "history": history}))
     log(f"best epoch {best_epoch}: val MSE {best:.5g} (normalized), {best_metrics.get('val_mse_raw', float('nan')):.5g} "
@@ -233,13 +237,13 @@ def _initialize(model, path, system: str) -> dict:
     return card
 
 
-def _train_config(args, prompt_len, ff, n_train, n_val) -> dict:
+def _train_config(args, prompt_len, ff, n_train, n_val, init=None) -> dict:
     return dict(optimizer="Adam", lr=args.lr, warmup_steps=args.warmup_steps, clip_grad=args.clip_grad,
                 device=args.device, weight_decay=args.weight_decay, batch_size=args.batch_size,
                 epochs=args.epochs, patience=args.patience, val_fraction=args.val_fraction,
                 max_samples=args.max_samples, threads=args.threads, time_limit_min=args.time_limit_min,
                 prompt_len=prompt_len, ff=ff, n_train=n_train, n_val=n_val, loss="MSE on normalized gain tokens",
-                init=args.init)
+                init=init)
 
 
 def command_line(args: argparse.Namespace) -> str:

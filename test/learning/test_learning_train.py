@@ -44,7 +44,8 @@ def test_init_continues_from_a_checkpoint_and_refuses_another_architecture(synth
     b, card = load_checkpoint(tmp_path / "b")
     for (name, ta), tb in zip(a.state_dict().items(), b.state_dict().values()):
         assert torch.equal(ta, tb), name
-    assert card["training"]["init"] == str(tmp_path / "a")
+    assert card["training"]["init"]["path"] == str(tmp_path / "a")
+    assert card["training"]["init"]["weights_sha256"] == first["weights_sha256"]
     assert abs(card["metrics"]["val_mse_normalized"] - first["metrics"]["val_mse_normalized"]) < 1e-6
     with pytest.raises(SystemExit, match="d_model 32 \\(options say 64\\)"):
         _tiny(path, tmp_path / "c", "--epochs", "1", "--init", str(tmp_path / "a"), d_model="64")
