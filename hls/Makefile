@@ -16,7 +16,7 @@ I          ?= 6
 PAR        ?= 16
 CXX        ?= g++
 PYTHON     ?= python3
-OPT        ?= -O2
+OPT        ?= -O3
 TOL        ?= 1e-4
 
 ifeq ($(NUMTYPE),float)

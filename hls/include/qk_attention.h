@@ -32,6 +32,7 @@
 #ifndef QK_ATTENTION_H
 #define QK_ATTENTION_H
 
+#include "qk_csim_fast.h"
 #include "qk_types.h"
 
 namespace qk {
@@ -52,6 +53,12 @@ void causal_attention(const data_t qkv[CFG::seq_len][3 * CFG::d_model],
     data_t qrow[CFG::head_dim];
 #pragma HLS ARRAY_PARTITION variable = acc complete dim = 2
 #pragma HLS ARRAY_PARTITION variable = qrow complete
+#if QK_CSIM_FAST
+    // C simulation only: q and k as raw integers for csim::dot (qk_csim_fast.h).
+    static long long qkr[CFG::seq_len][2 * CFG::d_model];
+    for (unsigned t = 0; t < CFG::seq_len; ++t)
+        for (unsigned c = 0; c < 2 * CFG::d_model; ++c) qkr[t][c] = csim::raw(qkv[t][c]);
+#endif
 
 heads:
     for (unsigned h = 0; h < CFG::n_head; ++h) {
@@ -71,12 +78,16 @@ heads:
             for (unsigned j = 0; j <= i; ++j) {
 #pragma HLS LOOP_TRIPCOUNT min = 1 max = CFG::seq_len avg = CFG::avg_keys
 #pragma HLS PIPELINE II = 1
+#if QK_CSIM_FAST
+                const accum_t dot = csim::dot<CFG::head_dim>(&qkr[i][qo], &qkr[j][ko], 0);
+#else
                 accum_t dot = 0;
             dot_lanes:
                 for (unsigned c = 0; c < CFG::head_dim; ++c) {
 #pragma HLS UNROLL
                     dot += qrow[c] * qkv[j][ko + c];
                 }
+#endif
                 const nl_t s = nl_t(dot) * scale;
                 prob[i][j] = s;
                 if (s > m) m = s;

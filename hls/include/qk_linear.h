@@ -14,6 +14,7 @@
 #ifndef QK_LINEAR_H
 #define QK_LINEAR_H
 
+#include "qk_csim_fast.h"
 #include "qk_types.h"
 
 namespace qk {
@@ -35,6 +36,24 @@ void linear(const data_t x[CFG::seq_len][CFG::n_in], data_t y[CFG::seq_len][CFG:
             const weight_t w[CFG::n_out][CFG::n_in], const weight_t b[CFG::n_out]) {
     static_assert(CFG::n_in % CFG::par == 0, "the parallelism must divide the input width");
     static_assert(CFG::reuse * CFG::par == CFG::n_in, "reuse must be n_in / par");
+#if QK_CSIM_FAST
+    // C simulation only: the same sums on raw integers (qk_csim_fast.h), with
+    // each weight row converted once and reused over the tokens.
+    static long long xr[CFG::seq_len][CFG::n_in];
+    long long wr[CFG::n_in];
+    for (unsigned t = 0; t < CFG::seq_len; ++t)
+        for (unsigned k = 0; k < CFG::n_in; ++k) xr[t][k] = csim::raw(x[t][k]);
+    for (unsigned o = 0; o < CFG::n_out; ++o) {
+        for (unsigned k = 0; k < CFG::n_in; ++k) wr[k] = csim::raw(w[o][k]);
+        const csim::uacc_t init = csim::bias_word(b[o]);
+        for (unsigned t = 0; t < CFG::seq_len; ++t) {
+            accum_t acc = csim::dot<CFG::n_in>(xr[t], wr, init);
+            if (CFG::relu && acc < accum_t(0)) acc = 0;
+            y[t][o] = data_t(acc);
+        }
+    }
+    return;
+#endif
 rows:
     for (unsigned t = 0; t < CFG::seq_len; ++t) {
     cols:

@@ -79,6 +79,8 @@ class FpgaBackend(PredictorBase):
             if library and (self.transport.compiled["number_type"] != number_type):
                 raise FpgaError(f"the kernel library {library} computes in {self.transport.compiled['number_type']}, "
                                 f"number_type={number_type!r} was asked for")
+        elif transport == "emulate":
+            self.transport = TRANSPORTS["emulate"](self.kernel_dims, number_type, width, ibits)
         else:
             artefact = bitstream if transport == "pynq" else xclbin
             if transport == "pynq":

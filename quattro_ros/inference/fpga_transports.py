@@ -45,7 +45,7 @@ AP_TYPES_ENV = "QUATTRO_AP_TYPES"        # folder holding ap_fixed.h (default: h
 CXX_ENV = "CXX"
 
 ABI_VERSION = 1
-SOURCES = ("include/qk_types.h", "include/qk_linear.h", "include/qk_attention.h", "include/qk_layernorm.h",
+SOURCES = ("include/qk_types.h", "include/qk_csim_fast.h", "include/qk_linear.h", "include/qk_attention.h", "include/qk_layernorm.h",
            "include/qk_feedforward.h", "include/qk_decoder_layer.h", "include/qk_decoder.h",
            "src/qk_decoder.cpp", "src/qk_bridge.cpp")
 
@@ -114,7 +114,8 @@ def number_type_flags(number_type: str, width: int | None, int_bits: int | None)
 
 
 def build_cosim_library(dims: KernelDims, number_type: str = "float", width: int | None = None,
-                        int_bits: int | None = None, par: int = 16, cache_dir=None, opt: str = "-O2") -> Path:
+                        int_bits: int | None = None, par: int = 16, cache_dir=None, opt: str = "-O3",
+                        extra_flags=()) -> Path:
     """Compile the kernel + bridge for ``dims`` into a cached shared library.
 
     The cache key hashes the generated config, every kernel source, the
@@ -129,6 +130,7 @@ def build_cosim_library(dims: KernelDims, number_type: str = "float", width: int
              "-fvisibility=hidden", "-Wl,-Bsymbolic",
              "-Wall", "-Wno-unknown-pragmas", "-Wno-unused-label"]
     flags += number_type_flags(number_type, width, int_bits)
+    flags += list(extra_flags)  # e.g. -DQK_CSIM_FAST=0: the plain ap_fixed loops (tests)
     includes = [f"-I{src / 'include'}"]
     if number_type == "fixed":
         includes.append(f"-isystem{ap_types_dir()}")
@@ -461,4 +463,42 @@ class XrtTransport(Transport):
         return out
 
 
-TRANSPORTS = {"cosim": CosimTransport, "pynq": PynqTransport, "xrt": XrtTransport}
+class EmulatedTransport(Transport):
+    """The ap_fixed C simulation's arithmetic re-done in numpy/numba, bit for bit (an EMULATION).
+
+    For long closed-loop sweeps only: ``fpga_emulation`` says what it
+    reproduces and test/fpga/test_emulation.py checks it against the C
+    simulation. Fixed point only (the float kernel is fast enough as cosim).
+    """
+
+    name = "emulate"
+
+    def __init__(self, dims: KernelDims, number_type: str = "fixed", width: int | None = None,
+                 int_bits: int | None = None, **_ignored):
+        from quattro_ros.inference.fpga_emulation import FixedPointEmulator
+
+        if number_type != "fixed":
+            raise FpgaError("the 'emulate' fpga_transport emulates the ap_fixed kernel only; "
+                            "use number_type='fixed' (or the 'cosim' transport for float)")
+        self.dims = dims
+        self.width, self.int_bits = int(width), int(int_bits)
+        self.emulator = FixedPointEmulator(dims, self.width, self.int_bits)
+        self.compiled = {"number_type": "fixed", "width": self.width, "int_bits": self.int_bits, "par": None}
+
+    def load_weights(self, flat: np.ndarray) -> None:
+        flat = np.ascontiguousarray(flat, dtype=np.float32)
+        if flat.size != self.dims.weight_words:
+            raise FpgaError(f"weight buffer has {flat.size} words, the kernel needs {self.dims.weight_words}")
+        self.emulator.load_weights(flat)
+
+    def decode(self, h: np.ndarray) -> np.ndarray:
+        h = np.ascontiguousarray(h, dtype=np.float32)
+        if h.ndim != 3 or h.shape[1:] != (self.dims.seq_len, self.dims.d_model):
+            raise FpgaError(f"tokens must be [B, {self.dims.seq_len}, {self.dims.d_model}], got {list(h.shape)}")
+        return self.emulator.decode(h)
+
+    def info(self) -> dict:
+        return {**super().info(), **self.compiled, "emulation": True, "matmul_paths": dict(self.emulator.paths)}
+
+
+TRANSPORTS = {"cosim": CosimTransport, "pynq": PynqTransport, "xrt": XrtTransport, "emulate": EmulatedTransport}

@@ -28,7 +28,7 @@ from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
 
 BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
-TRANSPORTS = ("cosim", "pynq", "xrt")
+TRANSPORTS = ("cosim", "pynq", "xrt", "emulate")
 RELOAD_ON = ("solver", "inference_backend", "model_path", "fpga_transport")
 
 PARAMETERS = (
@@ -41,7 +41,7 @@ PARAMETERS = (
     Param("prompt_len", 0, "exact final steps prompting the predictor (0 = the system's default)",
           read_only=True, value_range=(0, 1000, 1)),
     Param("inference_backend", "torch", "gain predictor backend: torch, onnxruntime or fpga", choices=BACKENDS),
-    Param("fpga_transport", "cosim", "fpga backend transport: cosim (C simulation), pynq or xrt",
+    Param("fpga_transport", "cosim", "fpga backend transport: cosim (C simulation), pynq, xrt or emulate (bit-exact ap_fixed emulation)",
           choices=TRANSPORTS),
     Param("model_path", "", "checkpoint directory ('' = the shipped models/<system>)"),
     Param("max_iterations", 10, "iLQR iterations per solve", value_range=(1, 1000, 1)),

@@ -50,7 +50,7 @@ def configure(p):
     p.add_argument("--controller", choices=CONTROLLERS, default="ilqr")
     p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic")
     p.add_argument("--backend", default="torch", help="inference backend for ilqr_tf / blend")
-    p.add_argument("--fpga-transport", default=None, help="transport of the fpga backend (cosim, pynq, xrt)")
+    p.add_argument("--fpga-transport", default=None, help="transport of the fpga backend (cosim, pynq, xrt, emulate)")
     p.add_argument("--fpga-fixed", default=None, metavar="W,I",
                    help="fpga backend: run the kernel in ap_fixed<W,I> instead of float (e.g. 16,6)")
     p.add_argument("--model", default=None, help="checkpoint (default: the shipped model for the system)")
