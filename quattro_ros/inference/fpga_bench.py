@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-DEFAULT_WIDTHS = ((16, 6), (24, 10), (32, 12))
+DEFAULT_WIDTHS = ((12, 5), (16, 6), (24, 10), (32, 12))
 
 
 def load_cycle_model():
@@ -47,8 +47,9 @@ def run_fpga_bench(model_path, widths=DEFAULT_WIDTHS, n_timing: int = 20, n_fixe
     """-> dict with ``cosim`` timing, ``fixed_point`` errors per width and ``cycle_estimate``.
 
     ``model_path``: a checkpoint, or an in-memory GainTransformer. ``n_fixed``
-    inputs are used for the ap_fixed builds (their C simulation is slow:
-    ~0.4 s per cart-pole call at <16,6>), ``n_timing`` for the float timing.
+    inputs are used for the ap_fixed builds (C simulation ~20-110 ms per call)
+    and compared bit for bit with the emulation transport, ``n_timing`` for
+    the float timing.
     """
     import torch
 
@@ -90,7 +91,7 @@ def run_fpga_bench(model_path, widths=DEFAULT_WIDTHS, n_timing: int = 20, n_fixe
             ttimes.append(time.perf_counter() - t)
     torch.set_num_threads(threads)
     result["cosim"] = {
-        "label": "SIMULATION: HLS C++ compiled with g++ -O2 on this CPU, float build; not FPGA latency",
+        "label": "SIMULATION: HLS C++ compiled with g++ -O3 on this CPU, float build; not FPGA latency",
         "median_ms_per_call": float(np.median(ms)), "p90_ms_per_call": float(np.percentile(ms, 90)),
         "n_calls": n_timing, "build_or_cache_s": round(build_s, 3),
         "torch_decode_median_ms_1thread": float(np.median(1e3 * np.asarray(ttimes))),
@@ -111,12 +112,22 @@ def run_fpga_bench(model_path, widths=DEFAULT_WIDTHS, n_timing: int = 20, n_fixe
         with torch.no_grad():
             gains = model.project(torch.from_numpy(out)).numpy()
         err = out - ref[:n_fixed]
+        # The bit-exact emulation (transport 'emulate') on the same inputs: identical bits or not.
+        emu = FpgaBackend(model=model, number_type="fixed", fixed_width=w, fixed_int_bits=i, transport="emulate")
+        emu.decode(h[:1])  # numba compile / cache load
+        t = time.perf_counter()
+        emu_out = emu.decode(h[:n_fixed])
+        emu_ms = 1e3 * (time.perf_counter() - t) / n_fixed
         fixed[f"ap_fixed<{w},{i}>"] = {
             "decoder_mse": float((err ** 2).mean()), "decoder_max_abs_error": float(np.abs(err).max()),
             "gains_mse_normalized": float(((gains - ref_gains[:n_fixed]) ** 2).mean()),
             "finite": bool(np.isfinite(out).all()), "n_inputs": n_fixed,
             "cosim_ms_per_call": 1e3 * per_call, "build_or_cache_s": round(build_s, 3),
+            "emulation_ms_per_call": emu_ms,
+            "emulation_bit_identical": bool(np.array_equal(emu_out.view(np.uint32), out.view(np.uint32))),
+            "emulation_max_abs_difference": float(np.abs(emu_out - out).max()),
         }
+        emu.close()
         be.close()
     result["fixed_point"] = fixed
 

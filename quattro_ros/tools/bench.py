@@ -193,6 +193,12 @@ def configure(p):
     p.add_argument("--seed", type=int, default=1, help="seed of the quadrotor's held-out starts")
     p.add_argument("--starts", type=int, default=0, help="closed-loop starts per system (0: the full sets)")
     p.add_argument("--skip-closed-loop", action="store_true")
+    p.add_argument("--widths", nargs="+", default=None, metavar="W,I",
+                   help="fpga suite: ap_fixed widths to search (default 12,5 16,6 24,10 32,12)")
+    p.add_argument("--fpga-transport", default="emulate", choices=("emulate", "cosim"),
+                   help="fpga suite: transport of the closed-loop sets (emulate: the bit-exact emulation)")
+    p.add_argument("--confirm-starts", type=int, default=2,
+                   help="fpga suite: starts per set re-run on the cosim transport and compared bit for bit")
     p.add_argument("--graph-duration", type=float, default=None, help="graph suite: seconds of sustained realtime")
     p.add_argument("--out-dir", default="bench_results")
     p.add_argument("--no-markdown", action="store_true", help="do not touch BENCHMARKS.md")

@@ -1,62 +1,147 @@
 """``quattro bench fpga``: the FPGA kernel without a board.
 
 Per shipped model: C-simulation wall time per call (a SIMULATION on this CPU),
-the fixed-point error of each width against torch, the cycle ESTIMATE of
-hls/cycle_model.py at 80 and 200 MHz beside the paper's latencies, and a
-closed-loop check of each width with the fpga backend (cosim transport) on a
-few starts (the fixed-point C simulation costs 0.3-1 s per call, so the full
-start sets are out of reach here).
+the fixed-point error of each width against torch (and whether the bit-exact
+emulation transport reproduces the C simulation's bits on the same inputs),
+the cycle ESTIMATE of hls/cycle_model.py at 80 and 200 MHz beside the paper's
+latencies.
+
+Width search (the default models of each system): iLQR-TF with the fpga
+backend in ap_fixed<W,I> on the acceptance sets of ``quattro bench tf`` (the
+cart-pole 21x21 grid, 5 s; the 100 held-out quadrotor starts, 6 s; ``--starts
+N`` draws N of them, 0 = the full sets), widths ascending, and the smallest
+width at which both systems pass every start. The sets run on the
+``--fpga-transport`` (default ``emulate``, the bit-exact emulation: the
+fixed-point C simulation costs 20-110 ms per call); the first
+``--confirm-starts`` starts of each set are re-run on the ``cosim`` transport
+(the C simulation itself) and their trajectories compared bit for bit.
 """
 from __future__ import annotations
 
+import json
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 
 from ..inference.fpga_bench import DEFAULT_WIDTHS, run_fpga_bench
-from ..systems import get_system
-from .bench_tf import shipped_models
+from .bench_tf import CLOSED_LOOP_S, closed_loop, closed_loop_starts, shipped_models
 from .benchmarks_md import table
 
-CHECK_STARTS = {"cartpole": ([0.3, 0.0, 0.4, 0.0], 2.0),
-                "quadrotor": ([0.1, -0.1, 0.4, 0, 0, 0, 0.1, -0.05, 0.2, 0, 0, 0], 1.0)}
+
+def parse_widths(text) -> tuple:
+    """"12,5 16,6" or ["12,5", "16,6"] -> ((12, 5), (16, 6)), sorted by width then integer bits."""
+    items = text.split() if isinstance(text, str) else list(text)
+    out = []
+    for item in items:
+        w, i = (int(v) for v in str(item).split(","))
+        if not 0 < i < w <= 32:
+            raise ValueError(f"width {item!r}: need 0 < I < W <= 32")
+        out.append((w, i))
+    return tuple(sorted(set(out)))
 
 
-def closed_loop_width(system_name: str, model_path, width) -> dict:
-    from sim_bridge.closed_loop import run_closed_loop
-    from ..control.policies import MPCPolicy
-    from .factory import make_mpc
-    system = get_system(system_name)
-    options = {"fpga_transport": "cosim"}
-    if width is not None:
-        options.update(number_type="fixed", fixed_width=width[0], fixed_int_bits=width[1])
-    mpc, notes = make_mpc(system, "ilqr_tf", backend="fpga", model_path=model_path, backend_options=options)
-    if notes:
-        return {"error": notes[0]}
-    x0, duration = CHECK_STARTS[system_name]
-    run = run_closed_loop(system, MPCPolicy(mpc), np.array(x0), duration)
-    m = run.evaluate(system_name)
-    its = sum(i["iterations"] for i in run.infos)
-    return {"final_state_error": m["final_state_error"], "duration_s": duration,
-            "predicted_fraction": sum(i["predicted_iterations"] for i in run.infos) / max(its, 1),
-            "fallbacks": int(sum(i["fallbacks"] for i in run.infos))}
+def label(width) -> str:
+    return f"ap_fixed<{width[0]},{width[1]}>"
+
+
+def width_passes(per_system: dict) -> bool:
+    """Every system ran and succeeded from every one of its starts."""
+    return bool(per_system) and all("error" not in r and r["starts"] > 0 and r["success"] == r["starts"]
+                                    for r in per_system.values())
+
+
+def smallest_passing(results: dict):
+    """``results``: {(W, I): {system: {"success", "starts"}}} -> the narrowest passing (W, I), or None."""
+    passing = [w for w, per_system in results.items() if width_passes(per_system)]
+    return min(passing) if passing else None
+
+
+def width_set(system_name: str, model_path, width, starts, transport: str, confirm: int) -> dict:
+    """The acceptance set at one width on ``transport``; the first ``confirm`` starts again on cosim."""
+    options = {"fpga_transport": transport, "number_type": "fixed", "fixed_width": width[0],
+               "fixed_int_bits": width[1]}
+    per_start, kept, counts = [], {}, {"iterations": 0, "predicted": 0}
+
+    def record(_solver, index, run, m):
+        per_start.append({"start": [float(v) for v in starts[index]], "success": bool(m["success"]),
+                          "final_state_error": m["final_state_error"]})
+        counts["iterations"] += sum(i["iterations"] for i in run.infos)
+        counts["predicted"] += sum(i["predicted_iterations"] for i in run.infos)
+        if index < confirm:
+            kept[index] = (run.X.copy(), run.U.copy())
+
+    t0 = time.perf_counter()
+    res = closed_loop(system_name, model_path, "fpga", starts, CLOSED_LOOP_S[system_name], solvers=("ilqr_tf",),
+                      backend_options=options, on_run=record)
+    if "error" in res:
+        return res
+    out = {**res["ilqr_tf"], "transport": transport, "wall_s": time.perf_counter() - t0,
+           "failed_starts": [r["start"] for r in per_start if not r["success"]],
+           "predicted_fraction": counts["predicted"] / max(counts["iterations"], 1)}
+    if confirm and transport != "cosim":
+        same = []
+
+        def compare(_solver, index, run, _m):
+            X, U = kept[index]
+            same.append(bool(np.array_equal(X, run.X) and np.array_equal(U, run.U)))
+
+        t1 = time.perf_counter()
+        check = closed_loop(system_name, model_path, "fpga", starts[:confirm], CLOSED_LOOP_S[system_name],
+                            solvers=("ilqr_tf",), backend_options={**options, "fpga_transport": "cosim"},
+                            on_run=compare)
+        out["cosim_confirmation"] = ({"error": check["error"]} if "error" in check else
+                                     {"starts": len(same), "identical_trajectories": int(sum(same)),
+                                      "wall_s": time.perf_counter() - t1})
+    return out
+
+
+def width_search(systems, widths, starts_per_system: int, seed: int, transport: str, confirm: int,
+                 progress: Path | None = None) -> dict:
+    results = {}
+    if progress is not None:
+        progress.parent.mkdir(parents=True, exist_ok=True)
+    for width in widths:
+        results[width] = {}
+        for name in systems:
+            path = next((p for p in shipped_models(name) if p.name == name), None)
+            if path is None:
+                continue
+            starts = closed_loop_starts(name, seed, starts_per_system)
+            results[width][name] = width_set(name, path, width, starts, transport, confirm)
+            print(label(width), name, {k: results[width][name].get(k) for k in
+                                       ("success", "starts", "wall_s", "cosim_confirmation", "error")},
+                  file=sys.stderr, flush=True)
+            if progress is not None:
+                progress.write_text(json.dumps({label(w): r for w, r in results.items()}, indent=1, default=float))
+    if progress is not None and progress.exists():
+        progress.unlink()  # complete: everything is in the suite's JSON
+    best = smallest_passing(results)
+    return {"transport": transport, "seed": seed, "starts_per_system": starts_per_system or "full sets",
+            "per_width": {label(w): r for w, r in results.items()}, "smallest_passing": label(best) if best else None}
 
 
 def run_suite(args) -> dict:
+    widths = parse_widths(args.widths) if args.widths else DEFAULT_WIDTHS
     out = []
     for name in args.systems:
         for path in shipped_models(name):
-            r = run_fpga_bench(path, widths=DEFAULT_WIDTHS)
+            r = run_fpga_bench(path, widths=tuple(sorted(set(widths) | set(DEFAULT_WIDTHS))))
             r["system"], r["model_name"] = name, path.name
-            if not args.skip_closed_loop and path.name == name:  # the paper-size model only: fixed-point C-sim is slow
-                r["closed_loop"] = {label: closed_loop_width(name, path, w) for label, w in
-                                    [("float", None)] + [(f"ap_fixed<{w},{i}>", (w, i)) for w, i in DEFAULT_WIDTHS]}
             out.append(r)
             print(name, path.name, r["cosim"]["median_ms_per_call"], file=sys.stderr)
-    md = ["## FPGA kernel (no board: C simulation and estimates)\n",
-          "`quattro bench fpga`. The C simulation is the HLS C++ compiled with g++ and run on this CPU: its "
-          "wall time is a SIMULATION, not FPGA latency. Cycle counts are an ESTIMATE from loop trip counts and "
-          "pragmas (hls/cycle_model.py), not synthesis results.\n"]
+    search = None
+    if not args.skip_closed_loop:
+        search = width_search(args.systems, widths, args.starts, args.seed, args.fpga_transport,
+                              args.confirm_starts, Path(args.out_dir) / "fpga_width_progress.json")
+    md = ["## FPGA kernel (no board: C simulation, emulation and estimates)\n",
+          "`quattro bench fpga`. The C simulation is the HLS C++ compiled with g++ -O3 and run on this CPU: "
+          "its wall time is a SIMULATION, not FPGA latency. Cycle counts are an ESTIMATE from loop trip counts "
+          "and pragmas (hls/cycle_model.py), not synthesis results. The emulation "
+          "(`fpga_transport=emulate`, quattro_ros/inference/fpga_emulation.py) recomputes the ap_fixed C "
+          "simulation's arithmetic in numpy/numba; the column 'emulation = C-sim' says whether its outputs "
+          "were bit-identical to the C simulation's on the inputs of that row.\n"]
     md.append(table(["model", "float cosim ms/call (simulation)", "torch decode ms (same CPU)",
                      "float max error vs torch", "cycles (ESTIMATE)", "ms at 80 / 200 MHz (ESTIMATE)",
                      "paper FPGA ms"],
@@ -66,14 +151,34 @@ def run_suite(args) -> dict:
                       " / ".join(f"{v:.2f}" for v in r["cycle_estimate"]["latency_ms"].values()),
                       r["cycle_estimate"]["paper_fpga_ms"].get(r["system"], "-")) for r in out]))
     md.append("\n### Fixed point against torch (decoder output, normalized units)\n")
-    md.append(table(["model", "width", "decoder MSE", "max error", "gains MSE (normalized)"],
+    md.append(table(["model", "width", "decoder MSE", "max error", "gains MSE (normalized)",
+                     "fixed C-sim ms/call", "emulation ms/call", "emulation = C-sim (inputs)"],
                     [(r["model_name"], k, f"{v['decoder_mse']:.2e}", f"{v['decoder_max_abs_error']:.2e}",
-                      f"{v['gains_mse_normalized']:.2e}") for r in out for k, v in r["fixed_point"].items()]))
-    if not args.skip_closed_loop:
-        md.append("\n### Closed loop with the fpga backend (cosim), one start per system\n")
-        md.append(table(["model", "number type", "final state error", "seconds", "predicted iterations",
-                         "fallbacks"],
-                        [(r["model_name"], k, f"{v.get('final_state_error', float('nan')):.2e}",
-                          v.get("duration_s", "-"), f"{v.get('predicted_fraction', 0):.0%}", v.get("fallbacks", "-"))
-                         for r in out for k, v in r.get("closed_loop", {}).items()]))
-    return {"results": out, "markdown": "\n".join(md)}
+                      f"{v['gains_mse_normalized']:.2e}", f"{v['cosim_ms_per_call']:.1f}",
+                      f"{v['emulation_ms_per_call']:.2f}",
+                      f"{'bit-identical' if v['emulation_bit_identical'] else 'DIFFERS'} ({v['n_inputs']})")
+                     for r in out for k, v in r["fixed_point"].items()]))
+    if search is not None:
+        md.append(f"\n### Smallest width: closed loop per width (iLQR-TF, fpga backend, transport "
+                  f"`{search['transport']}`)\n")
+        md.append(f"Starts: {search['starts_per_system']} (cart-pole 21x21 grid, {CLOSED_LOOP_S['cartpole']:g} s; "
+                  f"quadrotor held-out Latin hypercube seed {search['seed']}, {CLOSED_LOOP_S['quadrotor']:g} s; "
+                  "success as in `quattro bench tf`). The last column re-runs the first starts of each set with "
+                  "the `cosim` transport (the C simulation) and counts bit-identical trajectories.\n")
+        rows = []
+        for k, per_system in search["per_width"].items():
+            for name, v in per_system.items():
+                if "error" in v:
+                    rows.append((k, name, "error: " + v["error"][:80], "-", "-", "-", "-", "-", "-", "-"))
+                    continue
+                c = v.get("cosim_confirmation", {})
+                rows.append((k, name, f"{v['success']} / {v['starts']}", f"{v['iterations_mean']:.2f}",
+                             f"{v['predicted_fraction']:.0%}", v["fallbacks"], f"{v['cost_total']:.1f}", f"{v['worst_final_error']:.1e}", f"{v['wall_s']:.0f}",
+                             f"{c['identical_trajectories']} / {c['starts']}" if "starts" in c else
+                             c.get("error", "-")))
+        md.append(table(["width", "system", "success / starts", "iters/solve", "predicted iterations",
+                         "fallbacks to exact", "closed-loop cost (sum)", "worst final error",
+                         "wall s", "cosim: identical / re-run"], rows))
+        md.append(f"\nSmallest width passing every start of both systems: "
+                  f"**{search['smallest_passing'] or 'none of the widths run'}**.")
+    return {"results": out, "width_search": search, "markdown": "\n".join(md)}

@@ -85,23 +85,44 @@ def latency(system_name: str, model_path, backends, calls: int) -> list:
     return out
 
 
-def closed_loop(system_name: str, model_path, backend: str, starts, duration: float) -> dict:
-    """Exact iLQR and iLQR-TF from the same starts in MuJoCo: success, iterations, cost."""
+# Seconds per closed-loop run of the acceptance sets (the cart-pole's 5 s limit; 6 s for the quadrotor so
+# that its last-second steady-state window follows the 5 s settling limit).
+CLOSED_LOOP_S = {"cartpole": 5.0, "quadrotor": 6.0}
+
+
+def closed_loop_starts(system_name: str, seed: int, count: int = 0) -> np.ndarray:
+    """The acceptance starts: the cart-pole grid or the held-out quadrotor LHS (seed); ``count`` > 0 draws a subset."""
+    from ..learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
+    starts = cartpole_grid_starts() if system_name == "cartpole" else quadrotor_lhs_starts(100, seed=seed)
+    if count:
+        starts = starts[np.random.default_rng(0).choice(len(starts), min(count, len(starts)), replace=False)]
+    return starts
+
+
+def closed_loop(system_name: str, model_path, backend: str, starts, duration: float,
+                solvers=("ilqr", "ilqr_tf"), backend_options=None, on_run=None) -> dict:
+    """Exact iLQR and iLQR-TF from the same starts in MuJoCo: success, iterations, cost.
+
+    ``on_run(solver, index, run, metrics)`` is called after every run (per-start records).
+    """
     from sim_bridge.closed_loop import run_closed_loop
     from ..control.metrics import closed_loop_cost
     from ..control.policies import MPCPolicy
     system = get_system(system_name)
     out = {}
-    for solver in ("ilqr", "ilqr_tf"):
-        mpc, notes = make_mpc(system, solver, model_path=model_path, backend=backend)
+    for solver in solvers:
+        mpc, notes = make_mpc(system, solver, model_path=model_path, backend=backend,
+                              backend_options=backend_options)
         if notes:
             return {"error": notes[0]}
         mpc.warmup()
         ok, iters, costs, fallbacks, worst, compute = 0, [], [], 0, 0.0, 0.0
-        for x0 in starts:
+        for index, x0 in enumerate(starts):
             mpc.reset()
             run = run_closed_loop(system, MPCPolicy(mpc), x0, duration)
             m = run.evaluate(system_name)
+            if on_run is not None:
+                on_run(solver, index, run, m)
             ok += m["success"]
             worst = max(worst, m["final_state_error"])
             iters.append(np.mean([i["iterations"] for i in run.infos]))
@@ -111,8 +132,9 @@ def closed_loop(system_name: str, model_path, backend: str, starts, duration: fl
         out[solver] = {"starts": len(starts), "success": int(ok), "iterations_mean": float(np.mean(iters)),
                        "cost_total": float(np.sum(costs)), "worst_final_error": worst, "fallbacks": int(fallbacks),
                        "compute_s": compute}
-    out["iteration_ratio"] = out["ilqr_tf"]["iterations_mean"] / out["ilqr"]["iterations_mean"]
-    out["cost_ratio"] = out["ilqr_tf"]["cost_total"] / out["ilqr"]["cost_total"]
+    if "ilqr" in out and "ilqr_tf" in out:
+        out["iteration_ratio"] = out["ilqr_tf"]["iterations_mean"] / out["ilqr"]["iterations_mean"]
+        out["cost_ratio"] = out["ilqr_tf"]["cost_total"] / out["ilqr"]["cost_total"]
     return out
 
 
@@ -236,7 +258,6 @@ def plot_crossover(curves: dict, markers: dict, path: Path) -> None:
 
 
 def run_suite(args) -> dict:
-    from ..learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
     out = {"accuracy": [], "latency": [], "closed_loop": {}, "sweep": []}
     md = ["## iLQR-TF\n", f"`quattro bench tf --solves {args.solves}` (closed-loop starts: cart-pole grid, "
           f"quadrotor Latin hypercube seed {args.seed}, not used in training).\n"]
@@ -252,13 +273,9 @@ def run_suite(args) -> dict:
                 out["latency"].append({"system": name, "model": path.name, **lat})
             print(acc, file=sys.stderr)
         if models and not args.skip_closed_loop:
-            starts = cartpole_grid_starts() if name == "cartpole" else quadrotor_lhs_starts(100, seed=args.seed)
-            if args.starts:
-                starts = starts[np.random.default_rng(0).choice(len(starts), min(args.starts, len(starts)),
-                                                                replace=False)]
+            starts = closed_loop_starts(name, args.seed, args.starts)
             for path in [p for p in models if p.name == name]:  # the default (shipped) model of each system
-                out["closed_loop"][f"{path.name}"] = closed_loop(name, path, "torch", starts,
-                                                                 5.0 if name == "cartpole" else 6.0)
+                out["closed_loop"][f"{path.name}"] = closed_loop(name, path, "torch", starts, CLOSED_LOOP_S[name])
                 print(path.name, out["closed_loop"][path.name], file=sys.stderr)
         exact, _ = make_mpc(get_system(name), "ilqr", "mujoco")
         exact_ms[name] = replay(exact, xs, ts)["median_ms"]
