@@ -8,7 +8,9 @@ Split (the contract of ``GainTransformer``):
 
 The decoder runs on a *transport* (``fpga_transports``): ``cosim`` (the HLS
 C++ compiled with g++ and called through ctypes: the kernel's arithmetic,
-simulated on the CPU), ``pynq`` or ``xrt`` (a board).
+simulated on the CPU), ``pynq`` or ``xrt`` (a board), or ``emulate`` (the
+ap_fixed C simulation's arithmetic re-done bit for bit in numpy/numba, for
+long closed-loop sweeps; ``fpga_emulation``).
 """
 from __future__ import annotations
 

@@ -44,7 +44,8 @@ try:
 except ImportError:  # pragma: no cover - numba is a dependency of the package
     numba = None
 
-_EXACT_F64 = 2.0 ** 53
+# Integers below 2^53 are exact in float64; one bit of margin for the rounding of the bound itself.
+_EXACT_F64 = 2.0 ** 52
 
 
 def _require_numba():
@@ -71,6 +72,12 @@ def _rne_sat(t, lo, hi):
     if r > hi:
         return hi
     return r
+
+
+@_jit
+def _expf(x):
+    """exp of a float32 as the C simulation's std::exp(float): the C library's expf (no SVML here)."""
+    return np.float32(math.exp(x))
 
 
 @_jit
@@ -108,7 +115,7 @@ def _attention(qkv, out, n_head, head_dim, frac, lo, hi, acc_bits, scale):
                 if s > m:
                     m = s
             for j in range(i + 1):
-                prob[i, j] = np.float32(math.exp(prob[i, j] - m))
+                prob[i, j] = _expf(prob[i, j] - m)
             total[i] = np.float32(0)
             for c in range(head_dim):
                 acc[i, c] = np.float32(0)

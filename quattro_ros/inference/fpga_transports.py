@@ -45,9 +45,9 @@ AP_TYPES_ENV = "QUATTRO_AP_TYPES"        # folder holding ap_fixed.h (default: h
 CXX_ENV = "CXX"
 
 ABI_VERSION = 1
-SOURCES = ("include/qk_types.h", "include/qk_csim_fast.h", "include/qk_linear.h", "include/qk_attention.h", "include/qk_layernorm.h",
-           "include/qk_feedforward.h", "include/qk_decoder_layer.h", "include/qk_decoder.h",
-           "src/qk_decoder.cpp", "src/qk_bridge.cpp")
+SOURCES = ("include/qk_types.h", "include/qk_csim_fast.h", "include/qk_linear.h", "include/qk_attention.h",
+           "include/qk_layernorm.h", "include/qk_feedforward.h", "include/qk_decoder_layer.h",
+           "include/qk_decoder.h", "src/qk_decoder.cpp", "src/qk_bridge.cpp")
 
 
 # --- locating things ---------------------------------------------------------

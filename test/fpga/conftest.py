@@ -25,6 +25,17 @@ needs_compiler = pytest.mark.skipif(not (shutil.which("g++") or shutil.which("c+
                                     reason="no C++ compiler for the cosim transport")
 
 
+def ap_types_or_skip():
+    """The ap_types folder for fixed-point builds, or skip the test saying why there is none."""
+    from quattro_ros.inference.fpga_layout import FpgaError
+    from quattro_ros.inference.fpga_transports import ap_types_dir
+
+    try:
+        return ap_types_dir()
+    except FpgaError as exc:
+        pytest.skip(str(exc))
+
+
 def _shipped_checkpoints() -> list[Path]:
     return sorted(p.parent for p in (REPO / "models").glob("*/model_card.json"))
 

@@ -1,27 +1,16 @@
 """ap_fixed builds: they run, stay finite, and the error shrinks with the width."""
 import numpy as np
-import pytest
 import torch
 
-from conftest import needs_compiler, recorded_inputs
+from conftest import ap_types_or_skip, needs_compiler, recorded_inputs
 
 pytestmark = needs_compiler
-
-
-def _ap_types_or_skip():
-    from quattro_ros.inference.fpga_layout import FpgaError
-    from quattro_ros.inference.fpga_transports import ap_types_dir
-
-    try:
-        return ap_types_dir()
-    except FpgaError as exc:
-        pytest.skip(str(exc))
 
 
 def test_fixed_point_builds_are_finite_and_bounded(tiny_model):
     from quattro_ros.inference.fpga import FpgaBackend
 
-    _ap_types_or_skip()
+    ap_types_or_skip()
     h = recorded_inputs(tiny_model, 8)
     with torch.no_grad():
         want = tiny_model.decode(torch.from_numpy(h)).numpy()
