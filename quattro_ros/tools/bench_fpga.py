@@ -30,6 +30,12 @@ from .bench_tf import CLOSED_LOOP_S, closed_loop, closed_loop_starts, shipped_mo
 from .benchmarks_md import table
 
 
+SAFETY_NET_NOTE = ("Success includes the work of the safety net: an iteration whose predicted gains do not lower "
+                   "the cost is redone with the exact backward pass (counted in 'fallbacks to exact'), so success "
+                   "alone does not rank the widths; the closed-loop cost column (sum over the set, same starts for "
+                   "every width) shows what a narrow width costs.")
+
+
 def parse_widths(text) -> tuple:
     """"12,5 16,6" or ["12,5", "16,6"] -> ((12, 5), (16, 6)), sorted by width then integer bits."""
     items = text.split() if isinstance(text, str) else list(text)
@@ -135,6 +141,11 @@ def run_suite(args) -> dict:
     if not args.skip_closed_loop:
         search = width_search(args.systems, widths, args.starts, args.seed, args.fpga_transport,
                               args.confirm_starts, Path(args.out_dir) / "fpga_width_progress.json")
+    return {"results": out, "width_search": search, "markdown": markdown(out, search)}
+
+
+def markdown(out: list, search: dict | None) -> str:
+    """The BENCHMARKS.md section from the suite's results (also from a saved bench_results/fpga.json)."""
     md = ["## FPGA kernel (no board: C simulation, emulation and estimates)\n",
           "`quattro bench fpga`. The C simulation is the HLS C++ compiled with g++ -O3 and run on this CPU: "
           "its wall time is a SIMULATION, not FPGA latency. Cycle counts are an ESTIMATE from loop trip counts "
@@ -164,7 +175,8 @@ def run_suite(args) -> dict:
         md.append(f"Starts: {search['starts_per_system']} (cart-pole 21x21 grid, {CLOSED_LOOP_S['cartpole']:g} s; "
                   f"quadrotor held-out Latin hypercube seed {search['seed']}, {CLOSED_LOOP_S['quadrotor']:g} s; "
                   "success as in `quattro bench tf`). The last column re-runs the first starts of each set with "
-                  "the `cosim` transport (the C simulation) and counts bit-identical trajectories.\n")
+                  "the `cosim` transport (the C simulation) and counts bit-identical trajectories. "
+                  + SAFETY_NET_NOTE + "\n")
         rows = []
         for k, per_system in search["per_width"].items():
             for name, v in per_system.items():
@@ -173,7 +185,8 @@ def run_suite(args) -> dict:
                     continue
                 c = v.get("cosim_confirmation", {})
                 rows.append((k, name, f"{v['success']} / {v['starts']}", f"{v['iterations_mean']:.2f}",
-                             f"{v['predicted_fraction']:.0%}", v["fallbacks"], f"{v['cost_total']:.1f}", f"{v['worst_final_error']:.1e}", f"{v['wall_s']:.0f}",
+                             f"{v['predicted_fraction']:.0%}", v["fallbacks"], f"{v['cost_total']:.1f}",
+                             f"{v['worst_final_error']:.1e}", f"{v['wall_s']:.0f}",
                              f"{c['identical_trajectories']} / {c['starts']}" if "starts" in c else
                              c.get("error", "-")))
         md.append(table(["width", "system", "success / starts", "iters/solve", "predicted iterations",
@@ -181,4 +194,4 @@ def run_suite(args) -> dict:
                          "wall s", "cosim: identical / re-run"], rows))
         md.append(f"\nSmallest width passing every start of both systems: "
                   f"**{search['smallest_passing'] or 'none of the widths run'}**.")
-    return {"results": out, "width_search": search, "markdown": "\n".join(md)}
+    return "\n".join(md)
