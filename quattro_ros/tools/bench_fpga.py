@@ -64,6 +64,29 @@ def smallest_passing(results: dict):
     return min(passing) if passing else None
 
 
+# "Keeps iLQR-TF quality": against the widest width searched, the closed-loop cost may rise by at
+# most COST_TOL and the fallbacks to exact iLQR by at most FALLBACK_TOL (relative).
+COST_TOL, FALLBACK_TOL = 0.01, 0.10
+
+
+def keeps_quality(r: dict, ref: dict) -> bool:
+    return (r["success"] == r["starts"] and r["cost_total"] <= (1 + COST_TOL) * ref["cost_total"]
+            and r["fallbacks"] <= (1 + FALLBACK_TOL) * ref["fallbacks"])
+
+
+def smallest_keeping_quality(results: dict):
+    """The narrowest (W, I) at which every system passes and keeps iLQR-TF quality (``keeps_quality``)
+    against the widest width that ran for it, or None."""
+    refs = {}
+    for w in sorted(results):
+        for name, r in results[w].items():
+            if "error" not in r:
+                refs[name] = r
+    good = [w for w, per_system in results.items()
+            if width_passes(per_system) and all(keeps_quality(r, refs[name]) for name, r in per_system.items())]
+    return min(good) if good else None
+
+
 def width_set(system_name: str, model_path, width, starts, transport: str, confirm: int) -> dict:
     """The acceptance set at one width on ``transport``; the first ``confirm`` starts again on cosim."""
     options = {"fpga_transport": transport, "number_type": "fixed", "fixed_width": width[0],
@@ -123,9 +146,33 @@ def width_search(systems, widths, starts_per_system: int, seed: int, transport: 
                 progress.write_text(json.dumps({label(w): r for w, r in results.items()}, indent=1, default=float))
     if progress is not None and progress.exists():
         progress.unlink()  # complete: everything is in the suite's JSON
-    best = smallest_passing(results)
-    return {"transport": transport, "seed": seed, "starts_per_system": starts_per_system or "full sets",
-            "per_width": {label(w): r for w, r in results.items()}, "smallest_passing": label(best) if best else None}
+    return summarize({"transport": transport, "seed": seed, "starts_per_system": starts_per_system or "full sets",
+                      "per_width": {label(w): r for w, r in results.items()}})
+
+
+def summarize(search: dict) -> dict:
+    """Add the two answers (smallest passing width, smallest keeping quality) to a width search."""
+    results = {parse_widths([k[len("ap_fixed<"):-1]])[0]: v for k, v in search["per_width"].items()}
+    best, kept = smallest_passing(results), smallest_keeping_quality(results)
+    return {**search, "smallest_passing": label(best) if best else None,
+            "smallest_keeping_quality": label(kept) if kept else None}
+
+
+def merge_saved(out: list, search: dict | None, saved_path: Path, systems) -> tuple:
+    """Keep the saved results of the systems this run did not cover (``--systems`` a subset)."""
+    try:
+        saved = json.loads(saved_path.read_text())
+    except (OSError, ValueError):
+        return out, search
+    out = [r for r in saved.get("results", []) if r["system"] not in systems] + out
+    old = saved.get("width_search")
+    if search is not None and old and old.get("transport") == search["transport"] \
+            and old.get("seed") == search["seed"] and old.get("starts_per_system") == search["starts_per_system"]:
+        per_width = {k: {n: r for n, r in v.items() if n not in systems} for k, v in old["per_width"].items()}
+        for k, v in search["per_width"].items():
+            per_width.setdefault(k, {}).update(v)
+        search = summarize({**search, "per_width": per_width})
+    return out, search
 
 
 def run_suite(args) -> dict:
@@ -141,6 +188,7 @@ def run_suite(args) -> dict:
     if not args.skip_closed_loop:
         search = width_search(args.systems, widths, args.starts, args.seed, args.fpga_transport,
                               args.confirm_starts, Path(args.out_dir) / "fpga_width_progress.json")
+    out, search = merge_saved(out, search, Path(args.out_dir) / "fpga.json", args.systems)
     return {"results": out, "width_search": search, "markdown": markdown(out, search)}
 
 
@@ -193,5 +241,8 @@ def markdown(out: list, search: dict | None) -> str:
                          "fallbacks to exact", "closed-loop cost (sum)", "worst final error",
                          "wall s", "cosim: identical / re-run"], rows))
         md.append(f"\nSmallest width passing every start of both systems: "
-                  f"**{search['smallest_passing'] or 'none of the widths run'}**.")
+                  f"**{search['smallest_passing'] or 'none of the widths run'}** (with the safety net's help). "
+                  f"Smallest width that also keeps iLQR-TF's quality (every start passes, closed-loop cost at most "
+                  f"{COST_TOL:.0%} and fallbacks at most {FALLBACK_TOL:.0%} above the widest width run): "
+                  f"**{search.get('smallest_keeping_quality') or 'none of the widths run'}**.")
     return "\n".join(md)

@@ -4,11 +4,11 @@ import json
 import pytest
 
 from quattro_ros.tools import bench_fpga
-from quattro_ros.tools.bench_fpga import parse_widths, smallest_passing, width_passes
+from quattro_ros.tools.bench_fpga import parse_widths, smallest_keeping_quality, smallest_passing, width_passes
 
 
-def _r(success, starts):
-    return {"success": success, "starts": starts}
+def _r(success, starts, cost=100.0, fallbacks=10):
+    return {"success": success, "starts": starts, "cost_total": cost, "fallbacks": fallbacks}
 
 
 def test_parse_widths_sorts_and_refuses_nonsense():
@@ -37,13 +37,28 @@ def test_smallest_passing_width():
     assert smallest_passing({}) is None
 
 
+def test_keeping_quality_bounds_cost_and_fallbacks_against_the_widest_width():
+    ref = {(16, 6): {"c": _r(3, 3, 100.0, 10), "q": _r(2, 2, 50.0, 20)}}
+    # A narrow width that passes only with the safety net's help: more fallbacks, or a higher cost.
+    many_fallbacks = {(8, 4): {"c": _r(3, 3, 99.0, 12), "q": _r(2, 2, 50.0, 20)}, **ref}
+    costly = {(8, 4): {"c": _r(3, 3, 100.0, 10), "q": _r(2, 2, 50.6, 20)}, **ref}
+    fine = {(8, 4): {"c": _r(3, 3, 100.9, 11), "q": _r(2, 2, 49.0, 15)}, **ref}
+    assert smallest_passing(many_fallbacks) == (8, 4)
+    assert smallest_keeping_quality(many_fallbacks) == (16, 6)
+    assert smallest_keeping_quality(costly) == (16, 6)
+    assert smallest_keeping_quality(fine) == (8, 4)
+    failed = {(8, 4): {"c": _r(2, 3, 90.0, 1), "q": _r(2, 2)}, **ref}
+    assert smallest_keeping_quality(failed) == (16, 6)
+    assert smallest_keeping_quality({(8, 4): {"c": {"error": "no backend"}}}) is None
+
+
 def test_width_search_runs_each_width_and_system_and_reports(monkeypatch, tmp_path):
     calls = []
 
     def fake_width_set(name, path, width, starts, transport, confirm):
         calls.append((width, name, len(starts), transport, confirm))
         ok = len(starts) if (name == "cartpole" or width[0] >= 12) else len(starts) - 1
-        return {"success": ok, "starts": len(starts)}
+        return _r(ok, len(starts))
 
     monkeypatch.setattr(bench_fpga, "width_set", fake_width_set)
     progress = tmp_path / "p" / "progress.json"
@@ -60,7 +75,8 @@ def test_width_search_runs_each_width_and_system_and_reports(monkeypatch, tmp_pa
                                              ((12, 5), "cartpole"), ((12, 5), "quadrotor")]
     assert all(c[2] == 3 and c[3] == "emulate" and c[4] == 1 for c in calls)
     assert out["smallest_passing"] == "ap_fixed<12,5>"
-    assert out["per_width"]["ap_fixed<8,4>"]["quadrotor"] == {"success": 2, "starts": 3}
+    assert out["per_width"]["ap_fixed<8,4>"]["quadrotor"] == _r(2, 3)
+    assert out["smallest_keeping_quality"] == "ap_fixed<12,5>"
     assert len(seen) == 4 and not progress.exists()  # written after every set, removed when complete
 
 
@@ -72,3 +88,21 @@ def test_closed_loop_starts_are_the_acceptance_sets():
     assert quad.shape == (100, 12)
     sub = closed_loop_starts("quadrotor", 1, 5)
     assert sub.shape == (5, 12) and all(any((row == q).all() for q in quad) for row in sub)
+
+
+def test_a_run_for_one_system_keeps_the_other_systems_saved_results(tmp_path):
+    saved = {"results": [{"system": "cartpole", "model_name": "cartpole"}, {"system": "quadrotor", "model_name": "old"}],
+             "width_search": {"transport": "emulate", "seed": 1, "starts_per_system": "full sets",
+                              "per_width": {"ap_fixed<8,4>": {"cartpole": _r(3, 3), "quadrotor": _r(1, 2)}}}}
+    path = tmp_path / "fpga.json"
+    path.write_text(json.dumps(saved))
+    new_search = bench_fpga.summarize({"transport": "emulate", "seed": 1, "starts_per_system": "full sets",
+                                       "per_width": {"ap_fixed<8,4>": {"quadrotor": _r(2, 2)}}})
+    out, search = bench_fpga.merge_saved([{"system": "quadrotor", "model_name": "new"}], new_search, path,
+                                         ["quadrotor"])
+    assert [r["model_name"] for r in out] == ["cartpole", "new"]
+    assert search["per_width"]["ap_fixed<8,4>"] == {"cartpole": _r(3, 3), "quadrotor": _r(2, 2)}
+    assert search["smallest_passing"] == "ap_fixed<8,4>"
+    # Another start set: nothing of the old search is mixed in.
+    other = {**new_search, "starts_per_system": 5}
+    assert bench_fpga.merge_saved([], other, path, ["quadrotor"])[1]["per_width"] == other["per_width"]
