@@ -7,7 +7,6 @@ to the nodes that declare ``name``.
 """
 from __future__ import annotations
 
-import gc
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -127,9 +126,6 @@ def run_main(name: str, build, argv=None) -> int:
         print(f"{name}: error: {exc}", file=sys.stderr, flush=True)
         middleware.shutdown()
         return 2
-    # What was built lives for the whole run: moved out of the collector's generations, it is
-    # not rescanned by every full collection during control (shorter GC pauses in the loop).
-    gc.freeze()
     try:
         node.run()
     except KeyboardInterrupt:
