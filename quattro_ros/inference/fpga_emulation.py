@@ -35,29 +35,15 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
-from quattro_ros.inference.fpga_layout import FpgaError, KernelDims, from_fixed, to_fixed, unflatten_weights
-
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a dependency of the package
-    numba = None
+from quattro_ros.inference.fpga_layout import LN_EPS, FpgaError, KernelDims, from_fixed, to_fixed, unflatten_weights
 
 # Integers below 2^53 are exact in float64; one bit of margin for the rounding of the bound itself.
 _EXACT_F64 = 2.0 ** 52
 
-
-def _require_numba():
-    if numba is None:
-        raise FpgaError("the 'emulate' FPGA transport needs numba (pip install numba)")
-
-
-if numba is not None:
-    _jit = numba.njit(cache=True, nogil=True)
-else:  # pragma: no cover
-    def _jit(fn):
-        return fn
+_jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
@@ -161,16 +147,14 @@ class FixedPointEmulator:
     """decode(h) of the ap_fixed<W, I> kernel, bit for bit, without the C simulation."""
 
     def __init__(self, dims: KernelDims, width: int, int_bits: int):
-        _require_numba()
         if not (0 < int_bits < width <= 32):
             raise FpgaError(f"the fixed-point emulation covers 0 < I < W <= 32, got W={width} I={int_bits}")
         self.dims, self.width, self.int_bits = dims, int(width), int(int_bits)
         self.frac = self.width - self.int_bits
         self.acc_bits = 2 * self.width + 8
         self.lo, self.hi = float(-(2 ** (self.width - 1))), float(2 ** (self.width - 1) - 1)
-        self.scale = np.float32(1) / np.sqrt(np.float32(dims.head_dim if hasattr(dims, "head_dim")
-                                                        else dims.d_model // dims.n_head))
-        self.eps = np.float32(1e-5)  # QK_LN_EPS of the generated config
+        self.scale = np.float32(1) / np.sqrt(np.float32(dims.head_dim))
+        self.eps = np.float32(LN_EPS)  # QK_LN_EPS of the generated config
         self.layers = None
         self.paths = {"float64": 0, "int64": 0, "python_int": 0}
 
@@ -247,10 +231,10 @@ class FixedPointEmulator:
         x = self._raw(h)                                # the bridge: io_t(float)
         for p in self.layers:
             qkv = self.linear(x, p, "self_attn.in_proj_weight", p["self_attn.in_proj_bias"], False)
-            if float(np.abs(qkv).max()) ** 2 * (dims.d_model // dims.n_head) >= 2.0 ** 63:
+            if float(np.abs(qkv).max()) ** 2 * dims.head_dim >= 2.0 ** 63:
                 raise FpgaError("fixed-point emulation: q.k could leave int64; use the cosim transport")
             heads = np.empty((dims.seq_len, dims.d_model))
-            _attention(qkv, heads, dims.n_head, dims.d_model // dims.n_head, self.frac, self.lo, self.hi,
+            _attention(qkv, heads, dims.n_head, dims.head_dim, self.frac, self.lo, self.hi,
                        self.acc_bits, self.scale)
             branch = self.linear(heads, p, "self_attn.out_proj.weight", p["self_attn.out_proj.bias"], False)
             _add_layernorm(x, branch, p["norm1.weight"], p["norm1.bias"], self.frac, self.lo, self.hi, self.eps)

@@ -7,7 +7,6 @@ import pytest
 
 from conftest import ap_types_or_skip, needs_compiler, recorded_inputs
 
-pytest.importorskip("numba")
 
 WIDTHS = [(4, 2), (8, 4), (12, 5), (16, 6), (24, 10), (32, 12)]
 
