@@ -26,6 +26,7 @@ import math
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 #: Paper configurations (REFERENCE.md): 3 layers, d_model 128, 4 heads, dropout 0.1.
 PAPER_CONFIGS = {
@@ -53,6 +54,19 @@ def sinusoidal_encoding(length: int, d_model: int) -> torch.Tensor:
 def causal_mask(length: int) -> torch.Tensor:
     """Additive float mask [L, L]: 0 on and below the diagonal, -inf above (j > i is hidden from i)."""
     return torch.triu(torch.full((length, length), float("-inf")), diagonal=1)
+
+
+def _post_norm_layer(layer: nn.TransformerEncoderLayer, h: torch.Tensor) -> torch.Tensor:
+    """``layer(h, src_mask=causal_mask(L))`` in eval mode, with the same weights, through
+    ``scaled_dot_product_attention(is_causal=True)``: at batch 1 on a CPU about 1.3x faster
+    than the layer's own fast path, whose masked softmax is a third of its time."""
+    attn = layer.self_attn
+    B, L, d = h.shape
+    heads = attn.num_heads
+    qkv = F.linear(h, attn.in_proj_weight, attn.in_proj_bias).view(B, L, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
+    a = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2], is_causal=True).transpose(1, 2).reshape(B, L, d)
+    h = layer.norm1(h + attn.out_proj(a))
+    return layer.norm2(h + layer.linear2(F.relu(layer.linear1(h))))
 
 
 def floored_std(std: torch.Tensor) -> torch.Tensor:
@@ -185,8 +199,12 @@ class GainTransformer(nn.Module):
 
     def decode(self, h: torch.Tensor) -> torch.Tensor:
         """The layers under the causal mask (the FPGA part): h [B, L, d] -> [B, L, d]."""
+        if self.training:   # dropout lives in the nn layers
+            for layer in self.layers:
+                h = layer(h, src_mask=self.attn_mask, is_causal=True)
+            return h
         for layer in self.layers:
-            h = layer(h, src_mask=self.attn_mask)
+            h = _post_norm_layer(layer, h)
         return h
 
     def project(self, h: torch.Tensor) -> torch.Tensor:
