@@ -5,7 +5,11 @@
    blender -> sim, plus sim -> blender); the MPC node records the solve time
    of the same state (one solve per state in lockstep, so the samples pair up
    one to one) and the overhead is the round trip minus that solve. p50 / p99
-   over ``OVERHEAD_SAMPLES`` periods.
+   over ``OVERHEAD_SAMPLES`` periods. Measured twice: the three nodes alone
+   (the target's case; the records come from the nodes' ``record_path``
+   files), and with ``quattro launch``'s monitor subscribed to state, command,
+   ``mpc/cost`` and ``mpc/command`` as well: a fourth process woken four times
+   a period, on a 2-core machine a visible share of the latency.
 2. Sustained closed loop in realtime mode at 100 Hz for ``duration`` s: the
    cart-pole with iLQR-TF (the shipped model; exact iLQR with a note if it is
    absent) and the quadrotor with exact iLQR (control every 10 MuJoCo steps of
@@ -46,13 +50,14 @@ def _pct(a, q) -> float:
     return float(np.percentile(a, q)) if len(a) else float("nan")
 
 
-def graph_overhead(samples: int = OVERHEAD_SAMPLES, tmp: Path | None = None) -> dict:
+def graph_overhead(samples: int = OVERHEAD_SAMPLES, tmp: Path | None = None, monitor: bool = False) -> dict:
     import tempfile
     tmp = Path(tmp or tempfile.mkdtemp(prefix="bench-graph-"))
     sim_rec, mpc_rec = tmp / "sim.npz", tmp / "mpc.npz"
     duration = samples * 0.01
     g = Graph("cartpole", "lockstep", ["solver:=ilqr", f"sim_node:record_path:={sim_rec}",
-                                       f"mpc_node:record_path:={mpc_rec}"], duration=duration, log_dir=tmp / "logs")
+                                       f"mpc_node:record_path:={mpc_rec}"], duration=duration, log_dir=tmp / "logs",
+              monitor=monitor)
     t0 = time.monotonic()
     try:
         g.start()
@@ -69,7 +74,7 @@ def graph_overhead(samples: int = OVERHEAD_SAMPLES, tmp: Path | None = None) -> 
             "solve_ms_p50": _pct(solve[:n], 50), "solve_ms_p99": _pct(solve[:n], 99),
             "mpc_callback_ms_p50": _pct(callback[:n], 50),
             "overhead_ms_p50": _pct(overhead, 50), "overhead_ms_p99": _pct(overhead, 99),
-            "overhead_ms_max": float(overhead.max()) if n else float("nan"), "wall_s": wall}
+            "overhead_ms_max": float(overhead.max()) if n else float("nan"), "wall_s": wall, "monitor": monitor}
 
 
 def sustained(system: str, solver: str, duration: float, extra=()) -> dict:
@@ -143,16 +148,22 @@ def run_suite(args) -> dict:
     model = default_model_path("cartpole")
     shipped = {"path": str(model), "present": (model / "model.safetensors").exists()}
     over = graph_overhead()
+    over_monitored = graph_overhead(monitor=True)
     runs = [sustained("cartpole", "ilqr_tf", duration),
             sustained("quadrotor", "ilqr", duration, ["sim_node:control_every:=10"])]
     check = launch_check()
-    rows = [("graph overhead (lockstep)", over["samples"], f"{over['round_trip_ms_p50']:.3f} / "
-             f"{over['round_trip_ms_p99']:.3f}", f"{over['solve_ms_p50']:.3f} / {over['solve_ms_p99']:.3f}",
-             f"{over['overhead_ms_p50']:.3f} / {over['overhead_ms_p99']:.3f}")]
+    rows = [(label, o["samples"], f"{o['round_trip_ms_p50']:.3f} / {o['round_trip_ms_p99']:.3f}",
+             f"{o['solve_ms_p50']:.3f} / {o['solve_ms_p99']:.3f}",
+             f"{o['overhead_ms_p50']:.3f} / {o['overhead_ms_p99']:.3f}")
+            for label, o in (("the three nodes (lockstep)", over),
+                             ("plus the launcher's monitor on 4 topics", over_monitored))]
     from .benchmarks_md import table
     body = ("## ROS graph\n\n`quattro bench graph`: the three nodes as processes on the DDS middleware "
             "(loopback). Overhead = simulator-timed round trip state -> command minus the MPC's solve time of "
-            "the same state (lockstep, exact iLQR, one pair per control period).\n\n"
+            "the same state (lockstep, exact iLQR, one pair per control period). The first row is the graph "
+            "alone; the second adds `quattro launch`'s monitor, a fourth process subscribed to state, command, "
+            "mpc/cost and mpc/command (what any recorder or echo on those topics costs the loop on this "
+            "2-core machine).\n\n"
             + table(["measurement", "samples", "round trip ms p50 / p99", "solve ms p50 / p99",
                      "overhead ms p50 / p99"], rows)
             + f"\n\nSustained realtime closed loop at 100 Hz, {duration:g} s each (CPU: % of one core):\n\n"
@@ -167,7 +178,7 @@ def run_suite(args) -> dict:
               f"{check['backend']}, {check['wall_s']:.1f} s wall for the 10 s run, exit {check['exit_code']}).")
     body += (f"\n\nCart-pole iLQR-TF model: {shipped['path']} "
              + ("(shipped)." if shipped["present"] else "(absent: exact iLQR ran instead)."))
-    return {"results": {"overhead": over, "sustained": runs, "launch_check": check, "duration_s": duration,
+    return {"results": {"overhead": over, "overhead_with_monitor": over_monitored, "sustained": runs, "launch_check": check, "duration_s": duration,
                         "cartpole_model": shipped},
             "markdown": body}
 
