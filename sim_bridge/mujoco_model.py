@@ -152,7 +152,7 @@ class MujocoModel(DynamicsModel):
         self._nthread = int(nthread)
         self._roller = mj_rollout.Rollout(nthread=self._nthread)
         self._datas = [self.data] + [mujoco.MjData(self.model) for _ in range(max(0, self._nthread - 1))]
-        self._cache: dict = {}   # horizon length -> preallocated batch buffers
+        self._cache: dict = {}   # batch length -> preallocated batch buffers
 
     # ------------------------------------------------------------------------------------------
     # Stepping
@@ -265,7 +265,10 @@ class MujocoModel(DynamicsModel):
                 "Atan": np.empty((N, self.ndx, self.ndx)),
                 "Btan": np.empty((N, self.ndx, self.m)),
             }
-            self._cache = {N: buf}   # keep only the latest horizon's buffers
+            # A few sizes: an iLQR-TF solve alternates between prompt-length and full-horizon batches.
+            if len(self._cache) >= 4:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[N] = buf
         return buf
 
     def _tangent_fd_batched(self, X, U):

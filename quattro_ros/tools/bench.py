@@ -62,6 +62,7 @@ def replay(mpc, xs, ts) -> dict:
     per_it = np.array(per_it)
     return {"median_ms": float(np.median(per_it)), "p10_ms": float(np.percentile(per_it, 10)),
             "p90_ms": float(np.percentile(per_it, 90)),
+            "mean_ms": float(np.sum(per_it * np.array(iters)) / np.sum(iters)),
             "phase_ms": {k: float(np.mean([p[k] for p in phases])) for k in phases[0]},
             "iterations_mean": float(np.mean(iters)), "solves": len(xs), "fallbacks": int(fallbacks),
             "solve_ms_median": float(np.median(solve_ms)), "solve_ms_total": float(np.sum(solve_ms))}
@@ -99,18 +100,22 @@ def bench_iteration(args) -> dict:
                       f"(p10 {r['p10_ms']:.3f}, p90 {r['p90_ms']:.3f}) iters {r['iterations_mean']:.2f}",
                       file=sys.stderr)
     # Speed-up of each row against exact iLQR with the same system and derivatives.
-    for r in results:
-        base = next(b for b in results if b["system"] == r["system"] and b["derivatives"] == r["derivatives"]
+    def base_of(r):
+        return next(b for b in results if b["system"] == r["system"] and b["derivatives"] == r["derivatives"]
                     and b["solver"] == "ilqr")
-        r["speedup_vs_ilqr"] = base["median_ms"] / r["median_ms"]
+
+    for r in results:
+        r["speedup_vs_ilqr"] = base_of(r)["median_ms"] / r["median_ms"]
+        r["mean_speedup_vs_ilqr"] = base_of(r)["mean_ms"] / r["mean_ms"]
     rows = [(r["system"], r["horizon"], r["derivatives"], r["solver"], f"{r['median_ms']:.3f}",
-             f"{r['p10_ms']:.3f} / {r['p90_ms']:.3f}",
+             f"{r['p10_ms']:.3f} / {r['p90_ms']:.3f}", f"{r['mean_ms']:.3f} ({base_of(r)['mean_ms'] / r['mean_ms']:.2f}x)",
              " / ".join(f"{r['phase_ms'][k]:.3f}" for k in ("linearize", "backward", "predict", "forward")),
              f"{r['iterations_mean']:.2f}", f"{r['speedup_vs_ilqr']:.2f}x") for r in results]
     body = (f"## Time per iteration\n\n`quattro bench iteration --solves {args.solves}`: one recorded closed-loop "
             "run per system, replayed through each configuration (warm-started MPC solves; time per iteration = "
-            "solve time / iterations).\n\n"
-            + table(["system", "T", "derivatives", "solver", "median ms/iter", "p10 / p90",
+            "solve time / iterations, median and p10 / p90 over the solves; the mean is all solve time over all "
+            "iterations, which weighs in iLQR-TF's exact fallbacks and refresh solves at their full cost).\n\n"
+            + table(["system", "T", "derivatives", "solver", "median ms/iter", "p10 / p90", "mean ms/iter (vs ilqr)",
                      "phases ms/iter: linearize / backward / predict / forward", "iters/solve", "vs ilqr"], rows))
     return {"results": results, "markdown": body}
 
