@@ -145,6 +145,8 @@ def sweep(system_name: str, xs, ts, derivatives) -> list:
         if not (path / "model_card.json").is_file():
             continue
         acc = control_mse(system_name, path, xs, ts)
+        arch = json.loads((path / "model_card.json").read_text())["architecture"]
+        acc["architecture"] = f"d{arch['d_model']}, {arch['num_layers']} layers"
         system = get_system(system_name)
         for deriv in derivatives:
             mpc, notes = make_mpc(system, "ilqr_tf", deriv, prompt_len=acc["prompt_len"], model_path=path)
@@ -315,9 +317,11 @@ def run_suite(args) -> dict:
         png = Path(args.out_dir) / "tf_prompt_sweep.png"
         png.parent.mkdir(parents=True, exist_ok=True)
         plot_sweep(out["sweep"], exact_ms, png)
-        md.append(f"\n### Prompt-length sweep (small models: d64, 2 layers; models/sweep/ and models/*_small)\n\n![sweep]({png})\n")
-        md.append(table(["system", "model", "derivatives", "ms/iter", "control MSE median (p10-p90)"],
-                        [(r["system"], r["model"], r["derivatives"], f"{r['per_iteration_ms']:.3f}",
+        md.append(f"\n### Prompt-length sweep (small models: models/sweep/ and models/*_small)\n\n![sweep]({png})\n")
+        md.append(table(["system", "model", "architecture", "prompt", "derivatives", "ms/iter",
+                         "control MSE median (p10-p90)"],
+                        [(r["system"], r["model"], r.get("architecture", "-"), r["prompt_len"], r["derivatives"],
+                          f"{r['per_iteration_ms']:.3f}",
                           f"{r['u_mse_median']:.3g} ({r['u_mse_p10']:.2g}-{r['u_mse_p90']:.2g})")
                          for r in out["sweep"]]))
         md.append("\nExact iLQR with MuJoCo FD, same states: " +

@@ -16,7 +16,6 @@ Tolerances:
 """
 import dataclasses
 import math
-import time
 
 import mujoco
 import numpy as np
@@ -197,23 +196,3 @@ def test_bad_arguments():
         mj.linearize(np.zeros((3, 4)), np.zeros((3, 2)))
     with pytest.raises(InputError, match="X must be"):
         mj.linearize(np.zeros((2, 4)), np.zeros((3, 1)))
-
-
-@pytest.mark.parametrize("name,T", [("cartpole", 30), ("quadrotor", 50)])
-def test_linearize_timing(name, T):
-    """Not a pass/fail check: prints ms per horizon for the MuJoCo and analytic providers."""
-    system = get_system(name)
-    mj, analytic = MujocoModel(system), make_model(system)
-    rng = np.random.default_rng(4)
-    X, U = sample(system, rng, T)
-    times = {}
-    for label, model in (("mujoco", mj), ("analytic", analytic)):
-        model.linearize(X, U)
-        runs = []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            model.linearize(X, U)
-            runs.append(time.perf_counter() - t0)
-        times[label] = 1e3 * float(np.median(runs))
-    print(f"\n{name} T={T}: linearize mujoco {times['mujoco']:.2f} ms, analytic {times['analytic']:.3f} ms "
-          f"per horizon (median of 5)")
