@@ -56,15 +56,18 @@ def causal_mask(length: int) -> torch.Tensor:
     return torch.triu(torch.full((length, length), float("-inf")), diagonal=1)
 
 
-def _post_norm_layer(layer: nn.TransformerEncoderLayer, h: torch.Tensor) -> torch.Tensor:
-    """``layer(h, src_mask=causal_mask(L))`` in eval mode, with the same weights, through
-    ``scaled_dot_product_attention(is_causal=True)``: at batch 1 on a CPU about 1.3x faster
-    than the layer's own fast path, whose masked softmax is a third of its time."""
+def _post_norm_layer(layer: nn.TransformerEncoderLayer, h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``layer(h, src_mask=mask)`` in eval mode, with the same weights and the same math, in plain
+    batched matmuls: at batch 1 on a CPU about 1.2x faster than the layer's own fast path, whose
+    masked softmax takes a third of its time."""
     attn = layer.self_attn
     B, L, d = h.shape
     heads = attn.num_heads
-    qkv = F.linear(h, attn.in_proj_weight, attn.in_proj_bias).view(B, L, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
-    a = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2], is_causal=True).transpose(1, 2).reshape(B, L, d)
+    hd = d // heads
+    qkv = F.linear(h, attn.in_proj_weight, attn.in_proj_bias).view(B, L, 3, heads, hd).permute(2, 0, 3, 1, 4)
+    q, k, v = (t.reshape(B * heads, L, hd) for t in qkv)
+    weights = torch.softmax(torch.baddbmm(mask, q, k.transpose(1, 2), alpha=hd ** -0.5), dim=-1)
+    a = torch.bmm(weights, v).view(B, heads, L, hd).transpose(1, 2).reshape(B, L, d)
     h = layer.norm1(h + attn.out_proj(a))
     return layer.norm2(h + layer.linear2(F.relu(layer.linear1(h))))
 
@@ -204,7 +207,7 @@ class GainTransformer(nn.Module):
                 h = layer(h, src_mask=self.attn_mask, is_causal=True)
             return h
         for layer in self.layers:
-            h = _post_norm_layer(layer, h)
+            h = _post_norm_layer(layer, h, self.attn_mask)
         return h
 
     def project(self, h: torch.Tensor) -> torch.Tensor:

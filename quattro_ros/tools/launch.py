@@ -296,8 +296,9 @@ class Graph:
         self.poll()
         return code
 
-    def stop(self, grace: float = 3.0) -> dict[str, list[int]]:
-        """SIGTERM every process group, SIGKILL what is left after ``grace`` s; returns exit codes."""
+    def stop(self, grace: float = 5.0) -> dict[str, list[int]]:
+        """SIGTERM every process group, SIGKILL what is left after ``grace`` s (ros2 launch's default
+        ``sigterm_timeout``); returns exit codes."""
         for node in list(self.procs):
             self.signal_node(node, signal.SIGTERM)
         deadline = time.monotonic() + grace
