@@ -21,11 +21,18 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
-def test_shipped_model_controls_the_plant(name):
+# Every shipped model of each system: the default (paper config) and the small fast one.
+MODELS = [("cartpole", "cartpole"), ("cartpole", "cartpole_small"), ("quadrotor", "quadrotor"),
+          ("quadrotor", "quadrotor_small")]
+
+
+@pytest.mark.parametrize("name, model", MODELS, ids=[m for _, m in MODELS])
+def test_shipped_model_controls_the_plant(name, model):
     system = get_system(name)
-    assert (default_model_path(name) / "model_card.json").is_file(), "the shipped model is missing"
-    tf, notes = make_mpc(system, "ilqr_tf", backend="torch")
+    assert (default_model_path(name) / "model_card.json").is_file(), "the default model is missing"
+    path = default_model_path(name).parent / model
+    assert (path / "model_card.json").is_file(), f"the shipped model {model} is missing"
+    tf, notes = make_mpc(system, "ilqr_tf", backend="torch", model_path=path)
     assert not notes, notes
     exact, _ = make_mpc(system, "ilqr")
     tf.warmup()
