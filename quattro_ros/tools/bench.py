@@ -48,24 +48,35 @@ def record_states(system_name: str, count: int):
 
 def replay(mpc, xs, ts) -> dict:
     """Solve at every recorded state; per-iteration times and phase split per iteration."""
-    mpc.warmup()
-    mpc.reset()
-    per_it, iters, phases, solve_ms, fallbacks = [], [], [], [], 0
+    return replay_side_by_side([mpc], xs, ts)[0]
+
+
+def replay_side_by_side(mpcs, xs, ts) -> list:
+    """``replay`` for several controllers, taking turns state by state (each keeps its own warm
+    start), so that a shared machine's drifting speed weighs on every configuration alike."""
+    for mpc in mpcs:
+        mpc.warmup()
+        mpc.reset()
+    logs = [{"per_it": [], "iters": [], "phases": [], "solve_ms": [], "fallbacks": 0} for _ in mpcs]
     for x, t in zip(xs, ts):
-        r = mpc.solve(x, t)
-        total = sum(r.timings_ms.values())
-        per_it.append(total / r.iterations)
-        iters.append(r.iterations)
-        phases.append({k: v / r.iterations for k, v in r.timings_ms.items()})
-        solve_ms.append(r.solve_ms)
-        fallbacks += r.fallbacks
-    per_it = np.array(per_it)
-    return {"median_ms": float(np.median(per_it)), "p10_ms": float(np.percentile(per_it, 10)),
-            "p90_ms": float(np.percentile(per_it, 90)),
-            "mean_ms": float(np.sum(per_it * np.array(iters)) / np.sum(iters)),
-            "phase_ms": {k: float(np.mean([p[k] for p in phases])) for k in phases[0]},
-            "iterations_mean": float(np.mean(iters)), "solves": len(xs), "fallbacks": int(fallbacks),
-            "solve_ms_median": float(np.median(solve_ms)), "solve_ms_total": float(np.sum(solve_ms))}
+        for mpc, log in zip(mpcs, logs):
+            r = mpc.solve(x, t)
+            log["per_it"].append(sum(r.timings_ms.values()) / r.iterations)
+            log["iters"].append(r.iterations)
+            log["phases"].append({k: v / r.iterations for k, v in r.timings_ms.items()})
+            log["solve_ms"].append(r.solve_ms)
+            log["fallbacks"] += r.fallbacks
+    out = []
+    for log in logs:
+        per_it, iters, phases = np.array(log["per_it"]), np.array(log["iters"]), log["phases"]
+        out.append({"median_ms": float(np.median(per_it)), "p10_ms": float(np.percentile(per_it, 10)),
+                    "p90_ms": float(np.percentile(per_it, 90)),
+                    "mean_ms": float(np.sum(per_it * iters) / np.sum(iters)),
+                    "phase_ms": {k: float(np.mean([p[k] for p in phases])) for k in phases[0]},
+                    "iterations_mean": float(np.mean(iters)), "solves": len(xs), "fallbacks": int(log["fallbacks"]),
+                    "solve_ms_median": float(np.median(log["solve_ms"])),
+                    "solve_ms_total": float(np.sum(log["solve_ms"]))})
+    return out
 
 
 def tf_configs(system_name: str, backends):
@@ -88,12 +99,15 @@ def bench_iteration(args) -> dict:
         for deriv in args.derivatives:
             configs = [("ilqr", "ilqr", None, None)] + [
                 (f"ilqr_tf {label}", "ilqr_tf", b, path) for label, b, path in tf_configs(name, args.backends)]
+            labels, mpcs = [], []
             for label, solver, backend, path in configs:
                 mpc, notes = make_mpc(system, solver, deriv, backend=backend or "torch", model_path=path)
                 if notes:
                     print(f"skip {name}/{deriv}/{label}: {notes[0]}", file=sys.stderr)
                     continue
-                r = replay(mpc, xs, ts)
+                labels.append(label)
+                mpcs.append(mpc)
+            for label, mpc, r in zip(labels, mpcs, replay_side_by_side(mpcs, xs, ts)):
                 r.update(system=name, derivatives=deriv, solver=label, horizon=mpc.settings.horizon)
                 results.append(r)
                 print(f"{name:9s} {deriv:8s} {label:32s} {r['median_ms']:8.3f} ms/iter "
@@ -112,7 +126,8 @@ def bench_iteration(args) -> dict:
              " / ".join(f"{r['phase_ms'][k]:.3f}" for k in ("linearize", "backward", "predict", "forward")),
              f"{r['iterations_mean']:.2f}", f"{r['speedup_vs_ilqr']:.2f}x") for r in results]
     body = (f"## Time per iteration\n\n`quattro bench iteration --solves {args.solves}`: one recorded closed-loop "
-            "run per system, replayed through each configuration (warm-started MPC solves; time per iteration = "
+            "run per system, replayed through every configuration, the configurations taking turns state by state "
+            "(warm-started MPC solves, each configuration with its own warm start; time per iteration = "
             "solve time / iterations, median and p10 / p90 over the solves; the mean is all solve time over all "
             "iterations, which weighs in iLQR-TF's exact fallbacks and refresh solves at their full cost).\n\n"
             + table(["system", "T", "derivatives", "solver", "median ms/iter", "p10 / p90", "mean ms/iter (vs ilqr)",
