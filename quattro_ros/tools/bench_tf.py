@@ -132,6 +132,11 @@ def closed_loop(system_name: str, model_path, backend: str, starts, duration: fl
         out[solver] = {"starts": len(starts), "success": int(ok), "iterations_mean": float(np.mean(iters)),
                        "cost_total": float(np.sum(costs)), "worst_final_error": worst, "fallbacks": int(fallbacks),
                        "compute_s": compute}
+    return with_ratios(out)
+
+
+def with_ratios(out: dict) -> dict:
+    """Add iLQR-TF's iteration and cost ratios to exact iLQR where ``out`` has both solvers."""
     if "ilqr" in out and "ilqr_tf" in out:
         out["iteration_ratio"] = out["ilqr_tf"]["iterations_mean"] / out["ilqr"]["iterations_mean"]
         out["cost_ratio"] = out["ilqr_tf"]["cost_total"] / out["ilqr"]["cost_total"]
@@ -276,16 +281,18 @@ def run_suite(args) -> dict:
             print(acc, file=sys.stderr)
         if models and not args.skip_closed_loop:
             starts = closed_loop_starts(name, args.seed, args.starts)
-            for path in [p for p in models if p.name == name]:  # the default (shipped) model of each system
-                out["closed_loop"][f"{path.name}"] = closed_loop(name, path, "torch", starts, CLOSED_LOOP_S[name])
+            exact_run = closed_loop(name, None, "torch", starts, CLOSED_LOOP_S[name], solvers=("ilqr",))
+            for path in models:           # every shipped model against the same exact runs
+                tf_run = closed_loop(name, path, "torch", starts, CLOSED_LOOP_S[name], solvers=("ilqr_tf",))
+                out["closed_loop"][path.name] = with_ratios({**exact_run, **tf_run})
                 print(path.name, out["closed_loop"][path.name], file=sys.stderr)
         exact, _ = make_mpc(get_system(name), "ilqr", "mujoco")
         exact_ms[name] = replay(exact, xs, ts)["median_ms"]
         for row in sweep(name, xs, ts, ["mujoco", "analytic"]):
             out["sweep"].append({"system": name, **row})
         if models:
-            fast = min(models, key=lambda p: json.loads((p / "model_card.json").read_text()).get(
-                "num_parameters", 0) or 0)
+            fast = min(models, key=lambda p: json.loads((p / "model_card.json").read_text())["architecture"][
+                "num_parameters"])
             rows = crossover(name, fast, xs, ts, [0, 3, 10, 30, 100, 300, 1000])
             for r in rows:
                 r["model"] = fast.name
