@@ -33,7 +33,7 @@ import numpy as np
 
 from .launch import NODES, Graph
 
-OVERHEAD_SAMPLES = 1200
+OVERHEAD_SAMPLES = 5000   # the p99 of 1,200 samples rests on 12 of them: too few for a steady figure
 DEFAULT_DURATION = 120.0
 CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
