@@ -51,21 +51,27 @@ def replay(mpc, xs, ts) -> dict:
     return replay_side_by_side([mpc], xs, ts)[0]
 
 
-def replay_side_by_side(mpcs, xs, ts) -> list:
-    """``replay`` for several controllers, taking turns state by state (each keeps its own warm
-    start), so that a shared machine's drifting speed weighs on every configuration alike."""
+REPLAY_BLOCK = 15
+
+
+def replay_side_by_side(mpcs, xs, ts, block: int = REPLAY_BLOCK) -> list:
+    """``replay`` for several controllers taking turns, ``block`` consecutive states each (each keeps
+    its own warm start): a shared machine's drifting speed weighs on every configuration alike,
+    while within a block a controller runs with its own data in the caches, as it would alone
+    (turns of one state would charge the transformer's weights a cache refill at every solve)."""
     for mpc in mpcs:
         mpc.warmup()
         mpc.reset()
     logs = [{"per_it": [], "iters": [], "phases": [], "solve_ms": [], "fallbacks": 0} for _ in mpcs]
-    for x, t in zip(xs, ts):
+    for start in range(0, len(xs), block):
         for mpc, log in zip(mpcs, logs):
-            r = mpc.solve(x, t)
-            log["per_it"].append(sum(r.timings_ms.values()) / r.iterations)
-            log["iters"].append(r.iterations)
-            log["phases"].append({k: v / r.iterations for k, v in r.timings_ms.items()})
-            log["solve_ms"].append(r.solve_ms)
-            log["fallbacks"] += r.fallbacks
+            for x, t in zip(xs[start:start + block], ts[start:start + block]):
+                r = mpc.solve(x, t)
+                log["per_it"].append(sum(r.timings_ms.values()) / r.iterations)
+                log["iters"].append(r.iterations)
+                log["phases"].append({k: v / r.iterations for k, v in r.timings_ms.items()})
+                log["solve_ms"].append(r.solve_ms)
+                log["fallbacks"] += r.fallbacks
     out = []
     for log in logs:
         per_it, iters, phases = np.array(log["per_it"]), np.array(log["iters"]), log["phases"]
@@ -122,14 +128,15 @@ def bench_iteration(args) -> dict:
         r["speedup_vs_ilqr"] = base_of(r)["median_ms"] / r["median_ms"]
         r["mean_speedup_vs_ilqr"] = base_of(r)["mean_ms"] / r["mean_ms"]
     rows = [(r["system"], r["horizon"], r["derivatives"], r["solver"], f"{r['median_ms']:.3f}",
-             f"{r['p10_ms']:.3f} / {r['p90_ms']:.3f}", f"{r['mean_ms']:.3f} ({base_of(r)['mean_ms'] / r['mean_ms']:.2f}x)",
+             f"{r['p10_ms']:.3f} / {r['p90_ms']:.3f}", f"{r['mean_ms']:.3f} ({r['mean_speedup_vs_ilqr']:.2f}x)",
              " / ".join(f"{r['phase_ms'][k]:.3f}" for k in ("linearize", "backward", "predict", "forward")),
              f"{r['iterations_mean']:.2f}", f"{r['speedup_vs_ilqr']:.2f}x") for r in results]
     body = (f"## Time per iteration\n\n`quattro bench iteration --solves {args.solves}`: one recorded closed-loop "
-            "run per system, replayed through every configuration, the configurations taking turns state by state "
-            "(warm-started MPC solves, each configuration with its own warm start; time per iteration = "
-            "solve time / iterations, median and p10 / p90 over the solves; the mean is all solve time over all "
-            "iterations, which weighs in iLQR-TF's exact fallbacks and refresh solves at their full cost).\n\n"
+            f"run per system, replayed through every configuration, the configurations taking turns of "
+            f"{REPLAY_BLOCK} states (warm-started MPC solves, each configuration with its own warm start; "
+            "time per iteration = solve time / iterations, median and p10 / p90 over the solves; the mean is "
+            "all solve time over all iterations, which weighs in iLQR-TF's exact fallbacks and refresh solves "
+            "at their full cost).\n\n"
             + table(["system", "T", "derivatives", "solver", "median ms/iter", "p10 / p90", "mean ms/iter (vs ilqr)",
                      "phases ms/iter: linearize / backward / predict / forward", "iters/solve", "vs ilqr"], rows))
     return {"results": results, "markdown": body}
