@@ -43,6 +43,13 @@ def domain_id_from_env(domain_id: int | None = None) -> int:
     return int(domain_id)
 
 
+def configured_domains() -> set[int]:
+    """The domain ids this process has configured: Cyclone configures a domain once per process, so
+    code that brings its own configuration (a test's independent participant) must pick another."""
+    with _lock:
+        return set(_domains)
+
+
 def participant(domain_id: int | None = None) -> DomainParticipant:
     """A new participant on ``domain_id`` (see the module docstring for the configuration)."""
     domain_id = domain_id_from_env(domain_id)

@@ -12,11 +12,14 @@ _used: set[int] = set()
 
 @pytest.fixture
 def domain_id(monkeypatch) -> int:
-    """A random ROS domain id (0..232) not used by another test of this session."""
+    """A random ROS domain id (1..232) not used by another test of this session, nor configured in this
+    process already (the graph tests' probes configure domains of their own)."""
+    from quattro_ros.middleware.dds_domain import configured_domains
+
     rng = random.SystemRandom()
     while True:
         d = rng.randint(1, 232)
-        if d not in _used:
+        if d not in _used and d not in configured_domains():
             _used.add(d)
             break
     monkeypatch.setenv("ROS_DOMAIN_ID", str(d))

@@ -63,3 +63,18 @@ def test_qos_best_effort_reader_matches_reliable_writer(domain_id):
     assert pub.get_subscription_count() >= 1   # >= : another team's test may share the random domain
     a.destroy()
     b.destroy()
+
+
+def test_configured_domains_are_listed(domain_id, monkeypatch):
+    """A domain configured by this process is reported, so that code with its own configuration
+    (the independent wire-format subscriber) can keep off it."""
+    from quattro_ros.middleware.dds_domain import configured_domains
+
+    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
+    assert domain_id not in configured_domains()
+    node = DdsNode("probe", argv=[], domain_id=domain_id)
+    try:
+        assert domain_id in configured_domains()
+    finally:
+        node.destroy()
+    assert domain_id in configured_domains()       # a Cyclone domain stays configured for the process
