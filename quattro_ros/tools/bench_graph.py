@@ -178,7 +178,8 @@ def run_suite(args) -> dict:
               f"{check['backend']}, {check['wall_s']:.1f} s wall for the 10 s run, exit {check['exit_code']}).")
     body += (f"\n\nCart-pole iLQR-TF model: {shipped['path']} "
              + ("(shipped)." if shipped["present"] else "(absent: exact iLQR ran instead)."))
-    return {"results": {"overhead": over, "overhead_with_monitor": over_monitored, "sustained": runs, "launch_check": check, "duration_s": duration,
+    return {"results": {"overhead": over, "overhead_with_monitor": over_monitored, "sustained": runs,
+                        "launch_check": check, "duration_s": duration,
                         "cartpole_model": shipped},
             "markdown": body}
 

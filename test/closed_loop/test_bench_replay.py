@@ -1,4 +1,4 @@
-"""``quattro bench iteration``'s replay: configurations taking turns state by state must each
+"""``quattro bench iteration``'s replay: configurations taking turns of a few states must each
 solve exactly as they would alone (their own warm starts), with the time split per iteration."""
 import numpy as np
 
@@ -14,7 +14,7 @@ def test_side_by_side_replay_keeps_each_warm_start():
     def configs():
         return [make_mpc(system, "ilqr")[0], make_mpc(system, "ilqr", horizon=12, max_iterations=3)[0]]
 
-    together = replay_side_by_side(configs(), xs, ts)
+    together = replay_side_by_side(configs(), xs, ts, block=4)     # seven turns each
     alone = [replay(mpc, xs, ts) for mpc in configs()]
     assert len(together) == 2
     for a, b in zip(together, alone):
