@@ -7,17 +7,19 @@ Problem: minimize over U [T, m]
 
 Shapes: x [n], X [T+1, n], U [T, m], k [T, m], K [T, m, n], A [T, n, n], B [T, n, m].
 
-One iteration of exact iLQR: ``linearize`` the dynamics along (X, U), run the
-``backward_pass`` (cost expansion, Riccati recursion, gains), then the
-``forward_pass``: closed-loop rollouts with step sizes alpha = 1, 1/2, 1/4, ...
-until the cost drops (a NaN cost counts as +inf, so a bad step is never taken).
+``exact_step`` is one iteration of exact iLQR: linearize the dynamics along
+(X, U), run the ``backward_pass`` (cost expansion, Riccati recursion, gains),
+then the ``forward_pass``: closed-loop rollouts with step sizes alpha = 1, 1/2,
+1/4, ... until the cost drops (a NaN cost counts as +inf, so a bad step is never
+taken).
 
-One iteration of iLQR-TF (paper Section III.D): linearize only the last
-``p`` steps, run the ``partial_backward_pass`` there (the exact "prompt"
-gains), let the predictor fill in the gains of steps 0..T-p-1, concatenate,
-then the same forward pass. If the prediction fails (raises, is non-finite,
-has the wrong shape, is over its time budget) or no step size lowers the cost,
-that iteration falls back to the exact backward pass and counts a fallback.
+``tf_step`` is one iteration of iLQR-TF (paper Section III.D): linearize only the
+last ``p`` steps, run the ``partial_backward_pass`` there (the exact "prompt"
+gains), let the predictor fill in the gains of steps 0..T-p-1, then the same
+forward pass. When it yields no step (the prompt's pass is not positive
+definite, the prediction fails - raises, is non-finite, has the wrong shape, is
+over its time budget - or no step size lowers the cost) ``solve`` runs
+``exact_step`` for that iteration and counts a fallback.
 
 ``solve`` stops when the cost change passes ``SolverSettings.converged``
 (after an iLQR-TF step, only if the exact prompt's expected decrease passes
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -78,6 +81,92 @@ class ILQRResult:
         return sum(self.timings_ms.values())
 
 
+class PhaseTimer:
+    """Wall time in ms per phase of ``PHASES``: ``with timer.phase("backward"): ...``.
+
+    Phases do not nest. A plain class rather than a generator context manager: it runs
+    a few times per iteration, and an iteration can take well under 0.1 ms.
+    """
+
+    __slots__ = ("ms", "_phase", "_start")
+
+    def __init__(self):
+        self.ms = {p: 0.0 for p in PHASES}
+
+    def phase(self, name: str) -> "PhaseTimer":
+        self._phase = name
+        return self
+
+    def __enter__(self):
+        self._start = time.perf_counter()
+
+    def __exit__(self, *exc):
+        self.ms[self._phase] += (time.perf_counter() - self._start) * 1e3
+
+
+class Jacobians:
+    """A [T, n, n], B [T, n, m] along the current nominal trajectory, filled from the back.
+
+    An iLQR-TF step needs the last ``p`` steps only, the exact pass all T; after a
+    failed prediction the exact pass linearizes just the steps still missing.
+    """
+
+    def __init__(self, model: DynamicsModel, T: int):
+        self.model, self.T = model, T
+        self.A = np.empty((T, model.n, model.n))
+        self.B = np.empty((T, model.n, model.m))
+        self.valid = 0  # steps T - valid .. T-1 hold the derivatives along the current (X, U)
+
+    def cover(self, X, U, steps: int) -> None:
+        """Make the last ``steps`` steps valid along (X, U)."""
+        if self.valid < steps:
+            lo, hi = self.T - steps, self.T - self.valid
+            self.A[lo:hi], self.B[lo:hi] = self.model.linearize(X[lo:hi], U[lo:hi])
+            self.valid = steps
+
+    def invalidate(self) -> None:
+        """The nominal trajectory moved: every derivative is stale."""
+        self.valid = 0
+
+
+class Regularization:
+    """Levenberg-Marquardt ``mu`` on Quu: raised when a pass or a step fails, lowered after a step."""
+
+    __slots__ = ("mu", "_s")
+
+    def __init__(self, settings: SolverSettings):
+        self.mu, self._s = settings.mu_init, settings
+
+    @property
+    def at_max(self) -> bool:
+        return self.mu >= self._s.mu_max
+
+    def increase(self) -> None:
+        self.mu = min(self.mu * self._s.mu_factor, self._s.mu_max)
+
+    def decrease(self) -> None:
+        self.mu = max(self.mu / self._s.mu_factor, self._s.mu_min)
+
+
+@dataclass
+class Step:
+    """What an iteration proposes: the next nominal trajectory and its cost."""
+
+    X: np.ndarray
+    U: np.ndarray
+    J: float
+    # iLQR-TF: the exact prompt's own expected decrease passes the stopping test.
+    tail_converged: bool = True
+    # iLQR-TF: no step size lowered the cost, which changed by less than tolerance_abs: keep the plan, stop.
+    at_optimum: bool = False
+
+
+class Fallback(NamedTuple):
+    """Why an iLQR-TF iteration gave no step (the exact pass then runs)."""
+
+    reason: str
+
+
 def evaluate(problem: Problem, X: np.ndarray, U: np.ndarray) -> float:
     c = problem.cost
     return trajectory_cost(X, U, problem.Xref, problem.Uref, c.Q, c.R, c.Qf)
@@ -96,19 +185,13 @@ def backward(problem: Problem, A, B, X, U, mu: float, t_stop: int, k, K):
     return ok, dV1, dV2, s, S
 
 
-def partial_backward_pass(problem: Problem, X, U, p: int, mu: float = 0.0):
-    """Exact gains of the last ``p`` steps and the value function at step T-p.
+def partial_backward_pass(problem: Problem, A, B, X, U, p: int, mu: float, k, K) -> tuple[bool, float]:
+    """Exact gains of the last ``p`` steps into k[T-p:], K[T-p:] (A, B need only those steps).
 
-    Linearizes only those p steps. Returns (ok, k [p, m], K [p, m, n], s [n], S [n, n]).
+    Returns (ok, expected decrease dV1 + dV2 of those steps).
     """
-    T, m = U.shape
-    n = X.shape[1]
-    A = np.zeros((T, n, n))
-    B = np.zeros((T, n, m))
-    A[T - p:], B[T - p:] = problem.model.linearize(X[T - p:T], U[T - p:])
-    k, K = np.zeros((T, m)), np.zeros((T, m, n))
-    ok, _, _, s, S = backward(problem, A, B, X, U, mu, T - p, k, K)
-    return ok, k[T - p:], K[T - p:], s, S
+    ok, dV1, dV2, _, _ = backward(problem, A, B, X, U, mu, U.shape[0] - p, k, K)
+    return ok, dV1 + dV2
 
 
 def forward_pass(problem: Problem, X, U, k, K, J: float, alphas):
@@ -128,7 +211,7 @@ def forward_pass(problem: Problem, X, U, k, K, J: float, alphas):
 
 
 def predict_gains(predictor, problem: Problem, X, k, K, p: int, budget_ms: float):
-    """Fill k[:T-p], K[:T-p] from the predictor; raise PredictorError on any failure."""
+    """Fill k[:T-p], K[:T-p] from the predictor; raise PredictorError on any failure of it."""
     T, m = k.shape
     n = X.shape[1]
     prompt = gains_to_tokens(k[T - p:], K[T - p:])
@@ -150,6 +233,56 @@ def predict_gains(predictor, problem: Problem, X, k, K, p: int, budget_ms: float
     k[:T - p], K[:T - p] = tokens_to_gains(tokens, m, n)
 
 
+def exact_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K,
+               settings: SolverSettings, timer: PhaseTimer, on_backward=None) -> Step | None:
+    """One iteration of exact iLQR; None when no step size lowers the cost, or the backward
+    pass is not positive definite even with ``mu`` raised to ``mu_max``."""
+    with timer.phase("linearize"):
+        jac.cover(X, U, jac.T)
+    with timer.phase("backward"):
+        ok = backward(problem, jac.A, jac.B, X, U, reg.mu, 0, k, K)[0]
+        while not ok and not reg.at_max:
+            reg.increase()
+            ok = backward(problem, jac.A, jac.B, X, U, reg.mu, 0, k, K)[0]
+    if not ok:
+        return None
+    if on_backward is not None:
+        on_backward(X, U, k, K)
+    with timer.phase("forward"):
+        accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.alphas)
+    return Step(Xn, Un, Jn) if accepted else None
+
+
+def tf_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K, predictor,
+            settings: SolverSettings, timer: PhaseTimer) -> Step | Fallback:
+    """One iteration of iLQR-TF: the exact prompt, the predicted rest, the forward pass."""
+    p = settings.prompt_len
+    with timer.phase("linearize"):
+        jac.cover(X, U, p)
+    with timer.phase("backward"):
+        ok, expected = partial_backward_pass(problem, jac.A, jac.B, X, U, p, reg.mu, k, K)
+    if not ok:
+        return Fallback("the partial backward pass was not positive definite")
+    # Where the warm start is still off-optimal the tail shows it, so a predicted step may
+    # only end the solve when the tail is converged too.
+    tail_converged = settings.converged(expected, J)
+    with timer.phase("predict"):
+        try:
+            predict_gains(predictor, problem, X, k, K, p, settings.predictor_budget_ms)
+        except PredictorError as exc:
+            return Fallback(str(exc))
+    with timer.phase("forward"):
+        accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
+    if accepted:
+        return Step(Xn, Un, Jn, tail_converged=tail_converged)
+    if tail_converged and abs(Jn - J) <= settings.tolerance_abs:
+        # At the optimum no step lowers the cost. A predicted step that changes it by less than
+        # the absolute tolerance, with the exact tail converged too, ends the solve (the paper's
+        # |J_new - J| < eps) instead of paying for an exact pass that could not do better.
+        return Step(X, U, J, at_optimum=True)
+    return Fallback(f"no step size >= {settings.tf_min_alpha} lowered the cost with the predicted gains")
+
+
 def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSettings,
           predictor=None, on_backward=None) -> ILQRResult:
     """Run iLQR (``predictor is None`` or ``settings.solver == 'ilqr'``) or iLQR-TF from (x0, U0).
@@ -157,115 +290,51 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
     ``on_backward(X, U, k, K)``, if given, sees every exact full backward pass
     (the nominal trajectory and the gains it produced): the data collector's hook.
     """
-    model = problem.model
     T, m = U0.shape
     n = x0.shape[0]
+    timer = PhaseTimer()
+    with timer.phase("forward"):
+        U = np.ascontiguousarray(U0, dtype=np.float64).copy()
+        X = problem.model.rollout(x0, U)
+        J = evaluate(problem, X, U)
+    jac = Jacobians(problem.model, T)
+    k, K = np.zeros((T, m)), np.zeros((T, m, n))
+    reg = Regularization(settings)
     use_tf = predictor is not None and settings.solver == "ilqr_tf"
-    p = settings.prompt_len
-    timings = {ph: 0.0 for ph in PHASES}
-    clock = time.perf_counter
-
-    t0 = clock()
-    U = np.ascontiguousarray(U0, dtype=np.float64).copy()
-    X = model.rollout(x0, U)
-    J = evaluate(problem, X, U)
-    timings["forward"] += clock() - t0
-    J_init = J
-    A = np.empty((T, n, n))
-    B = np.empty((T, n, m))
-    k = np.zeros((T, m))
-    K = np.zeros((T, m, n))
-    mu = settings.mu_init
-    have_A = 0  # A, B are valid for steps >= T - have_A along the current (X, U)
-    result = ILQRResult(X, U, k, K, J, J_init, 0, False, "max_iterations", timings_ms=timings)
+    result = ILQRResult(X, U, k, K, J, J, 0, False, "max_iterations", timings_ms=timer.ms)
 
     for it in range(settings.max_iterations):
         result.iterations = it + 1
-        accepted = False
         if use_tf and result.predicted_iterations >= settings.tf_max_predicted:
             use_tf = False
             result.fallbacks += 1
             result.fallback_reasons.append(f"not converged after {settings.tf_max_predicted} predicted iterations; "
                                            "finishing with exact iLQR")
-        if use_tf:
-            t0 = clock()
-            if have_A < p:
-                A[T - p:], B[T - p:] = model.linearize(X[T - p:T], U[T - p:])
-                have_A = p
-            t1 = clock()
-            ok, dV1, dV2, _, _ = backward(problem, A, B, X, U, mu, T - p, k, K)
-            # The exact prompt's own expected decrease: where the warm start is still
-            # off-optimal the tail shows it, so a predicted step may only end the solve
-            # when the tail is converged too.
-            tail_converged = settings.converged(dV1 + dV2, J)
-            t2 = clock()
-            timings["linearize"] += t1 - t0
-            timings["backward"] += t2 - t1
-            t3 = None
-            try:
-                if not ok:
-                    raise PredictorError("the partial backward pass was not positive definite")
-                predict_gains(predictor, problem, X, k, K, p, settings.predictor_budget_ms)
-                t3 = clock()
-                timings["predict"] += t3 - t2
-                accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
-                timings["forward"] += clock() - t3
-                if not accepted and tail_converged and abs(Jn - J) <= settings.tolerance_abs:
-                    # At the optimum no step lowers the cost. A predicted step that changes it by
-                    # less than the absolute tolerance, with the exact tail converged too, ends the
-                    # solve (the paper's |J_new - J| < eps) instead of paying for an exact pass
-                    # that could not do better; the plan is kept as it is.
-                    result.predicted_iterations += 1
-                    result.converged = True
-                    result.reason = "converged (predicted step within tolerance_abs)"
-                    break
-                if not accepted:
-                    raise PredictorError(f"no step size >= {settings.tf_min_alpha} lowered the cost with the "
-                                         "predicted gains")
-                result.predicted_iterations += 1
-                predicted = True
-            except PredictorError as exc:
-                if t3 is None:
-                    timings["predict"] += clock() - t2
-                result.fallbacks += 1
-                result.fallback_reasons.append(str(exc))
-        if not accepted:
-            predicted = False
-            t0 = clock()
-            if have_A < T:
-                A[:T - have_A], B[:T - have_A] = model.linearize(X[:T - have_A], U[:T - have_A])
-                have_A = T
-            t1 = clock()
-            ok, dV1, dV2, _, _ = backward(problem, A, B, X, U, mu, 0, k, K)
-            while not ok and mu < settings.mu_max:
-                mu = min(mu * settings.mu_factor, settings.mu_max)
-                ok, dV1, dV2, _, _ = backward(problem, A, B, X, U, mu, 0, k, K)
-            t2 = clock()
-            timings["linearize"] += t1 - t0
-            timings["backward"] += t2 - t1
-            if ok and on_backward is not None:
-                on_backward(X, U, k, K)
-                t2 = clock()
-            if ok:
-                accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.alphas)
-            timings["forward"] += clock() - t2
-            if not accepted:
-                if mu >= settings.mu_max:
-                    result.reason = "no descent step (regularization at its maximum)"
-                    break
-                mu = min(mu * settings.mu_factor, settings.mu_max)
-                continue
-        # Accepted step: the derivatives along the old trajectory are stale.
-        dJ = J - Jn
-        X, U, J = Xn, Un, Jn
-        have_A = 0
-        mu = max(mu / settings.mu_factor, settings.mu_min)
-        if settings.converged(dJ, J) and (not predicted or tail_converged):
-            result.converged = True
-            result.reason = "converged"
+        step = tf_step(problem, jac, X, U, J, reg, k, K, predictor, settings, timer) if use_tf else None
+        if isinstance(step, Fallback):
+            result.fallbacks += 1
+            result.fallback_reasons.append(step.reason)
+            step = None
+        elif step is not None:
+            result.predicted_iterations += 1
+            if step.at_optimum:
+                result.converged, result.reason = True, "converged (predicted step within tolerance_abs)"
+                break
+        if step is None:
+            step = exact_step(problem, jac, X, U, J, reg, k, K, settings, timer, on_backward)
+        if step is None:
+            if reg.at_max:
+                result.reason = "no descent step (regularization at its maximum)"
+                break
+            reg.increase()
+            continue
+        dJ = J - step.J
+        X, U, J = step.X, step.U, step.J
+        jac.invalidate()
+        reg.decrease()
+        if settings.converged(dJ, J) and step.tail_converged:
+            result.converged, result.reason = True, "converged"
             break
 
-    for ph in PHASES:
-        timings[ph] *= 1e3
     result.X, result.U, result.k, result.K, result.cost = X, U, k, K, J
     return result

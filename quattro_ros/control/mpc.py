@@ -7,7 +7,7 @@ solver and keeps the plan; the caller applies ``report.u`` until the next solve.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -20,7 +20,11 @@ from .settings import SolverSettings
 
 @dataclass
 class SolveReport:
-    """What one MPC solve did; ``timings_ms`` has the phases of ``ilqr.PHASES``."""
+    """What one MPC solve did; ``timings_ms`` has the phases of ``ilqr.PHASES``.
+
+    ``solver`` and ``backend`` are what ran: a periodic exact refresh of iLQR-TF
+    (``refresh``) reports ``ilqr`` and no backend.
+    """
 
     u: np.ndarray
     X: np.ndarray
@@ -37,7 +41,7 @@ class SolveReport:
     timings_ms: dict
     solve_ms: float
     backend: str = "none"
-    extra: dict = field(default_factory=dict)
+    refresh: bool = False
 
 
 class MPCController:
@@ -77,7 +81,6 @@ class MPCController:
         """Forget the warm start (call after the plant was reset)."""
         self._U = None
         self._t = None
-        self._last = None
         self._solves = 0
 
     # -- solving ---------------------------------------------------------------------------------
@@ -109,20 +112,17 @@ class MPCController:
         res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward)
         solve_ms = (time.perf_counter() - start) * 1e3
         self._U, self._t = res.U, t
-        report = SolveReport(
+        return SolveReport(
             u=res.U[0].copy(), X=res.X, U=res.U, Xref=Xref, cost=float(res.cost), iterations=res.iterations,
-            converged=res.converged, reason=res.reason, solver=s.solver, fallbacks=res.fallbacks,
-            predicted_iterations=res.predicted_iterations, fallback_reasons=res.fallback_reasons,
-            timings_ms=dict(res.timings_ms), solve_ms=solve_ms,
-            backend=getattr(self.predictor, "name", "none") if s.solver == "ilqr_tf" and self.predictor is not None
-            else "none", extra={"refresh": refresh})
-        self._last = report
-        return report
+            converged=res.converged, reason=res.reason, solver="ilqr_tf" if predictor is not None else "ilqr",
+            fallbacks=res.fallbacks, predicted_iterations=res.predicted_iterations,
+            fallback_reasons=res.fallback_reasons, timings_ms=dict(res.timings_ms), solve_ms=solve_ms,
+            backend=getattr(predictor, "name", "none") if predictor is not None else "none", refresh=refresh)
 
     def warmup(self) -> float:
         """Run one throw-away solve so numba compilation never lands on a real control step."""
         start = time.perf_counter()
-        saved = (self._U, self._t, self._last, self._solves)
+        saved = (self._U, self._t, self._solves)
         self.solve(self.system.x_goal + 1e-3, 0.0)
-        self._U, self._t, self._last, self._solves = saved
+        self._U, self._t, self._solves = saved
         return time.perf_counter() - start

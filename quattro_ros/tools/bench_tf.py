@@ -54,7 +54,7 @@ def control_mse(system_name: str, model_path, xs, ts, backend: str = "torch") ->
         backward(prob, A, B, X, U0, settings.mu_init, 0, k, K)
         _, Xe, Ue, _, _ = forward_pass(prob, X, U0, k, K, np.inf, (1.0,))
         kt, Kt = np.zeros((T, m)), np.zeros((T, m, n))
-        _, kt[T - p:], Kt[T - p:], _, _ = partial_backward_pass(prob, X, U0, p, settings.mu_init)
+        partial_backward_pass(prob, A, B, X, U0, p, settings.mu_init, kt, Kt)
         predict_gains(predictor, prob, X, kt, Kt, p, 0.0)
         _, Xt, Ut, _, _ = forward_pass(prob, X, U0, kt, Kt, np.inf, (1.0,))
         u_mse.append(float(np.mean((Ut - Ue) ** 2)))

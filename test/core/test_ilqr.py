@@ -4,6 +4,7 @@ import pytest
 
 from quattro_ros.control import MPCController, Problem, SolverSettings, partial_backward_pass, solve
 from quattro_ros.control.backward import backward_pass
+from quattro_ros.control.ilqr import Jacobians, PhaseTimer
 from quattro_ros.control.lqr import lqr_gain
 from quattro_ros.systems import InputError, get_system, make_model
 
@@ -58,16 +59,54 @@ def test_backward_pass_matches_textbook_recursion(name):
 
 
 def test_partial_backward_pass_equals_the_tail_of_the_full_pass():
+    """What an iLQR-TF step runs: the last p steps linearized (the rest of A, B left as garbage),
+    the partial pass there; its gains are the tail of the textbook full pass's."""
     system = get_system("quadrotor")
     T, p = 30, 4
     prob = problem_for(system, T)
     U = np.tile(system.u_goal, (T, 1)) + 0.1
     X = prob.model.rollout(system.x_goal + 0.05, U)
-    ok, kp, Kp, s, S = partial_backward_pass(prob, X, U, p)
+    jac = Jacobians(prob.model, T)
+    jac.A[:], jac.B[:] = np.nan, np.nan
+    jac.cover(X, U, p)
+    assert np.isnan(jac.A[T - p - 1]).all() and not np.isnan(jac.A[T - p:]).any()
+    k, K = np.full((T, 4), np.nan), np.full((T, 4, 12), np.nan)
+    ok, expected = partial_backward_pass(prob, jac.A, jac.B, X, U, p, 0.0, k, K)
     kr, Kr, _, _ = numpy_backward(*prob.model.linearize(X[:-1], U), X, U, prob)
-    assert ok and kp.shape == (p, 4) and Kp.shape == (p, 4, 12)
-    np.testing.assert_allclose(kp, kr[T - p:], rtol=1e-8, atol=1e-10)
-    np.testing.assert_allclose(Kp, Kr[T - p:], rtol=1e-8, atol=1e-10)
+    assert ok and expected < 0
+    np.testing.assert_allclose(k[T - p:], kr[T - p:], rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(K[T - p:], Kr[T - p:], rtol=1e-8, atol=1e-10)
+    assert np.isnan(k[:T - p]).all()                                  # the predictor's part is untouched
+
+
+def test_jacobians_fill_only_the_missing_steps():
+    """After a failed prediction the exact pass linearizes only the steps the prompt did not."""
+    system = get_system("cartpole")
+    T, p = 30, 5
+    prob = problem_for(system, T)
+    U = np.full((T, 1), 0.5)
+    X = prob.model.rollout(np.array([0.1, 0.0, 0.2, 0.0]), U)
+    calls = []
+    model = prob.model
+
+    class Counting:
+        n, m = model.n, model.m
+
+        def linearize(self, Xs, Us):
+            calls.append(Us.shape[0])
+            return model.linearize(Xs, Us)
+
+    jac = Jacobians(Counting(), T)
+    jac.cover(X, U, p)
+    jac.cover(X, U, p)
+    jac.cover(X, U, T)
+    assert calls == [p, T - p]
+    A, B = model.linearize(X[:-1], U)
+    np.testing.assert_array_equal(jac.A, A)
+    np.testing.assert_array_equal(jac.B, B)
+    jac.invalidate()
+    jac.cover(X, U, T)
+    assert calls == [p, T - p, T]
 
 
 def test_solver_lowers_cost_monotonically_and_converges():

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from quattro_ros.control import MPCController, PredictorError, Problem, SolverSettings, gains_to_tokens, solve
-from quattro_ros.control.ilqr import backward
-from quattro_ros.systems import get_system, make_model
+from quattro_ros.control.ilqr import Fallback, Jacobians, PhaseTimer, Regularization, backward, tf_step
+from quattro_ros.systems import QuadraticCost, get_system, make_model
 
 
 class OraclePredictor:
@@ -148,3 +148,47 @@ def test_mpc_reports_fallbacks_and_backend():
 
 def test_predictor_error_type_is_a_runtime_error():
     assert issubclass(PredictorError, RuntimeError)
+
+
+def test_phase_time_lands_in_its_phase():
+    """The solver's phase timer: a 20 ms prediction is charged to ``predict``, not elsewhere."""
+    system, prob = cartpole_problem()
+    settings = SolverSettings(max_iterations=1, solver="ilqr_tf", prompt_len=5)
+    res = solve(prob, np.array([0.2, 0.0, 0.3, 0.0]), np.zeros((30, 1)), settings,
+                BrokenPredictor("slow", 30, 5, 5))
+    assert res.timings_ms["predict"] >= 20.0
+    assert res.timings_ms["predict"] > 2 * max(res.timings_ms[p] for p in ("linearize", "backward", "forward"))
+
+
+def test_a_prompt_that_is_not_positive_definite_falls_back_without_asking_the_predictor():
+    system, prob = cartpole_problem()
+    prob.cost = QuadraticCost(Q=system.cost.Q, R=-np.eye(1), Qf=system.cost.Qf)   # Quu < 0 at mu = 0
+    X = prob.model.rollout(np.array([0.2, 0.0, 0.3, 0.0]), np.zeros((30, 1)))
+    U = np.zeros((30, 1))
+    settings = SolverSettings(solver="ilqr_tf", prompt_len=5, mu_init=1e-8)
+    predictor = OraclePredictor(prob, 5)
+    step = tf_step(prob, Jacobians(prob.model, 30), X, U, 1.0, Regularization(settings), np.zeros((30, 1)),
+                   np.zeros((30, 1, 4)), predictor, settings, PhaseTimer())
+    assert isinstance(step, Fallback) and "not positive definite" in step.reason
+    assert predictor.calls == 0
+
+
+def test_a_periodic_exact_refresh_reports_exact_ilqr():
+    system = get_system("cartpole")
+    _, prob = cartpole_problem()
+
+    class Counting(OraclePredictor):
+        def predict(self, x_err, prompt):
+            self.calls += 1
+            return np.zeros((25, 5))
+
+    predictor = Counting(prob, 5)
+    mpc = MPCController(system, make_model(system), SolverSettings(solver="ilqr_tf", tf_refresh_every=2),
+                        predictor=predictor)
+    first = mpc.solve(np.array([0.1, 0, 0.2, 0]), 0.0)
+    calls = predictor.calls
+    second = mpc.solve(first.X[1], system.dt)
+    assert calls >= 1 and predictor.calls == calls                   # the refresh never asked the predictor
+    assert (first.solver, first.backend, first.refresh) == ("ilqr_tf", "oracle", False)
+    assert (second.solver, second.backend, second.refresh) == ("ilqr", "none", True)
+    assert second.fallbacks == 0
