@@ -15,7 +15,8 @@ namespace qk {
 
 // Weights come in PyTorch's names and [out][in] layouts.
 // struct decoder_config {
-//   static const unsigned seq_len, d_model, n_head, head_dim, d_ff, par;
+//   static const unsigned seq_len, d_model, n_head, head_dim, d_ff, par, par_out;
+//   static const unsigned part;  // max(par, par_out): the words per cycle a linear reads or writes
 //   static constexpr float eps;
 // };
 template <class CFG>
@@ -26,16 +27,18 @@ void decoder_layer(data_t x[CFG::seq_len][CFG::d_model],
                    const weight_t linear1_w[CFG::d_ff][CFG::d_model], const weight_t linear1_b[CFG::d_ff],
                    const weight_t linear2_w[CFG::d_model][CFG::d_ff], const weight_t linear2_b[CFG::d_model],
                    const weight_t norm2_w[CFG::d_model], const weight_t norm2_b[CFG::d_model]) {
-    typedef linear_shape<CFG::seq_len, CFG::d_model, 3 * CFG::d_model, CFG::par, false> qkv_cfg;
-    typedef linear_shape<CFG::seq_len, CFG::d_model, CFG::d_model, CFG::par, false> proj_cfg;
+    typedef linear_shape<CFG::seq_len, CFG::d_model, 3 * CFG::d_model, CFG::par, CFG::par_out, false> qkv_cfg;
+    typedef linear_shape<CFG::seq_len, CFG::d_model, CFG::d_model, CFG::par, CFG::par_out, false> proj_cfg;
     static data_t qkv[CFG::seq_len][3 * CFG::d_model];
     static data_t heads[CFG::seq_len][CFG::d_model];
     static data_t branch[CFG::seq_len][CFG::d_model];
-    // The attention reads head_dim consecutive columns of one q/k/v row per
-    // cycle; every linear reads par consecutive columns of its input.
-#pragma HLS ARRAY_PARTITION variable = qkv cyclic factor = CFG::head_dim dim = 2
-#pragma HLS ARRAY_PARTITION variable = heads cyclic factor = CFG::par dim = 2
-#pragma HLS ARRAY_PARTITION variable = branch cyclic factor = CFG::par dim = 2
+    // The attention reads q_i and k_j of every head (d_model columns each,
+    // column c of q and of k in one dual-port bank) and writes all heads of
+    // one output row per cycle; every linear reads par and writes par_out
+    // consecutive columns.
+#pragma HLS ARRAY_PARTITION variable = qkv cyclic factor = CFG::d_model dim = 2
+#pragma HLS ARRAY_PARTITION variable = heads cyclic factor = CFG::d_model dim = 2
+#pragma HLS ARRAY_PARTITION variable = branch cyclic factor = CFG::part dim = 2
 
     linear<qkv_cfg>(x, qkv, in_proj_w, in_proj_b);
     causal_attention<CFG>(qkv, heads);

@@ -11,16 +11,16 @@
 namespace qk {
 
 // struct feedforward_config {
-//   static const unsigned seq_len, d_model, d_ff, par;
+//   static const unsigned seq_len, d_model, d_ff, par, par_out, part;
 // };
 template <class CFG>
 void feedforward(const data_t x[CFG::seq_len][CFG::d_model], data_t y[CFG::seq_len][CFG::d_model],
                  const weight_t w1[CFG::d_ff][CFG::d_model], const weight_t b1[CFG::d_ff],
                  const weight_t w2[CFG::d_model][CFG::d_ff], const weight_t b2[CFG::d_model]) {
-    typedef linear_shape<CFG::seq_len, CFG::d_model, CFG::d_ff, CFG::par, true> up_cfg;
-    typedef linear_shape<CFG::seq_len, CFG::d_ff, CFG::d_model, CFG::par, false> down_cfg;
+    typedef linear_shape<CFG::seq_len, CFG::d_model, CFG::d_ff, CFG::par, CFG::par_out, true> up_cfg;
+    typedef linear_shape<CFG::seq_len, CFG::d_ff, CFG::d_model, CFG::par, CFG::par_out, false> down_cfg;
     static data_t hidden[CFG::seq_len][CFG::d_ff];
-#pragma HLS ARRAY_PARTITION variable = hidden cyclic factor = CFG::par dim = 2
+#pragma HLS ARRAY_PARTITION variable = hidden cyclic factor = CFG::part dim = 2
     linear<up_cfg>(x, hidden, w1, b1);
     linear<down_cfg>(hidden, y, w2, b2);
 }

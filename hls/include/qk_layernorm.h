@@ -12,6 +12,9 @@
 // loop-carried dependencies (which would force II = adder latency per
 // element). Each token touches only its own row, so iterations are
 // independent (the DEPENDENCE pragma tells HLS the in-place update is safe).
+// An iteration reads d_model words of x, b, gamma and beta in II cycles:
+// each is partitioned cyclically by at least par (qk_decoder.cpp,
+// qk_decoder_layer.h), which the cycle model's partition check verifies.
 #ifndef QK_LAYERNORM_H
 #define QK_LAYERNORM_H
 

@@ -1,16 +1,21 @@
 // Linear layer over a sequence: y[t][o] = b[o] + sum_k x[t][k] * w[o][k].
 //
 // Weights keep PyTorch's [out][in] layout so the exported buffer is a plain
-// concatenation of the state dict. Scheduling (hls4ml's "reuse factor" idea):
-// the output loop is pipelined with II = n_in / par, and the dot product
-// inside it is unrolled, so HLS builds par multipliers and reuses each of them
-// n_in / par times per output. One output leaves every II cycles, the loop
-// nest (rows x cols, a perfect nest that HLS flattens) pays its pipeline depth
-// once, and there is no loop-carried accumulator between outputs -- which is
-// what lets the float build keep the same II as the fixed one. It needs par
-// words of x[t] and of w[o] per cycle: both are partitioned cyclically by par
-// along the input dimension (where they are declared: qk_decoder.cpp,
-// qk_decoder_layer.h, qk_feedforward.h).
+// concatenation of the state dict. Scheduling: both dimensions of the weight
+// matrix are tiled. Each pipeline iteration computes par_out outputs side by
+// side (the `lanes` loop), each a dot product whose n_in terms are unrolled
+// onto par multipliers reused n_in / par times (hls4ml's "reuse factor"):
+// II = n_in / par, par * par_out MACs per cycle, one tile of outputs leaving
+// every II cycles. The rows x tiles nest is perfect, so HLS flattens it and
+// pays the pipeline depth once; there is no loop-carried accumulator between
+// tiles, which lets the float build keep the same II as the fixed one. Per
+// cycle it reads par words of x[t] and a par_out x par block of w: x is
+// partitioned cyclically by at least par along its columns and w by par_out
+// along its rows and par along its columns (qk_decoder.cpp,
+// qk_decoder_layer.h, qk_feedforward.h); y takes par_out consecutive words.
+//
+// Numbers: every output's sum runs over k in the same order whatever the
+// tiling, so the tiling changes no bit of either build.
 #ifndef QK_LINEAR_H
 #define QK_LINEAR_H
 
@@ -20,14 +25,14 @@
 namespace qk {
 
 // struct linear_config {
-//   static const unsigned seq_len, n_in, n_out, par;
-//   static const unsigned reuse;   // n_in / par: cycles per output (the II)
+//   static const unsigned seq_len, n_in, n_out, par, par_out;
+//   static const unsigned reuse;   // n_in / par: cycles per tile of par_out outputs (the II)
 //   static const bool relu;
 // };
 // A ready-made linear_config for layers composed from a bigger config.
-template <unsigned SEQ, unsigned IN, unsigned OUT, unsigned PAR, bool RELU>
+template <unsigned SEQ, unsigned IN, unsigned OUT, unsigned PAR, unsigned PAR_OUT, bool RELU>
 struct linear_shape {
-    static const unsigned seq_len = SEQ, n_in = IN, n_out = OUT, par = PAR, reuse = IN / PAR;
+    static const unsigned seq_len = SEQ, n_in = IN, n_out = OUT, par = PAR, par_out = PAR_OUT, reuse = IN / PAR;
     static const bool relu = RELU;
 };
 
@@ -36,6 +41,7 @@ void linear(const data_t x[CFG::seq_len][CFG::n_in], data_t y[CFG::seq_len][CFG:
             const weight_t w[CFG::n_out][CFG::n_in], const weight_t b[CFG::n_out]) {
     static_assert(CFG::n_in % CFG::par == 0, "the parallelism must divide the input width");
     static_assert(CFG::reuse * CFG::par == CFG::n_in, "reuse must be n_in / par");
+    static_assert(CFG::n_out % CFG::par_out == 0, "the output parallelism must divide the output width");
 #if QK_CSIM_FAST
     // C simulation only: the same sums on raw integers (qk_csim_fast.h), with
     // each weight row converted once and reused over the tokens.
@@ -56,17 +62,21 @@ void linear(const data_t x[CFG::seq_len][CFG::n_in], data_t y[CFG::seq_len][CFG:
 #endif
 rows:
     for (unsigned t = 0; t < CFG::seq_len; ++t) {
-    cols:
-        for (unsigned o = 0; o < CFG::n_out; ++o) {
+    tiles:
+        for (unsigned o0 = 0; o0 < CFG::n_out; o0 += CFG::par_out) {
 #pragma HLS PIPELINE II = CFG::reuse
-            accum_t acc = b[o];
-        chunks:
-            for (unsigned k = 0; k < CFG::n_in; ++k) {
-                // Products are exact (ap_fixed<2W,2I>); the sum is widened to accum_t.
-                acc += x[t][k] * w[o][k];
+        lanes:
+            for (unsigned u = 0; u < CFG::par_out; ++u) {
+                const unsigned o = o0 + u;
+                accum_t acc = b[o];
+            chunks:
+                for (unsigned k = 0; k < CFG::n_in; ++k) {
+                    // Products are exact (ap_fixed<2W,2I>); the sum is widened to accum_t.
+                    acc += x[t][k] * w[o][k];
+                }
+                if (CFG::relu && acc < accum_t(0)) acc = 0;
+                y[t][o] = data_t(acc);
             }
-            if (CFG::relu && acc < accum_t(0)) acc = 0;
-            y[t][o] = data_t(acc);
         }
     }
 }

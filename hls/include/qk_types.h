@@ -67,11 +67,16 @@ namespace qk {
 typedef data_t io_t;
 }
 
-// MACs issued per cycle by every linear layer (the unroll factor of the dot
-// product, and the cyclic partition factor of the arrays it reads). Must
-// divide d_model and d_ff.
+// Parallelism of every linear layer: QK_PAR input columns (the unroll factor
+// of each dot product) times QK_PAR_OUT outputs (dot products side by side)
+// per cycle, i.e. QK_PAR * QK_PAR_OUT MACs per cycle. QK_PAR must divide
+// d_model and d_ff, QK_PAR_OUT must divide d_model and d_ff too (3 d_model
+// follows).
 #ifndef QK_PAR
 #define QK_PAR 16
+#endif
+#ifndef QK_PAR_OUT
+#define QK_PAR_OUT 1
 #endif
 
 #endif  // QK_TYPES_H

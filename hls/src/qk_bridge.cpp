@@ -15,7 +15,7 @@
 #define QK_STR(x) QK_STR2(x)
 
 namespace {
-const int kAbiVersion = 1;
+const int kAbiVersion = 2;
 }
 
 // The library is built with -fvisibility=hidden so that two of them (two
@@ -28,7 +28,7 @@ extern "C" {
 // Writes the compiled shape into out[0..n) and returns how many fields exist:
 //   0 abi version, 1 seq_len, 2 d_model, 3 n_head, 4 d_ff, 5 n_layers,
 //   6 number type (0 float, 1 ap_fixed), 7 total width W, 8 integer bits I,
-//   9 QK_PAR, 10 weight words (low 31 bits; see qk_weight_words).
+//   9 QK_PAR, 10 weight words (low 31 bits; see qk_weight_words), 11 QK_PAR_OUT.
 QK_EXPORT int qk_dims(int *out, int n) {
     const int fields[] = {kAbiVersion,
                           QK_SEQ_LEN,
@@ -40,7 +40,8 @@ QK_EXPORT int qk_dims(int *out, int n) {
                           qk::kWidth,
                           qk::kIntBits,
                           QK_PAR,
-                          static_cast<int>(qk::kWeightWords & 0x7fffffff)};
+                          static_cast<int>(qk::kWeightWords & 0x7fffffff),
+                          QK_PAR_OUT};
     const int count = static_cast<int>(sizeof(fields) / sizeof(fields[0]));
     for (int i = 0; i < n && i < count; ++i) out[i] = fields[i];
     return count;
@@ -50,9 +51,9 @@ QK_EXPORT long qk_weight_words(void) { return static_cast<long>(qk::kWeightWords
 
 QK_EXPORT const char *qk_build_info(void) {
 #if defined(QK_FIXED) && QK_FIXED
-    return "quattro decoder C-sim, ap_fixed<" QK_STR(QK_W) "," QK_STR(QK_I) ">, par " QK_STR(QK_PAR);
+    return "quattro decoder C-sim, ap_fixed<" QK_STR(QK_W) "," QK_STR(QK_I) ">, par " QK_STR(QK_PAR) "x" QK_STR(QK_PAR_OUT);
 #else
-    return "quattro decoder C-sim, float, par " QK_STR(QK_PAR);
+    return "quattro decoder C-sim, float, par " QK_STR(QK_PAR) "x" QK_STR(QK_PAR_OUT);
 #endif
 }
 

@@ -71,20 +71,36 @@ load_layers:
 
 extern "C" void quattro_decoder(const qk::io_t *tokens_in, qk::io_t *tokens_out, const qk::io_t *weights,
                                 int mode) {
-#pragma HLS INTERFACE m_axi port = tokens_in offset = slave bundle = gmem_act depth = QK_TOKEN_WORDS
-#pragma HLS INTERFACE m_axi port = tokens_out offset = slave bundle = gmem_act depth = QK_TOKEN_WORDS
+#pragma HLS INTERFACE m_axi port = tokens_in offset = slave bundle = gmem_act depth = QK_TOKEN_WORDS max_widen_bitwidth = 512
+#pragma HLS INTERFACE m_axi port = tokens_out offset = slave bundle = gmem_act depth = QK_TOKEN_WORDS max_widen_bitwidth = 512
 #pragma HLS INTERFACE m_axi port = weights offset = slave bundle = gmem_w depth = QK_WEIGHT_WORDS
 #pragma HLS INTERFACE s_axilite port = tokens_in bundle = control
 #pragma HLS INTERFACE s_axilite port = tokens_out bundle = control
 #pragma HLS INTERFACE s_axilite port = weights bundle = control
 #pragma HLS INTERFACE s_axilite port = mode bundle = control
 #pragma HLS INTERFACE s_axilite port = return bundle = control
-    // A linear layer reads par consecutive input columns of one weight row
-    // per cycle: cyclic partition along the input (last) dimension.
-#pragma HLS ARRAY_PARTITION variable = g_in_proj_w cyclic factor = QK_PAR dim = 3
-#pragma HLS ARRAY_PARTITION variable = g_out_proj_w cyclic factor = QK_PAR dim = 3
-#pragma HLS ARRAY_PARTITION variable = g_linear1_w cyclic factor = QK_PAR dim = 3
-#pragma HLS ARRAY_PARTITION variable = g_linear2_w cyclic factor = QK_PAR dim = 3
+    // A linear layer reads a par_out x par block of its weight matrix per
+    // cycle: par_out rows (cyclic partition of dim 2) of par consecutive
+    // input columns, packed into one wide word (reshape of dim 3: one bank
+    // per row group instead of par narrow ones, which would waste BRAM).
+#pragma HLS ARRAY_RESHAPE variable = g_in_proj_w cyclic factor = QK_PAR dim = 3
+#pragma HLS ARRAY_RESHAPE variable = g_out_proj_w cyclic factor = QK_PAR dim = 3
+#pragma HLS ARRAY_RESHAPE variable = g_linear1_w cyclic factor = QK_PAR dim = 3
+#pragma HLS ARRAY_RESHAPE variable = g_linear2_w cyclic factor = QK_PAR dim = 3
+#pragma HLS ARRAY_PARTITION variable = g_in_proj_w cyclic factor = QK_PAR_OUT dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_out_proj_w cyclic factor = QK_PAR_OUT dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_linear1_w cyclic factor = QK_PAR_OUT dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_linear2_w cyclic factor = QK_PAR_OUT dim = 2
+    // Biases: par_out per cycle; layer-norm gamma and beta: d_model words per
+    // token in d_model / par cycles.
+#pragma HLS ARRAY_PARTITION variable = g_in_proj_b cyclic factor = QK_PAR_OUT dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_out_proj_b cyclic factor = QK_PAR_OUT dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_linear1_b cyclic factor = QK_PAR_OUT dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_linear2_b cyclic factor = QK_PAR_OUT dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_norm1_w cyclic factor = QK_PAR dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_norm1_b cyclic factor = QK_PAR dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_norm2_w cyclic factor = QK_PAR dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_norm2_b cyclic factor = QK_PAR dim = 2
 
     if (mode == qk::MODE_LOAD_WEIGHTS) {
         load_weights(weights);
@@ -92,13 +108,17 @@ extern "C" void quattro_decoder(const qk::io_t *tokens_in, qk::io_t *tokens_out,
     }
 
     static qk::data_t x[cfg::seq_len][cfg::d_model];
-#pragma HLS ARRAY_PARTITION variable = x cyclic factor = QK_PAR dim = 2
+#pragma HLS ARRAY_PARTITION variable = x cyclic factor = cfg::part dim = 2
 
+    // par consecutive words per cycle: a burst that HLS widens up to the
+    // 512-bit m_axi port (the cycle model charges the narrower of the two).
 read_tokens:
     for (unsigned t = 0; t < cfg::seq_len; ++t) {
-        for (unsigned c = 0; c < cfg::d_model; ++c) {
+    read_words:
+        for (unsigned c0 = 0; c0 < cfg::d_model; c0 += cfg::par) {
 #pragma HLS PIPELINE II = 1
-            x[t][c] = tokens_in[t * cfg::d_model + c];
+        read_lanes:
+            for (unsigned u = 0; u < cfg::par; ++u) x[t][c0 + u] = tokens_in[t * cfg::d_model + c0 + u];
         }
     }
 
@@ -113,9 +133,11 @@ layers:
 
 write_tokens:
     for (unsigned t = 0; t < cfg::seq_len; ++t) {
-        for (unsigned c = 0; c < cfg::d_model; ++c) {
+    write_words:
+        for (unsigned c0 = 0; c0 < cfg::d_model; c0 += cfg::par) {
 #pragma HLS PIPELINE II = 1
-            tokens_out[t * cfg::d_model + c] = x[t][c];
+        write_lanes:
+            for (unsigned u = 0; u < cfg::par; ++u) tokens_out[t * cfg::d_model + c0 + u] = x[t][c0 + u];
         }
     }
 }

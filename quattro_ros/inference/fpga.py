@@ -14,21 +14,12 @@ long closed-loop sweeps; ``fpga_emulation``).
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from quattro_ros.control.predictor import PredictorError
 from quattro_ros.inference.base import PredictorBase, load_model
-from quattro_ros.inference.fpga_layout import FpgaError, KernelDims, dims_from_header, dims_from_model, flatten_weights
-from quattro_ros.inference.fpga_transports import TRANSPORTS, CosimTransport, PynqTransport, XrtTransport
-
-
-def _check_dims(model_dims: KernelDims, kernel_dims: KernelDims, what: str) -> None:
-    diffs = model_dims.differences(kernel_dims)
-    if diffs:
-        raise FpgaError(f"{what} was built for other dimensions than the checkpoint ({'; '.join(diffs)}; "
-                        "checkpoint vs kernel). Re-export with `quattro export-hls` and rebuild the kernel")
+from quattro_ros.inference.fpga_layout import FpgaError, dims_from_model, flatten_weights
+from quattro_ros.inference.fpga_transports import TRANSPORTS
 
 
 class FpgaBackend(PredictorBase):
@@ -42,29 +33,34 @@ class FpgaBackend(PredictorBase):
       number_type      "float" (default) or "fixed": the kernel's arithmetic
       fixed_width, fixed_int_bits   W and I of ap_fixed<W, I> (default 16, 6)
       threads          torch intra-op threads for the CPU part (default 1)
-      cosim:  par (MACs/cycle the kernel is compiled for, default 16),
+      cosim:  par, par_out (the kernel's parallelism: par input columns times
+              par_out outputs per cycle in every linear layer; default 16 x 1),
               cache_dir (default $QUATTRO_HLS_CACHE or ~/.cache/quattro_ros/hls),
               library (a prebuilt libquattro_decoder.so; its dimensions are checked)
-      pynq:   bitstream (.bit with .hwh beside it), ip_name, timeout_s,
-              register_offsets, kernel_config (the quattro_config.h the
-              bitstream was built from; default: beside the bitstream)
-      xrt:    xclbin, device_index, kernel_name, kernel_config
+      pynq:   bitstream (.bit with .hwh beside it), kernel_config (the
+              quattro_config.h the bitstream was built from; default: beside
+              the bitstream; required), ip_name, timeout_s, register_offsets
+      xrt:    xclbin, kernel_config (as for pynq), device_index, kernel_name
+    Each transport takes the options it names (``fpga_transports``); an
+    option no transport knows is refused.
     """
 
     name = "fpga"
 
     def __init__(self, model_path=None, expect: dict | None = None, transport: str = "cosim", *,
                  fpga_transport: str | None = None, model=None, number_type: str = "float",
-                 fixed_width: int = 16, fixed_int_bits: int = 6, threads: int = 1, par: int = 16,
-                 cache_dir=None, library=None, bitstream=None, ip_name: str = "quattro_decoder_0",
-                 timeout_s: float = 1.0, register_offsets: dict | None = None, xclbin=None,
-                 device_index: int = 0, kernel_name: str = "quattro_decoder", kernel_config=None):
+                 fixed_width: int = 16, fixed_int_bits: int = 6, threads: int = 1, **transport_options):
         import torch
 
         self._torch = torch
         transport = fpga_transport or transport
         if transport not in TRANSPORTS:
             raise FpgaError(f"fpga backend: unknown fpga_transport '{transport}'; choose from {', '.join(TRANSPORTS)}")
+        known = {k for cls in TRANSPORTS.values() for k in cls.options}
+        unknown = sorted(set(transport_options) - known)
+        if unknown:
+            raise FpgaError(f"fpga backend: unknown option(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        cls = TRANSPORTS[transport]
         if threads and threads > 0:
             torch.set_num_threads(int(threads))
         model, self.card = load_model("fpga", model_path, model, expect, FpgaError)
@@ -73,28 +69,8 @@ class FpgaBackend(PredictorBase):
         self.kernel_dims = dims_from_model(self.model)
         self.number_type = number_type
         width, ibits = (int(fixed_width), int(fixed_int_bits)) if number_type == "fixed" else (None, None)
-
-        if transport == "cosim":
-            self.transport = CosimTransport(self.kernel_dims, number_type, width, ibits, par=par,
-                                            cache_dir=cache_dir, library=library)
-            _check_dims(self.kernel_dims, self.transport.dims, f"the kernel library {self.transport.library}")
-            if library and (self.transport.compiled["number_type"] != number_type):
-                raise FpgaError(f"the kernel library {library} computes in {self.transport.compiled['number_type']}, "
-                                f"number_type={number_type!r} was asked for")
-        elif transport == "emulate":
-            self.transport = TRANSPORTS["emulate"](self.kernel_dims, number_type, width, ibits)
-        else:
-            artefact = bitstream if transport == "pynq" else xclbin
-            if transport == "pynq":
-                self.transport = PynqTransport(self.kernel_dims, bitstream, ip_name, number_type, width, ibits,
-                                               timeout_s, register_offsets)
-            else:
-                self.transport = XrtTransport(self.kernel_dims, xclbin, device_index, kernel_name, number_type,
-                                              width, ibits)
-            cfg = Path(kernel_config) if kernel_config else Path(artefact).with_name("quattro_config.h")
-            self.kernel_config = str(cfg) if cfg.is_file() else None
-            if cfg.is_file():
-                _check_dims(self.kernel_dims, dims_from_header(cfg.read_text()), f"the {transport} kernel ({cfg})")
+        own = {k: v for k, v in transport_options.items() if k in cls.options}
+        self.transport = cls(self.kernel_dims, number_type=number_type, width=width, int_bits=ibits, **own)
         self.transport.load_weights(flatten_weights(self.model, self.kernel_dims))
 
         self._setup_dims(model.n, model.m, model.horizon, model.prompt_len)

@@ -96,6 +96,10 @@ class KernelDims:
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def describe(self) -> str:
+        """``"seq_len 61, d_model 128, n_head 4, d_ff 256, n_layers 3"``."""
+        return ", ".join(f"{f.name} {getattr(self, f.name)}" for f in dataclasses.fields(self))
+
 
 def decoder_layers(model):
     """The ``nn.ModuleList`` of ``TransformerEncoderLayer`` the kernel replaces."""

@@ -5,9 +5,9 @@ and returns ``decode(h)`` of the same shape, and reports the dimensions it
 was built for (:class:`~quattro_ros.inference.fpga_layout.KernelDims`) so the
 backend can refuse a kernel built for another checkpoint.
 
-- :class:`CosimTransport` compiles ``hls/`` with g++ into a shared library
-  (once per config, number type and source version; cached) and calls it
-  through ctypes. This is a *simulation* of the kernel's arithmetic, not of
+- :class:`CosimTransport` calls the kernel compiled with g++ into a shared
+  library (``fpga_build``: once per config, number type and source version;
+  cached) through ctypes. This is a *simulation* of the kernel's arithmetic, not of
   its timing.
 - :class:`PynqTransport` drives the IP on a Zynq/Kria board through PYNQ.
 - :class:`XrtTransport` drives it as an Alveo/Versal kernel through pyxrt.
@@ -18,168 +18,35 @@ construction with an :class:`FpgaError` that says which.
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import importlib.util
-import os
-import shutil
-import subprocess
-import tempfile
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
+from quattro_ros.inference.fpga_build import ABI_VERSION, build_cosim_library
 from quattro_ros.inference.fpga_layout import (
     FpgaError,
     KernelDims,
-    config_header,
+    dims_from_header,
     fixed_container,
     from_fixed,
     to_fixed,
 )
 
-HLS_DIR_ENV = "QUATTRO_HLS_DIR"          # where the kernel sources are (default: the repo's hls/)
-CACHE_ENV = "QUATTRO_HLS_CACHE"          # where built libraries go (default ~/.cache/quattro_ros/hls)
-AP_TYPES_ENV = "QUATTRO_AP_TYPES"        # folder holding ap_fixed.h (default: hls4ml's copy, or Vitis's)
-CXX_ENV = "CXX"
-
-ABI_VERSION = 1
-SOURCES = ("include/qk_types.h", "include/qk_csim_fast.h", "include/qk_linear.h", "include/qk_attention.h",
-           "include/qk_layernorm.h", "include/qk_feedforward.h", "include/qk_decoder_layer.h",
-           "include/qk_decoder.h", "src/qk_decoder.cpp", "src/qk_bridge.cpp")
-
-
-# --- locating things ---------------------------------------------------------
-
-def hls_dir() -> Path:
-    """The kernel sources: $QUATTRO_HLS_DIR, the source tree's hls/, or an installed share/quattro_ros/hls."""
-    env = os.environ.get(HLS_DIR_ENV)
-    if env:
-        return Path(env)
-    from quattro_ros import paths
-
-    for cand in paths._candidates("hls"):
-        if (cand / "src" / "qk_decoder.cpp").is_file():
-            return cand
-    raise FpgaError(f"cannot find the HLS kernel sources (hls/src/qk_decoder.cpp); set {HLS_DIR_ENV}")
-
-
-def cache_root() -> Path:
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "quattro_ros" / "hls"
-
-
-def ap_types_dir() -> Path:
-    """Folder with ``ap_fixed.h``: $QUATTRO_AP_TYPES, hls4ml's templates, or $XILINX_HLS/include."""
-    cands = []
-    if os.environ.get(AP_TYPES_ENV):
-        cands.append(Path(os.environ[AP_TYPES_ENV]))
-    # hls4ml is located, not imported: importing it pulls in Keras converters.
-    spec = importlib.util.find_spec("hls4ml")
-    if spec is not None and spec.submodule_search_locations:
-        for loc in spec.submodule_search_locations:
-            cands.append(Path(loc) / "templates" / "vivado" / "ap_types")
-    if os.environ.get("XILINX_HLS"):
-        cands.append(Path(os.environ["XILINX_HLS"]) / "include")
-    for c in cands:
-        if (c / "ap_fixed.h").is_file():
-            return c
-    raise FpgaError("fixed-point builds need the ap_types headers (ap_fixed.h); looked in "
-                    f"{', '.join(map(str, cands)) or 'nothing'}. pip install hls4ml, or set {AP_TYPES_ENV}")
-
-
-def find_compiler() -> str:
-    cxx = os.environ.get(CXX_ENV) or shutil.which("g++") or shutil.which("c++") or shutil.which("clang++")
-    if not cxx or not (shutil.which(cxx) or Path(cxx).is_file()):
-        raise FpgaError("the 'cosim' FPGA transport compiles hls/ with a C++17 compiler and found none "
-                        f"(looked for ${CXX_ENV}, g++, c++, clang++). Install g++ (e.g. apt install g++) "
-                        "or pick another fpga_transport")
-    return cxx
-
-
-# --- building the C-simulation library -------------------------------------
-
-def number_type_flags(number_type: str, width: int | None, int_bits: int | None) -> list[str]:
-    if number_type == "float":
-        return []
-    if number_type == "fixed":
-        if not width or int_bits is None or not (0 < int_bits < width <= 64):
-            raise FpgaError(f"fixed point needs 0 < int_bits < width <= 64, got width={width} int_bits={int_bits}")
-        return ["-DQK_FIXED=1", f"-DQK_W={int(width)}", f"-DQK_I={int(int_bits)}"]
-    raise FpgaError(f"number_type must be 'float' or 'fixed', got {number_type!r}")
-
-
-def build_cosim_library(dims: KernelDims, number_type: str = "float", width: int | None = None,
-                        int_bits: int | None = None, par: int = 16, cache_dir=None, opt: str = "-O3",
-                        extra_flags=()) -> Path:
-    """Compile the kernel + bridge for ``dims`` into a cached shared library.
-
-    The cache key hashes the generated config, every kernel source, the
-    number-type flags, the compiler and its version, so an edit to hls/ or a
-    new checkpoint shape rebuilds and anything else is reused. Concurrent
-    builders are safe: each compiles into a private temp file and renames it
-    into place.
-    """
-    src = hls_dir()
-    cxx = find_compiler()
-    flags = ["-std=c++17", opt, "-fPIC", "-shared", f"-DQK_PAR={int(par)}",
-             "-fvisibility=hidden", "-Wl,-Bsymbolic",
-             "-Wall", "-Wno-unknown-pragmas", "-Wno-unused-label"]
-    flags += number_type_flags(number_type, width, int_bits)
-    flags += list(extra_flags)  # e.g. -DQK_CSIM_FAST=0: the plain ap_fixed loops (tests)
-    includes = [f"-I{src / 'include'}"]
-    if number_type == "fixed":
-        includes.append(f"-isystem{ap_types_dir()}")
-    header = config_header(dims, "the fpga backend's cosim transport")
-
-    h = hashlib.sha256()
-    h.update(header.encode())
-    for rel in SOURCES:
-        h.update(rel.encode())
-        h.update((src / rel).read_bytes())
-    h.update(" ".join(flags).encode())
-    try:
-        version = subprocess.run([cxx, "--version"], capture_output=True, text=True, timeout=30).stdout
-    except (OSError, subprocess.SubprocessError) as exc:
-        raise FpgaError(f"the C++ compiler {cxx} does not run: {exc}") from exc
-    h.update(cxx.encode() + version.encode())
-    key = h.hexdigest()[:16]
-    tag = "float" if number_type == "float" else f"fixed{width}_{int_bits}"
-    out_dir = Path(cache_dir) if cache_dir else cache_root()
-    out_dir = out_dir / f"L{dims.seq_len}_d{dims.d_model}_h{dims.n_head}_f{dims.d_ff}_n{dims.n_layers}_{tag}_{key}"
-    lib = out_dir / "libquattro_decoder.so"
-    if lib.is_file():
-        return lib
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "quattro_config.h").write_text(header)
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=out_dir)
-    os.close(fd)
-    cmd = [cxx, *flags, *includes, f"-I{out_dir}", str(src / "src" / "qk_decoder.cpp"),
-           str(src / "src" / "qk_bridge.cpp"), "-o", tmp]
-    (out_dir / "build_command.txt").write_text(" ".join(cmd) + "\n")
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    except subprocess.TimeoutExpired as exc:
-        os.unlink(tmp)
-        raise FpgaError(f"compiling the HLS C-simulation timed out after 600 s: {' '.join(cmd)}") from exc
-    if proc.returncode != 0:
-        os.unlink(tmp)
-        raise FpgaError(f"compiling the HLS C-simulation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
-    os.replace(tmp, lib)
-    return lib
-
-
 # --- the transports ---------------------------------------------------------
 
 class Transport:
-    """Interface: ``dims``, ``load_weights(flat)``, ``decode(h)``, ``info()``, ``close()``."""
+    """Interface: ``dims``, ``load_weights(flat)``, ``decode(h)``, ``info()``, ``close()``.
+
+    Every transport is built as ``cls(dims, number_type=, width=, int_bits=,
+    **own)`` where ``own`` holds only the options it names in ``options``
+    (``FpgaBackend`` picks them from its keywords).
+    """
 
     name = "abstract"
+    options: tuple[str, ...] = ()
     dims: KernelDims
 
     def load_weights(self, flat: np.ndarray) -> None:
@@ -195,6 +62,28 @@ class Transport:
         pass
 
 
+def check_dims(model_dims: KernelDims, kernel_dims: KernelDims, what: str) -> None:
+    """Refuse a kernel built for another shape, naming both shapes and what differs."""
+    diffs = model_dims.differences(kernel_dims)
+    if diffs:
+        raise FpgaError(f"{what} was built for other dimensions than the checkpoint ({'; '.join(diffs)}; "
+                        f"checkpoint {model_dims.describe()} vs kernel {kernel_dims.describe()}). "
+                        "Re-export with `quattro export-hls` and rebuild the kernel")
+
+
+def check_image_config(dims: KernelDims, image: Path, kernel_config, transport: str) -> str:
+    """The quattro_config.h a board image was built from (``kernel_config``, else beside the image),
+    checked against the checkpoint's shape -> its path. A missing config is refused: without it
+    nothing says which shape the image computes."""
+    cfg = Path(kernel_config) if kernel_config else image.with_name("quattro_config.h")
+    if not cfg.is_file():
+        raise FpgaError(f"fpga_transport '{transport}': no kernel config for {image} ({cfg} does not exist). "
+                        f"Give the quattro_config.h the image was built from (option kernel_config / parameter "
+                        f"fpga_kernel_config); the checkpoint needs {dims.describe()}")
+    check_dims(dims, dims_from_header(cfg.read_text()), f"the {transport} image {image} (config {cfg})")
+    return str(cfg)
+
+
 # The kernel keeps its weights in globals (its on-chip memories), so one
 # loaded library holds one model's weights. Remember who loaded them last.
 _LIB_OWNERS: dict[str, int] = {}
@@ -205,14 +94,15 @@ class CosimTransport(Transport):
     """The HLS C++ compiled natively and called through ctypes (a simulation)."""
 
     name = "cosim"
+    options = ("par", "par_out", "cache_dir", "library")
 
     def __init__(self, dims: KernelDims, number_type: str = "float", width: int | None = None,
-                 int_bits: int | None = None, par: int = 16, cache_dir=None, library=None):
+                 int_bits: int | None = None, par: int = 16, par_out: int = 1, cache_dir=None, library=None):
         self.number_type = number_type
         self.width, self.int_bits = (width, int_bits) if number_type == "fixed" else (32, 0)
         t0 = time.perf_counter()
         self.library = Path(library) if library else build_cosim_library(
-            dims, number_type, width, int_bits, par, cache_dir)
+            dims, number_type, width, int_bits, par, cache_dir, par_out=par_out)
         self.build_s = time.perf_counter() - t0
         lib = ctypes.CDLL(str(self.library))
         lib.qk_dims.argtypes = [ctypes.POINTER(ctypes.c_int), ctypes.c_int]
@@ -230,9 +120,14 @@ class CosimTransport(Transport):
         if f[0] != ABI_VERSION:
             raise FpgaError(f"{self.library} speaks bridge ABI {f[0]}, this package speaks {ABI_VERSION}; rebuild it")
         self.dims = KernelDims(*f[1:6])
-        self.compiled = {"number_type": "fixed" if f[6] else "float", "width": f[7], "int_bits": f[8], "par": f[9]}
+        self.compiled = {"number_type": "fixed" if f[6] else "float", "width": f[7], "int_bits": f[8], "par": f[9],
+                         "par_out": f[11]}
         self.build_info = lib.qk_build_info().decode()
         self._weights: np.ndarray | None = None
+        check_dims(dims, self.dims, f"the kernel library {self.library}")
+        if self.compiled["number_type"] != number_type:
+            raise FpgaError(f"the kernel library {self.library} computes in {self.compiled['number_type']}, "
+                            f"number_type={number_type!r} was asked for")
 
     def load_weights(self, flat: np.ndarray) -> None:
         flat = np.ascontiguousarray(flat, dtype=np.float32)
@@ -308,17 +203,19 @@ class _WordFormat:
 class PynqTransport(Transport):
     """The synthesised IP on a PYNQ board (Zynq, Kria): Overlay + MMIO control.
 
-    Options: ``bitstream`` (the .bit; its .hwh must sit beside it), ``ip_name``
-    (default ``quattro_decoder_0``), ``number_type``/``fixed_width``/
-    ``fixed_int_bits`` (what the IP was synthesised with), ``timeout_s``,
-    ``register_offsets``.
+    Options: ``bitstream`` (the .bit; its .hwh must sit beside it),
+    ``kernel_config`` (the quattro_config.h it was built from; default: beside
+    the bitstream, required), ``ip_name`` (default ``quattro_decoder_0``),
+    ``timeout_s``, ``register_offsets``; ``number_type``/``width``/``int_bits``
+    are what the IP was synthesised with.
     """
 
     name = "pynq"
+    options = ("bitstream", "ip_name", "timeout_s", "register_offsets", "kernel_config")
 
-    def __init__(self, dims: KernelDims, bitstream=None, ip_name: str = "quattro_decoder_0",
-                 number_type: str = "float", width=None, int_bits=None, timeout_s: float = 1.0,
-                 register_offsets: dict | None = None):
+    def __init__(self, dims: KernelDims, number_type: str = "float", width=None, int_bits=None, bitstream=None,
+                 ip_name: str = "quattro_decoder_0", timeout_s: float = 1.0, register_offsets: dict | None = None,
+                 kernel_config=None):
         if importlib.util.find_spec("pynq") is None:
             raise FpgaError("fpga_transport 'pynq' needs the PYNQ package, which is not installed "
                             "(it ships with PYNQ board images; pip install pynq on the board)")
@@ -328,6 +225,7 @@ class PynqTransport(Transport):
         bit = Path(bitstream)
         if not bit.is_file():
             raise FpgaError(f"fpga_transport 'pynq': bitstream {bit} does not exist")
+        self.kernel_config = check_image_config(dims, bit, kernel_config, "pynq")
         import pynq
 
         self.dims = dims
@@ -407,14 +305,17 @@ class PynqTransport(Transport):
 class XrtTransport(Transport):
     """The kernel as an XRT compute unit (Alveo, Versal): pyxrt device, xclbin, bo sync.
 
-    Options: ``xclbin`` (path), ``device_index`` (default 0), ``kernel_name``
-    (default ``quattro_decoder``), ``number_type``/``fixed_width``/``fixed_int_bits``.
+    Options: ``xclbin`` (path), ``kernel_config`` (as for pynq: required,
+    default beside the xclbin), ``device_index`` (default 0), ``kernel_name``
+    (default ``quattro_decoder``); ``number_type``/``width``/``int_bits`` are
+    what the kernel was synthesised with.
     """
 
     name = "xrt"
+    options = ("xclbin", "device_index", "kernel_name", "kernel_config")
 
-    def __init__(self, dims: KernelDims, xclbin=None, device_index: int = 0, kernel_name: str = "quattro_decoder",
-                 number_type: str = "float", width=None, int_bits=None):
+    def __init__(self, dims: KernelDims, number_type: str = "float", width=None, int_bits=None, xclbin=None,
+                 device_index: int = 0, kernel_name: str = "quattro_decoder", kernel_config=None):
         if importlib.util.find_spec("pyxrt") is None:
             raise FpgaError("fpga_transport 'xrt' needs pyxrt, which is not installed (it comes with XRT: "
                             "source /opt/xilinx/xrt/setup.sh)")
@@ -423,6 +324,7 @@ class XrtTransport(Transport):
         path = Path(xclbin)
         if not path.is_file():
             raise FpgaError(f"fpga_transport 'xrt': xclbin {path} does not exist")
+        self.kernel_config = check_image_config(dims, path, kernel_config, "xrt")
         import pyxrt
 
         self.dims = dims
@@ -474,7 +376,7 @@ class EmulatedTransport(Transport):
     name = "emulate"
 
     def __init__(self, dims: KernelDims, number_type: str = "fixed", width: int | None = None,
-                 int_bits: int | None = None, **_ignored):
+                 int_bits: int | None = None):
         from quattro_ros.inference.fpga_emulation import FixedPointEmulator
 
         if number_type != "fixed":

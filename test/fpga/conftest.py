@@ -28,7 +28,7 @@ needs_compiler = pytest.mark.skipif(not (shutil.which("g++") or shutil.which("c+
 def ap_types_or_skip():
     """The ap_types folder for fixed-point builds, or skip the test saying why there is none."""
     from quattro_ros.inference.fpga_layout import FpgaError
-    from quattro_ros.inference.fpga_transports import ap_types_dir
+    from quattro_ros.inference.fpga_build import ap_types_dir
 
     try:
         return ap_types_dir()

@@ -13,15 +13,16 @@ from quattro_ros.inference.fpga_layout import FpgaError, KernelDims
 @needs_compiler
 def test_library_for_other_dimensions_is_refused(tiny_model):
     from quattro_ros.inference.fpga import FpgaBackend
-    from quattro_ros.inference.fpga_transports import build_cosim_library
+    from quattro_ros.inference.fpga_build import build_cosim_library
 
     other = KernelDims(seq_len=11, d_model=32, n_head=2, d_ff=128, n_layers=2)
     lib = build_cosim_library(other)
     with pytest.raises(FpgaError) as exc:
         FpgaBackend(model=tiny_model, library=lib)
     msg = str(exc.value)
-    assert "other dimensions" in msg and "n_head: 4 vs 2" in msg and "d_ff: 64 vs 128" in msg
-    assert "seq_len" not in msg  # only the differences are named
+    assert "other dimensions" in msg and "(n_head: 4 vs 2; d_ff: 64 vs 128;" in msg  # only the differences
+    assert "checkpoint seq_len 11, d_model 32, n_head 4, d_ff 64, n_layers 2" in msg  # and both shapes
+    assert "kernel seq_len 11, d_model 32, n_head 2, d_ff 128, n_layers 2" in msg
 
 
 @needs_compiler
@@ -85,12 +86,12 @@ def test_unknown_transport(tiny_model):
 
 
 def test_no_compiler_is_a_clear_error(monkeypatch, tmp_path):
-    from quattro_ros.inference import fpga_transports
+    from quattro_ros.inference import fpga_build
 
     monkeypatch.setenv("CXX", str(tmp_path / "no-such-g++"))
-    monkeypatch.setattr(fpga_transports.shutil, "which", lambda name: None)
+    monkeypatch.setattr(fpga_build.shutil, "which", lambda name: None)
     with pytest.raises(FpgaError, match="found none"):
-        fpga_transports.build_cosim_library(TINY, cache_dir=tmp_path)
+        fpga_build.build_cosim_library(TINY, cache_dir=tmp_path)
 
 
 def test_pre_norm_layers_are_refused():
@@ -110,13 +111,13 @@ def test_pre_norm_layers_are_refused():
 
 @needs_compiler
 def test_build_goes_to_the_cache_env_dir_and_is_reused(monkeypatch, tmp_path):
-    from quattro_ros.inference import fpga_transports
+    from quattro_ros.inference import fpga_build, fpga_transports
 
-    monkeypatch.setenv(fpga_transports.CACHE_ENV, str(tmp_path / "cache"))
-    lib = fpga_transports.build_cosim_library(TINY)
+    monkeypatch.setenv(fpga_build.CACHE_ENV, str(tmp_path / "cache"))
+    lib = fpga_build.build_cosim_library(TINY)
     assert lib.is_file() and (tmp_path / "cache") in lib.parents
     assert (lib.parent / "quattro_config.h").is_file() and (lib.parent / "build_command.txt").is_file()
     mtime = lib.stat().st_mtime_ns
-    assert fpga_transports.build_cosim_library(TINY) == lib and lib.stat().st_mtime_ns == mtime
+    assert fpga_build.build_cosim_library(TINY) == lib and lib.stat().st_mtime_ns == mtime
     t = fpga_transports.CosimTransport(TINY, library=lib)
     assert t.dims == TINY and t.compiled["number_type"] == "float"
