@@ -26,12 +26,13 @@ struct decoder_config {
     static const unsigned par_out = QK_PAR_OUT;
     static const unsigned part = QK_PAR > QK_PAR_OUT ? QK_PAR : QK_PAR_OUT;
     static const unsigned triangle = QK_SEQ_LEN * (QK_SEQ_LEN + 1) / 2;
-    static const unsigned ln_reuse = QK_D_MODEL / QK_PAR;
+    static const unsigned ln_reuse = QK_D_MODEL / QK_LN_PAR;
     static constexpr float eps = QK_LN_EPS;
 };
 
 static_assert(QK_D_MODEL % QK_N_HEAD == 0, "d_model must be a multiple of n_head");
 static_assert(QK_D_MODEL % QK_PAR == 0 && QK_D_FF % QK_PAR == 0, "QK_PAR must divide d_model and d_ff");
+static_assert(QK_D_MODEL % QK_LN_PAR == 0 && QK_LN_PAR <= decoder_config::part, "QK_LN_PAR must divide d_model");
 static_assert(QK_D_MODEL % QK_PAR_OUT == 0 && QK_D_FF % QK_PAR_OUT == 0, "QK_PAR_OUT must divide d_model and d_ff");
 
 // Words of one layer's weights in the exported buffer, in this order:

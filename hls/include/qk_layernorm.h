@@ -6,14 +6,14 @@
 // normalised; mean and biased variance (PyTorch's) are float too, with
 // 1/sqrt(var + eps) taken once per token.
 //
-// Scheduling: the token loop is pipelined with II = d_model / par and the
+// Scheduling: the token loop is pipelined with II = d_model / ln_par and the
 // work of one token is unrolled inside it, so the float sums become adder
 // chains *within* an iteration (long latency, paid once) instead of
 // loop-carried dependencies (which would force II = adder latency per
 // element). Each token touches only its own row, so iterations are
 // independent (the DEPENDENCE pragma tells HLS the in-place update is safe).
 // An iteration reads d_model words of x, b, gamma and beta in II cycles:
-// each is partitioned cyclically by at least par (qk_decoder.cpp,
+// each is partitioned cyclically by at least ln_par (qk_decoder.cpp,
 // qk_decoder_layer.h), which the cycle model's partition check verifies.
 #ifndef QK_LAYERNORM_H
 #define QK_LAYERNORM_H
@@ -24,7 +24,7 @@ namespace qk {
 
 // struct layernorm_config {
 //   static const unsigned seq_len, d_model;
-//   static const unsigned ln_reuse;  // d_model / par: cycles per token (the II)
+//   static const unsigned ln_reuse;  // d_model / ln_par: cycles per token (the II)
 //   static constexpr float eps;
 // };
 template <class CFG>

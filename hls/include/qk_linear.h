@@ -71,8 +71,14 @@ rows:
                 accum_t acc = b[o];
             chunks:
                 for (unsigned k = 0; k < CFG::n_in; ++k) {
-                    // Products are exact (ap_fixed<2W,2I>); the sum is widened to accum_t.
-                    acc += x[t][k] * w[o][k];
+                    // Products are exact (ap_fixed<2W,2I>, held exactly by accum_t); the sum is widened.
+                    const accum_t prod = x[t][k] * w[o][k];
+#if defined(QK_FIXED) && QK_FIXED
+                    // Narrow fixed-point multipliers in LUTs: the four linear instances would
+                    // otherwise need 4 * par * par_out DSPs, more than a Kintex part holds.
+#pragma HLS BIND_OP variable = prod op = mul impl = fabric
+#endif
+                    acc += prod;
                 }
                 if (CFG::relu && acc < accum_t(0)) acc = 0;
                 y[t][o] = data_t(acc);

@@ -78,5 +78,11 @@ typedef data_t io_t;
 #ifndef QK_PAR_OUT
 #define QK_PAR_OUT 1
 #endif
+// Elements of a token that layer norm handles per cycle (its II is
+// d_model / QK_LN_PAR). Its float lanes cost ~19 DSP each, so it has its own
+// knob; must divide d_model and be at most max(QK_PAR, QK_PAR_OUT).
+#ifndef QK_LN_PAR
+#define QK_LN_PAR 8
+#endif
 
 #endif  // QK_TYPES_H

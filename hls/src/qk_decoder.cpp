@@ -92,15 +92,15 @@ extern "C" void quattro_decoder(const qk::io_t *tokens_in, qk::io_t *tokens_out,
 #pragma HLS ARRAY_PARTITION variable = g_linear1_w cyclic factor = QK_PAR_OUT dim = 2
 #pragma HLS ARRAY_PARTITION variable = g_linear2_w cyclic factor = QK_PAR_OUT dim = 2
     // Biases: par_out per cycle; layer-norm gamma and beta: d_model words per
-    // token in d_model / par cycles.
+    // token in d_model / ln_par cycles.
 #pragma HLS ARRAY_PARTITION variable = g_in_proj_b cyclic factor = QK_PAR_OUT dim = 2
 #pragma HLS ARRAY_PARTITION variable = g_out_proj_b cyclic factor = QK_PAR_OUT dim = 2
 #pragma HLS ARRAY_PARTITION variable = g_linear1_b cyclic factor = QK_PAR_OUT dim = 2
 #pragma HLS ARRAY_PARTITION variable = g_linear2_b cyclic factor = QK_PAR_OUT dim = 2
-#pragma HLS ARRAY_PARTITION variable = g_norm1_w cyclic factor = QK_PAR dim = 2
-#pragma HLS ARRAY_PARTITION variable = g_norm1_b cyclic factor = QK_PAR dim = 2
-#pragma HLS ARRAY_PARTITION variable = g_norm2_w cyclic factor = QK_PAR dim = 2
-#pragma HLS ARRAY_PARTITION variable = g_norm2_b cyclic factor = QK_PAR dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_norm1_w cyclic factor = QK_LN_PAR dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_norm1_b cyclic factor = QK_LN_PAR dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_norm2_w cyclic factor = QK_LN_PAR dim = 2
+#pragma HLS ARRAY_PARTITION variable = g_norm2_b cyclic factor = QK_LN_PAR dim = 2
 
     if (mode == qk::MODE_LOAD_WEIGHTS) {
         load_weights(weights);

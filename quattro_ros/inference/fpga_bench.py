@@ -6,32 +6,18 @@
 - fixed-point error: MSE and max |error| of ap_fixed<W,I> builds against
   PyTorch's float32 ``decode`` on the same inputs (decoder output, i.e. the
   normalized hidden states the head reads), and of the final gains.
-- the cycle ESTIMATE of hls/cycle_model.py for the model's shape, at 80 and
-  200 MHz, beside the paper's FPGA latencies.
+- the cycle and resource ESTIMATE (``fpga_cycles``) for the model's shape,
+  at the latency-oriented build (ap_fixed<12,5>, 32 x 16 MACs per cycle), at
+  80 and 200 MHz, beside the paper's FPGA latencies.
 """
 from __future__ import annotations
 
-import importlib.util
 import sys
 import time
 
 import numpy as np
 
 DEFAULT_WIDTHS = ((12, 5), (16, 6), (24, 10), (32, 12))
-
-
-def load_cycle_model():
-    """Import hls/cycle_model.py (it lives beside the kernel, outside the package)."""
-    name = "quattro_hls_cycle_model"
-    if name in sys.modules:
-        return sys.modules[name]
-    from quattro_ros.inference.fpga_transports import hls_dir
-
-    spec = importlib.util.spec_from_file_location(name, hls_dir() / "cycle_model.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # dataclasses look their module up while the class is created
-    spec.loader.exec_module(module)
-    return module
 
 
 def _load(model_path):
@@ -131,11 +117,15 @@ def run_fpga_bench(model_path, widths=DEFAULT_WIDTHS, n_timing: int = 20, n_fixe
         be.close()
     result["fixed_point"] = fixed
 
-    cm = load_cycle_model()
-    est = cm.estimate(dims, cm.Assumptions(par=par))
-    result["cycle_estimate"] = {"label": est["label"], "total_cycles": est["total_cycles"],
+    from quattro_ros.inference import fpga_cycles
+
+    w, i = fpga_cycles.TARGET_WIDTH
+    cfg = fpga_cycles.Config(fpga_cycles.Shape.of(dims), w, i, *fpga_cycles.LATENCY_BUILD)
+    est = fpga_cycles.estimate(dims, cfg=cfg)
+    result["cycle_estimate"] = {"label": est["label"], "config": est["config"], "total_cycles": est["total_cycles"],
                                 "latency_ms": est["latency_ms"], "per_layer_cycles": est["per_layer_cycles"],
-                                "paper_fpga_ms": {k: v[0] for k, v in cm.PAPER_LATENCY_MS.items()}}
+                                "resources": est["resources"],
+                                "paper_fpga_ms": {k: v[0] for k, v in fpga_cycles.PAPER_LATENCY_MS.items()}}
     return result
 
 
