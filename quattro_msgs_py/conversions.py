@@ -13,9 +13,11 @@ State vectors (our order):
   velocity ``[xdot, thetadot]``.
 - quadrotor ``x = [p(3), v(3) world, roll, pitch, yaw, w(3) body]`` <->
   ``nav_msgs/Odometry``: frame ``world`` (ENU), child ``base_link``,
-  orientation = quaternion of ``R = Rz(yaw) Ry(pitch) Rx(roll)``,
-  twist.linear = ``R^T v`` (body frame, as REP 105 puts twist in the child
-  frame), twist.angular = body rates.
+  orientation = quaternion of ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (sign with
+  ``w >= 0``), twist.linear = ``R^T v`` (body frame, as REP 105 puts twist in
+  the child frame), twist.angular = body rates. Angles are read back as
+  ``quattro_ros.systems.rotations`` defines them (canonical, gimbal lock
+  handled): the same state the simulator's own map gives for that pose.
 
 Readers (message -> array) validate and raise :class:`MessageError` with
 what was expected and what came; nodes count those as rejected messages.
@@ -26,10 +28,13 @@ import math
 
 import numpy as np
 
+from quattro_ros.systems import cartpole, quadrotor
+from quattro_ros.systems.rotations import quat_to_mat, quat_to_rpy_scalar, rpy_to_mat, rpy_to_quat
+
 CARTPOLE_JOINTS = ("cart_slider", "pole_hinge")
 WORLD_FRAME = "world"
 BODY_FRAME = "base_link"
-CARTPOLE_N, QUADROTOR_N = 4, 12
+CARTPOLE_N, QUADROTOR_N = len(cartpole.STATE_NAMES), len(quadrotor.STATE_NAMES)
 
 # DiagnosticStatus levels
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
@@ -93,44 +98,6 @@ def _header(msg, frame_id: str, stamp: float | None):
         set_stamp(msg.header.stamp, stamp)
 
 
-# ---------------------------------------------------------------- rotations
-
-def rotation_zyx(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """``R = Rz(yaw) Ry(pitch) Rx(roll)`` (body -> world), shape (3, 3)."""
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), \
-        math.cos(yaw), math.sin(yaw)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr]])
-
-
-def quaternion_from_euler_zyx(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """Unit quaternion ``(x, y, z, w)`` of ``Rz(yaw) Ry(pitch) Rx(roll)``, with ``w >= 0``."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    q = (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
-         cr * cp * cy + sr * sp * sy)
-    return tuple(-c for c in q) if q[3] < 0 else q
-
-
-def rotation_from_quaternion(x: float, y: float, z: float, w: float) -> np.ndarray:
-    """Rotation matrix of a unit quaternion, shape (3, 3)."""
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def euler_zyx_from_rotation(R: np.ndarray) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) with ``R = Rz(yaw) Ry(pitch) Rx(roll)``; pitch in [-pi/2, pi/2]."""
-    roll = math.atan2(R[2, 1], R[2, 2])
-    pitch = math.atan2(-R[2, 0], math.hypot(R[2, 1], R[2, 2]))
-    yaw = math.atan2(R[1, 0], R[0, 0])
-    return roll, pitch, yaw
-
-
 # ---------------------------------------------------------------- cart-pole
 
 def cartpole_to_joint_state(types, x, stamp: float | None = None):
@@ -170,9 +137,12 @@ def quadrotor_to_odometry(types, x, stamp: float | None = None):
     msg.child_frame_id = BODY_FRAME
     p = msg.pose.pose.position
     p.x, p.y, p.z = (float(v) for v in x[0:3])
+    wxyz = rpy_to_quat(x[6:9])
+    if wxyz[0] < 0:
+        wxyz = -wxyz
     q = msg.pose.pose.orientation
-    q.x, q.y, q.z, q.w = quaternion_from_euler_zyx(*x[6:9])
-    v_body = rotation_zyx(*x[6:9]).T @ x[3:6]
+    q.w, q.x, q.y, q.z = (float(v) for v in wxyz)
+    v_body = rpy_to_mat(x[6:9]).T @ x[3:6]
     lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
     lin.x, lin.y, lin.z = (float(v) for v in v_body)
     ang.x, ang.y, ang.z = (float(v) for v in x[9:12])
@@ -190,8 +160,9 @@ def odometry_to_quadrotor(msg) -> np.ndarray:
     norm = float(np.linalg.norm(q))
     if abs(norm - 1.0) > 1e-3:
         raise MessageError(f"Odometry.pose.orientation has norm {norm:.6g}, expected a unit quaternion")
-    R = rotation_from_quaternion(*(q / norm))
-    return np.concatenate([p, R @ v_body, euler_zyx_from_rotation(R), w_body])
+    x, y, z, w = q / norm
+    rpy = quat_to_rpy_scalar(w, x, y, z, 0.0, 0.0, 0.0, False)
+    return np.concatenate([p, quat_to_mat(np.array([w, x, y, z])) @ v_body, rpy, w_body])
 
 
 # ---------------------------------------------------------------- dispatch by system

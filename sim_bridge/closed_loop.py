@@ -1,9 +1,9 @@
 """A policy driving the MuJoCo plant, without the ROS graph.
 
-The policy is asked for a command every ``control_every`` simulator steps
-(the quadrotor: 20 steps of 1 ms; the cart-pole: every 10 ms step) and that
-command is held in between, as the simulator node does with the last command
-it received.
+The policy is asked for a command once per control period of the system's
+description (``System.control_period``: the quadrotor 20 ms = 20 MuJoCo steps
+of 1 ms; the cart-pole every 10 ms step) and that command is held in between,
+as the simulator node does with the last command it received.
 """
 from __future__ import annotations
 
@@ -13,11 +13,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quattro_ros.control.metrics import evaluate_run
-from quattro_ros.systems.base import System
+from quattro_ros.systems import SYSTEMS, get_system
+from quattro_ros.systems.base import InputError, System
 
-from .physics import Physics
+from .physics import Physics, load_model
 
-CONTROL_EVERY = {"cartpole": 1, "quadrotor": 20}
+
+def steps_per_period(system: System, timestep: float) -> int:
+    """MuJoCo steps of ``timestep`` s per control period of ``system``."""
+    every = int(round(system.control_period / timestep))
+    if every < 1 or abs(every * timestep - system.control_period) > 1e-9:
+        raise InputError(f"{system.name}: the control period {system.control_period} s is not a whole "
+                         f"number of {timestep} s MuJoCo steps")
+    return every
+
+
+# By name, for the simulator node (the shipped MJCFs' timesteps).
+CONTROL_EVERY = {name: steps_per_period(get_system(name), load_model(name).opt.timestep) for name in SYSTEMS}
 
 
 @dataclass
@@ -44,7 +56,7 @@ def run_closed_loop(system: System, policy, x0, duration: float, reference=None,
     sim = physics or Physics(system.name)
     x0 = system.check_state(x0, "initial state")
     sim.reset(x0)
-    every = control_every or CONTROL_EVERY[system.name]
+    every = control_every or steps_per_period(system, sim.timestep)
     period = every * sim.timestep
     n_ctrl = int(round(duration / period))
     T = np.empty(n_ctrl)
@@ -56,12 +68,12 @@ def run_closed_loop(system: System, policy, x0, duration: float, reference=None,
     start = time.perf_counter()
     for i in range(n_ctrl):
         t = i * period
-        sim.state(x, ref=X[i - 1] if i else x0)
+        sim.state(x)   # canonical angles, as a controller on the graph reads them from the wire
         u, info = policy.control(x, t)
         sim.apply(u)
         sim.step(every)
         T[i], X[i], U[i] = t, x, u
         R[i] = system.x_goal if reference is None else reference.sample(t, 1.0, 1)[0]
         infos.append(info)
-    x_final = sim.state(ref=X[-1] if n_ctrl else x0)
+    x_final = sim.state()
     return ClosedLoopRun(T, X, U, R, x_final, n_ctrl * period, infos, time.perf_counter() - start)

@@ -40,9 +40,10 @@ from mujoco import rollout as mj_rollout
 
 from quattro_ros.systems.base import DynamicsModel, InputError, System
 from quattro_ros.systems.integrators import feedback_control
+from quattro_ros.systems.rotations import quat_conj, quat_log, quat_mul
 
 from .physics import ctrl_limits, load_model
-from .state_maps import quat_conj, quat_log, quat_mul, state_map
+from .state_maps import state_map
 
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,

@@ -34,11 +34,12 @@ import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main
+from quattro_ros.systems import SYSTEMS, get_system
 
 MODES = ("realtime", "lockstep")
 
 PARAMETERS = (
-    Param("system", "cartpole", "plant to simulate", read_only=True, choices=("cartpole", "quadrotor")),
+    Param("system", "cartpole", "plant to simulate", read_only=True, choices=SYSTEMS),
     Param("initial_state", [], "start state in our state order ([] = the system's default start)",
           read_only=True),
     Param("sim_mode", "realtime", "realtime (wall-clock paced) or lockstep (one command per state)",
@@ -57,8 +58,7 @@ PARAMETERS = (
           read_only=True),
 )
 
-DEFAULT_START = {"cartpole": [0.3, 0.0, 0.4, 0.0],
-                 "quadrotor": [0.2, -0.2, 0.3, 0.0, 0.0, 0.0, 0.1, -0.1, 0.3, 0.0, 0.0, 0.0]}
+DEFAULT_START = {name: get_system(name).start.tolist() for name in SYSTEMS}
 
 
 class SimNode:

@@ -31,9 +31,10 @@ import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
+from quattro_ros.systems import SYSTEMS
 
 PARAMETERS = (
-    Param("system", "cartpole", "system to control", read_only=True, choices=("cartpole", "quadrotor")),
+    Param("system", "cartpole", "system to control", read_only=True, choices=SYSTEMS),
     Param("eps_low", 0.05, "MPC cost J at or below which only LQR acts", value_range=(0.0, 1e9)),
     Param("eps_high", 1.0, "MPC cost J at or above which only the MPC acts", value_range=(0.0, 1e9)),
     Param("stale_timeout", 0.1, "s (ROS time): an older MPC command is ignored and LQR acts alone",

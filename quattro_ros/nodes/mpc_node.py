@@ -26,13 +26,14 @@ import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
+from quattro_ros.systems import SYSTEMS
 
 BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
 TRANSPORTS = ("cosim", "pynq", "xrt", "emulate")
 RELOAD_ON = ("solver", "inference_backend", "model_path", "fpga_transport")
 
 PARAMETERS = (
-    Param("system", "cartpole", "system to control", read_only=True, choices=("cartpole", "quadrotor")),
+    Param("system", "cartpole", "system to control", read_only=True, choices=SYSTEMS),
     Param("horizon", 0, "MPC horizon in model steps (0 = the system's default)", read_only=True,
           value_range=(0, 1000, 1)),
     Param("dt", 0.01, "model step in s; must equal the system's model dt", read_only=True),

@@ -1,5 +1,10 @@
 """Systems (cart-pole, quadrotor) and the derivative providers that fit them.
 
+``SYSTEMS`` is the registry: each name is a module of this package whose
+``make_system()`` returns its ``System`` description (sizes, limits, costs, start
+state, control period, horizon, prompt length, blend thresholds); everything
+else reads the list and the descriptions from here.
+
 ``get_system(name)`` returns a ``System``; ``make_model(system, derivatives)``
 returns the ``DynamicsModel`` the solver runs on: ``analytic`` (numba, exact
 Jacobians of the discrete step) or ``fd`` (central differences of the same
@@ -7,6 +12,8 @@ step, treated as a black box). The MuJoCo provider lives in
 ``sim_bridge.mujoco_model`` because it needs MuJoCo.
 """
 from __future__ import annotations
+
+from importlib import import_module
 
 from .analytic import AnalyticModel
 from .base import DynamicsModel, InputError, QuadraticCost, System, check_vector
@@ -17,17 +24,14 @@ DERIVATIVES = ("analytic", "fd", "mujoco")
 
 
 def get_system(name: str) -> System:
-    if name == "cartpole":
-        from .cartpole import make_system
-    elif name == "quadrotor":
-        from .quadrotor import make_system
-    else:
+    """A fresh description of the registered system ``name``."""
+    if name not in SYSTEMS:
         raise InputError(f"unknown system {name!r}; choose one of {', '.join(SYSTEMS)}")
-    return make_system()
+    return import_module(f"{__name__}.{name}").make_system()
 
 
 def analytic_model(system: System, integrator: str | None = None) -> AnalyticModel:
-    return AnalyticModel(system.name, system.extras["params"], system.n, system.m, system.dt,
+    return AnalyticModel(system.name, system.params, system.n, system.m, system.dt,
                          integrator or system.integrator)
 
 

@@ -16,7 +16,7 @@ interchangeable.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -96,28 +96,37 @@ class DynamicsModel(ABC):
 
 @dataclass
 class System:
-    """A plant with its MPC problem: sizes, limits, cost weights and goal.
+    """One robot's description: the plant, its MPC problem and the facts everyone reads.
 
-    Concrete systems (``cartpole``, ``quadrotor``) fill in the fields and the
-    continuous dynamics; ``model(derivatives=...)`` gives a ``DynamicsModel``.
+    A system is a module of this package with ``make_system()``, listed in
+    ``SYSTEMS`` (``quattro_ros.systems``); its continuous dynamics are compiled
+    through ``kernels`` with ``params``. ``make_model(system, derivatives)`` gives
+    the ``DynamicsModel`` a solver runs on.
     """
 
     name: str
     n: int
     m: int
-    dt: float
+    dt: float                     # model step (s): the MPC's horizon is sampled at this step
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     u_min: np.ndarray
     u_max: np.ndarray
     cost: QuadraticCost
-    lqr_cost: QuadraticCost
     x_goal: np.ndarray
     u_goal: np.ndarray
+    params: np.ndarray            # the compiled model's parameter vector (see the system's module)
+    start: np.ndarray             # default start state of the simulator, ``quattro sim`` and the benches
+    control_period: float         # s between MPC solves in closed loop (the command is held between)
+    default_horizon: int
+    default_prompt_len: int
+    blend_thresholds: tuple[float, float]  # (eps_low, eps_high) on the MPC's optimized cost J
+    lqr_cost: QuadraticCost | None = None  # the LQR fallback's weights; None: those of ``cost``
     integrator: str = "rk4"
-    default_horizon: int = 30
-    default_prompt_len: int = 5
-    extras: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.lqr_cost is None:
+            self.lqr_cost = self.cost
 
     def check_state(self, x, name: str = "state") -> np.ndarray:
         return check_vector(f"{self.name} {name}", x, self.n)

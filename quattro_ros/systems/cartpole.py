@@ -15,6 +15,8 @@ from .base import QuadraticCost, System
 # p = [cart mass, pole mass, pole half-length, gravity]
 PARAMS = np.array([1.0, 0.1, 0.15, 9.81])
 FORCE_LIMIT = 20.0  # N, the MJCF actuator's ctrlrange
+STATE_NAMES = ("x", "xdot", "theta", "thetadot")
+INPUT_NAMES = ("force",)
 
 
 @nb.njit(cache=True)
@@ -67,11 +69,11 @@ def jacobian(x, u, p, out, fx, fu):
 def make_system() -> System:
     return System(
         name="cartpole",
-        n=4,
-        m=1,
+        n=len(STATE_NAMES),
+        m=len(INPUT_NAMES),
         dt=0.01,
-        state_names=("x", "xdot", "theta", "thetadot"),
-        input_names=("force",),
+        state_names=STATE_NAMES,
+        input_names=INPUT_NAMES,
         u_min=np.array([-FORCE_LIMIT]),
         u_max=np.array([FORCE_LIMIT]),
         cost=QuadraticCost(Q=np.diag([5.0, 0.1, 10.0, 0.1]), R=np.array([[0.001]]),
@@ -80,8 +82,11 @@ def make_system() -> System:
                                Qf=np.diag([1.0, 0.1, 10.0, 0.1])),
         x_goal=np.zeros(4),
         u_goal=np.zeros(1),
-        integrator="rk4",
+        params=PARAMS.copy(),
+        start=np.array([0.3, 0.0, 0.4, 0.0]),
+        control_period=0.01,
         default_horizon=30,
         default_prompt_len=5,
-        extras={"params": PARAMS.copy()},
+        blend_thresholds=(0.05, 1.0),
+        integrator="rk4",
     )

@@ -22,6 +22,8 @@ from .base import QuadraticCost, System
 
 GRAVITY = 9.81
 HOVER_HEIGHT = 0.5
+STATE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "roll", "pitch", "yaw", "wx", "wy", "wz")
+INPUT_NAMES = ("thrust1", "thrust2", "thrust3", "thrust4")
 
 
 def read_mjcf(path: Path | None = None) -> dict:
@@ -156,21 +158,22 @@ def make_system(mjcf: Path | None = None) -> System:
     goal[2] = HOVER_HEIGHT
     return System(
         name="quadrotor",
-        n=12,
-        m=4,
+        n=len(STATE_NAMES),
+        m=len(INPUT_NAMES),
         dt=0.01,
-        state_names=("px", "py", "pz", "vx", "vy", "vz", "roll", "pitch", "yaw", "wx", "wy", "wz"),
-        input_names=("thrust1", "thrust2", "thrust3", "thrust4"),
+        state_names=STATE_NAMES,
+        input_names=INPUT_NAMES,
         u_min=body["u_min"],
         u_max=body["u_max"],
         cost=QuadraticCost(Q=np.diag([10, 10, 50, 1, 1, 1, 10, 10, 50, 1, 1, 1.0]), R=0.01 * np.eye(4),
                            Qf=np.diag([100, 100, 500, 10, 10, 10, 100, 100, 500, 10, 10, 10.0])),
-        lqr_cost=QuadraticCost(Q=np.diag([10, 10, 50, 1, 1, 1, 10, 10, 50, 1, 1, 1.0]), R=0.01 * np.eye(4),
-                               Qf=np.diag([100, 100, 500, 10, 10, 10, 100, 100, 500, 10, 10, 10.0])),
         x_goal=goal,
         u_goal=np.full(4, hover),
-        integrator="rk4",
+        params=pack_params(body),
+        start=np.array([0.2, -0.2, 0.3, 0.0, 0.0, 0.0, 0.1, -0.1, 0.3, 0.0, 0.0, 0.0]),
+        control_period=0.02,
         default_horizon=50,
         default_prompt_len=1,
-        extras={"params": pack_params(body), "body": body},
+        blend_thresholds=(0.05, 1.0),
+        integrator="rk4",
     )

@@ -20,14 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..systems import get_system
+from ..systems import SYSTEMS, get_system
 from .benchmarks_md import load_average, machine, machine_line, table, write_section
 from .factory import make_mpc
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "graph", "fpga")
-START = {"cartpole": np.array([0.3, 0.0, 0.4, 0.0]),
-         "quadrotor": np.array([0.2, -0.2, 0.3, 0, 0, 0, 0.1, -0.1, 0.3, 0, 0, 0])}
-CONTROL_DT = {"cartpole": 0.01, "quadrotor": 0.02}
 
 
 def record_states(system_name: str, count: int):
@@ -35,8 +32,8 @@ def record_states(system_name: str, count: int):
     system = get_system(system_name)
     mpc, _ = make_mpc(system, "ilqr")
     model = mpc.model
-    dt, sub = CONTROL_DT[system_name], int(round(CONTROL_DT[system_name] / system.dt))
-    x, xs, ts = START[system_name].copy(), [], []
+    dt, sub = system.control_period, int(round(system.control_period / system.dt))
+    x, xs, ts = system.start.copy(), [], []
     for i in range(count):
         xs.append(x.copy())
         ts.append(i * dt)
@@ -191,7 +188,7 @@ def bench_mpc(args) -> dict:
                 if notes:
                     continue
                 mpc.warmup()
-                run = run_closed_loop(system, MPCPolicy(mpc), START[name], durations[name])
+                run = run_closed_loop(system, MPCPolicy(mpc), system.start, durations[name])
                 ms = np.array([i["solve_ms"] for i in run.infos])
                 its = np.array([i["iterations"] for i in run.infos])
                 err = float(np.linalg.norm(run.x_final - system.x_goal))
@@ -213,7 +210,7 @@ def bench_mpc(args) -> dict:
 
 def configure(p):
     p.add_argument("suite", choices=SUITES)
-    p.add_argument("--systems", nargs="+", default=["cartpole", "quadrotor"])
+    p.add_argument("--systems", nargs="+", choices=SYSTEMS, default=list(SYSTEMS))
     p.add_argument("--derivatives", nargs="+", default=["analytic", "mujoco", "fd"])
     p.add_argument("--backends", nargs="+", default=["torch", "onnxruntime"])
     p.add_argument("--solves", type=int, default=200, help="recorded states replayed per configuration")

@@ -17,9 +17,6 @@ log = logging.getLogger("quattro")
 CONTROLLERS = ("lqr", "ilqr", "ilqr_tf", "blend")
 REFERENCES = ("hover", "figure8")
 
-# Blend thresholds on the MPC's optimized cost J (units of the cost itself).
-DEFAULT_BLEND = {"cartpole": (0.05, 1.0), "quadrotor": (0.05, 1.0)}
-
 
 def default_model_path(system_name: str) -> Path:
     """The shipped checkpoint for a system: ``models/<system>``."""
@@ -84,7 +81,7 @@ def make_policy(system_name: str, controller: str, derivatives: str = "analytic"
     if warmup:
         mpc.warmup()
     if controller == "blend":
-        lo, hi = DEFAULT_BLEND[system.name]
+        lo, hi = system.blend_thresholds
         return BlendPolicy(mpc, lqr, lo if eps_low is None else eps_low, hi if eps_high is None else eps_high), \
             mpc, notes
     return MPCPolicy(mpc), mpc, notes

@@ -12,11 +12,6 @@ from .factory import CONTROLLERS, REFERENCES, make_policy
 
 VECTOR_OPTIONS = ("--x0", "--fpga-fixed")  # values may start with '-'
 
-DEFAULT_X0 = {
-    "cartpole": [0.3, 0.0, 0.4, 0.0],
-    "quadrotor": [0.2, -0.2, 0.3, 0.0, 0.0, 0.0, 0.1, -0.1, 0.3, 0.0, 0.0, 0.0],
-}
-
 
 def parse_vector(text: str, size: int, what: str) -> np.ndarray:
     """'v1,v2,...' -> float vector of ``size``; InputError naming the problem otherwise."""
@@ -54,7 +49,8 @@ def configure(p):
     p.add_argument("--fpga-fixed", default=None, metavar="W,I",
                    help="fpga backend: run the kernel in ap_fixed<W,I> instead of float (e.g. 16,6)")
     p.add_argument("--model", default=None, help="checkpoint (default: the shipped model for the system)")
-    p.add_argument("--x0", default=None, help="initial state, comma-separated (4 values cart-pole, 12 quadrotor)")
+    p.add_argument("--x0", default=None, help="initial state, comma-separated, n values in the system's state order "
+                   "(default: the system's start state)")
     p.add_argument("--duration", type=float, default=5.0, help="simulated seconds")
     p.add_argument("--reference", choices=REFERENCES, default="hover")
     p.add_argument("--horizon", type=int, default=None)
@@ -123,7 +119,7 @@ def run(args) -> int:
     from sim_bridge.closed_loop import run_closed_loop
     try:
         system = get_system(args.system)
-        x0 = parse_vector(args.x0, system.n, "--x0") if args.x0 else np.array(DEFAULT_X0[system.name])
+        x0 = parse_vector(args.x0, system.n, "--x0") if args.x0 else system.start.copy()
         if not args.duration > 0:
             raise InputError(f"--duration must be > 0 s, got {args.duration}")
         options = fpga_options(args.fpga_transport, args.fpga_fixed)

@@ -64,14 +64,32 @@ def test_quadrotor_hovers_from_latin_hypercube_starts(quad_mpc):
         assert abs(run.x_final[2] - 0.5) < 1e-3
 
 
-def test_quadrotor_ten_second_hover_costs_under_a_second_of_solving(quad_mpc):
+def test_quadrotor_ten_second_hover_is_500_warm_started_solves(quad_mpc):
+    """The paper's 10 s hover scenario: one solve per 20 ms period, each warm-started from the last
+    plan, so after the first few a solve takes one or two iterations. (Its compute time is a
+    benchmark number: ``quattro bench mpc``, BENCHMARKS.md.)"""
     system, mpc = quad_mpc
     mpc.reset()
     run = run_closed_loop(system, MPCPolicy(mpc), quadrotor_lhs_starts(1, seed=5)[0], 10.0)
-    solves = [i["solve_ms"] for i in run.infos]
-    assert len(solves) == 500
-    # The budget is 1 s; a loaded shared CI machine gets 3x slack here, BENCHMARKS.md has the real number.
-    assert sum(solves) / 1e3 < 3.0
+    assert len(run.infos) == 500 and np.allclose(np.diff(run.t), system.control_period)
+    assert run.evaluate("quadrotor")["success"]
+    assert all(i["converged"] for i in run.infos[10:])
+    assert np.mean([i["iterations"] for i in run.infos[10:]]) < 2.0
+
+
+YAW_SPIN_START = np.array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0, 0.0, 0.0, 4.0])  # yaw 3 rad, 4 rad/s
+
+
+def test_quadrotor_spinning_across_yaw_pi_turns_the_short_way():
+    """Yaw read canonically, as on the graph's wire: spinning at 4 rad/s past yaw = pi, the MPC sees
+    yaw jump to -pi and stops at yaw 0 ahead (2 pi unwrapped) instead of turning back through pi."""
+    policy, mpc, _ = make_policy("quadrotor", "ilqr")
+    run = run_closed_loop(mpc.system, policy, YAW_SPIN_START, 4.0)
+    yaw = np.append(run.X[:, 8], run.x_final[8])
+    assert np.all(np.abs(yaw) <= np.pi)
+    assert yaw.max() > 3.05 and yaw.min() < -3.05                   # it crossed +-pi
+    assert np.unwrap(yaw)[-1] == pytest.approx(2 * np.pi, abs=0.01)
+    assert run.evaluate("quadrotor")["final_state_error"] < 0.02
 
 
 def test_figure_eight_tracking():

@@ -94,7 +94,8 @@ def test_fd_provider_fits_the_same_interface():
 def test_quadrotor_parameters_come_from_the_mjcf(tmp_path):
     body = read_mjcf()
     system = get_system("quadrotor")
-    assert system.extras["body"]["mass"] == body["mass"]
+    assert system.params[0] == body["mass"]                          # p = [mass, Ixx, Iyy, Izz, g, ...]
+    np.testing.assert_array_equal(system.params[1:4], body["inertia"])
     # The hover input balances gravity exactly for the mass in the MJCF, not a 1 kg default.
     xdot = make_model(system).continuous(system.x_goal, system.u_goal)
     assert np.abs(xdot).max() < 1e-12

@@ -31,3 +31,30 @@ def test_quadrotor_hover_then_figure_eight(graph_factory, middleware):
     mpc = g.diag("mpc_node")
     assert mpc["solver"] == "ilqr" and int(mpc["reference_updates"]) >= 1
     assert int(g.diag("sim_node")["timeouts"]) == 0
+
+
+YAW_SPIN_START = [0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0, 0.0, 0.0, 4.0]   # yaw 3 rad, spinning 4 rad/s
+
+
+@pytest.mark.parametrize("middleware", MIDDLEWARES)
+def test_quadrotor_yaw_across_pi_matches_quattro_sim(graph_factory, middleware):
+    """Spinning past yaw = pi: the graph's MPC reads the same canonical yaw from the wire as
+    ``quattro sim`` reads from MuJoCo, so both keep turning the short way, to yaw 0 = 2 pi ahead
+    (with an unwrapped yaw the MPC would turn back through pi to 0 behind)."""
+    from quattro_ros.systems import get_system
+    from quattro_ros.tools.factory import make_policy
+    from sim_bridge.closed_loop import run_closed_loop
+
+    g = graph_factory("quadrotor", "lockstep", ["solver:=ilqr", f"sim_node:initial_state:={YAW_SPIN_START}"],
+                      duration=0.0, middleware=middleware)
+    g.wait_sim_time(3.0, 150)
+    t, X = g.trajectory()
+    assert np.allclose(X[0], YAW_SPIN_START)
+    yaw = X[:, 8]
+    assert yaw.max() > 3.05 and yaw.min() < -3.05                   # crossed +-pi on the wire
+    assert np.unwrap(yaw)[-1] == pytest.approx(2 * np.pi, abs=0.02)
+
+    policy, _, _ = make_policy("quadrotor", "blend")                 # the graph runs MPC + blender
+    run = run_closed_loop(get_system("quadrotor"), policy, YAW_SPIN_START, 3.0)
+    assert run.X[:, 8].min() < -3.05
+    assert np.unwrap(run.X[:, 8])[-1] == pytest.approx(2 * np.pi, abs=0.02)

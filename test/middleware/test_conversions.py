@@ -108,15 +108,26 @@ def test_odometry_semantics():
     assert [ang.x, ang.y, ang.z] == [0.1, 0.2, 0.3]
 
 
-def test_rotation_helpers_agree():
-    r, p, y = 0.3, -0.7, 2.0
-    R = cv.rotation_zyx(r, p, y)
-    np.testing.assert_allclose(cv.rotation_from_quaternion(*cv.quaternion_from_euler_zyx(r, p, y)), R, atol=1e-15)
-    np.testing.assert_allclose(cv.euler_zyx_from_rotation(R), (r, p, y), atol=1e-14)
-    Rx = np.array([[1, 0, 0], [0, math.cos(r), -math.sin(r)], [0, math.sin(r), math.cos(r)]])
-    Ry = np.array([[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]])
-    Rz = np.array([[math.cos(y), -math.sin(y), 0], [math.sin(y), math.cos(y), 0], [0, 0, 1]])
-    np.testing.assert_allclose(R, Rz @ Ry @ Rx, atol=1e-15)
+@pytest.mark.parametrize("rpy", [(0.1, -0.2, math.pi - 0.01), (0.1, -0.2, math.pi + 0.01), (0.0, 0.0, -math.pi - 0.01),
+                                 (0.3, math.pi / 2, 0.4), (0.3, -math.pi / 2, -2.0)])
+def test_odometry_angles_are_the_simulators(rpy):
+    """One convention: a pose read from the wire gives the angles the simulator's own map reads
+    from MuJoCo's quaternion (canonical: yaw wrapped into [-pi, pi], gimbal lock folded into roll)."""
+    from sim_bridge.state_maps import QuadrotorMap
+
+    x = np.zeros(12)
+    x[6:9] = rpy
+    back = cv.odometry_to_quadrotor(cv.quadrotor_to_odometry(dds_types, x))
+    qpos, qvel, sim = np.empty(7), np.empty(6), np.empty(12)
+    smap = QuadrotorMap()
+    smap.to_mj(x, qpos, qvel)
+    smap.from_mj(qpos, qvel, sim)
+    np.testing.assert_allclose(back[6:9], sim[6:9], atol=1e-9)
+    assert -math.pi <= back[8] <= math.pi
+    if abs(rpy[1]) < 1:                                                      # away from the lock
+        assert back[8] == pytest.approx(math.remainder(rpy[2], 2 * math.pi), abs=1e-12)
+    else:
+        assert back[8] == 0.0                                                # the lock: yaw kept at 0
 
 
 def _odom(**over):
