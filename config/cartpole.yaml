@@ -20,6 +20,14 @@
     prompt_len: 5
     inference_backend: torch
     fpga_transport: cosim
+    fpga_number_type: float                  # or fixed: ap_fixed<fpga_fixed_width, fpga_fixed_int_bits>
+    fpga_fixed_width: 12
+    fpga_fixed_int_bits: 5
+    fpga_par: 16                             # cosim build: input columns x outputs per cycle
+    fpga_par_out: 1
+    fpga_bitstream: ""                       # pynq: the .bit built from hls/
+    fpga_xclbin: ""                          # xrt: the .xclbin
+    fpga_kernel_config: ""                   # "" = the quattro_config.h beside the image
     model_path: ""                          # "" = models/cartpole
     max_iterations: 10
     tolerance: 1.0e-4

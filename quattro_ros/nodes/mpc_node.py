@@ -25,12 +25,13 @@ import time
 import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
+from quattro_ros.inference import fpga_params
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
 from quattro_ros.systems import SYSTEMS
 
 BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
 TRANSPORTS = ("cosim", "pynq", "xrt", "emulate")
-RELOAD_ON = ("solver", "inference_backend", "model_path", "fpga_transport")
+RELOAD_ON = ("solver", "inference_backend", "model_path", "fpga_transport", *fpga_params.FPGA_PARAMETER_NAMES)
 
 PARAMETERS = (
     Param("system", "cartpole", "system to control", read_only=True, choices=SYSTEMS),
@@ -45,6 +46,8 @@ PARAMETERS = (
     Param("fpga_transport", "cosim",
           "fpga backend transport: cosim (C simulation), pynq, xrt or emulate (bit-exact ap_fixed emulation)",
           choices=TRANSPORTS),
+    *(Param(name, default, description, choices=choices, value_range=value_range)
+      for name, default, description, choices, value_range, _keyword in fpga_params.FPGA_PARAMETERS),
     Param("model_path", "", "checkpoint directory ('' = the shipped models/<system>)"),
     Param("max_iterations", 10, "iLQR iterations per solve", value_range=(1, 1000, 1)),
     Param("tolerance", 1e-4, "relative cost change that ends the iterations", value_range=(1e-12, 1.0)),
@@ -139,7 +142,7 @@ class MpcNode:
     def _describe(config: dict) -> str:
         if config["solver"] == "ilqr":
             return "exact iLQR"
-        extra = f"/{config['fpga_transport']}" if config["inference_backend"] == "fpga" else ""
+        extra = f" ({fpga_params.describe(config)})" if config["inference_backend"] == "fpga" else ""
         return f"{config['inference_backend']}{extra} ({config['model_path'] or 'shipped model'})"
 
     def _load(self, config: dict):
@@ -149,7 +152,7 @@ class MpcNode:
         desc = self._describe(config)
         if config["solver"] == "ilqr":
             return None, "ilqr", desc, ""
-        options = {"fpga_transport": config["fpga_transport"]} if config["inference_backend"] == "fpga" else {}
+        options = fpga_params.backend_options(config) if config["inference_backend"] == "fpga" else {}
         settings = self.mpc.settings.replace(solver="ilqr_tf")
         try:
             predictor = make_predictor(self.system, settings, config["inference_backend"],

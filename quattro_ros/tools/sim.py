@@ -10,7 +10,7 @@ from ..control.metrics import closed_loop_cost
 from ..systems import DERIVATIVES, SYSTEMS, InputError, get_system
 from .factory import CONTROLLERS, REFERENCES, make_policy
 
-VECTOR_OPTIONS = ("--x0", "--fpga-fixed")  # values may start with '-'
+VECTOR_OPTIONS = ("--x0", "--fpga-fixed", "--fpga-par")  # values may start with '-'
 
 
 def parse_vector(text: str, size: int, what: str) -> np.ndarray:
@@ -27,17 +27,27 @@ def parse_vector(text: str, size: int, what: str) -> np.ndarray:
     return values
 
 
-def fpga_options(transport, fixed) -> dict | None:
-    """Backend options for the fpga backend from the CLI flags (None when neither is given)."""
-    options = {}
-    if transport:
-        options["fpga_transport"] = transport
-    if fixed:
-        w, i = (int(v) for v in parse_vector(fixed, 2, "--fpga-fixed"))
+def fpga_options(args) -> dict | None:
+    """Backend options for the fpga backend from the --fpga-* flags (None when none is given)."""
+    from ..inference.fpga_params import backend_options
+
+    values = {}
+    if args.fpga_transport:
+        values["fpga_transport"] = args.fpga_transport
+    if args.fpga_fixed:
+        w, i = (int(v) for v in parse_vector(args.fpga_fixed, 2, "--fpga-fixed"))
         if not 0 < i < w <= 64:
-            raise InputError(f"--fpga-fixed needs 0 < I < W <= 64, got {fixed!r}")
-        options.update(number_type="fixed", fixed_width=w, fixed_int_bits=i)
-    return options or None
+            raise InputError(f"--fpga-fixed needs 0 < I < W <= 64, got {args.fpga_fixed!r}")
+        values.update(fpga_number_type="fixed", fpga_fixed_width=w, fpga_fixed_int_bits=i)
+    if args.fpga_par:
+        p_in, p_out = (int(v) for v in parse_vector(args.fpga_par, 2, "--fpga-par"))
+        if p_in < 1 or p_out < 1:
+            raise InputError(f"--fpga-par needs two positive integers, got {args.fpga_par!r}")
+        values.update(fpga_par=p_in, fpga_par_out=p_out)
+    for flag in ("bitstream", "xclbin", "kernel_config"):
+        if getattr(args, f"fpga_{flag}"):
+            values[f"fpga_{flag}"] = getattr(args, f"fpga_{flag}")
+    return backend_options(values) if values else None
 
 
 def configure(p):
@@ -48,6 +58,13 @@ def configure(p):
     p.add_argument("--fpga-transport", default=None, help="transport of the fpga backend (cosim, pynq, xrt, emulate)")
     p.add_argument("--fpga-fixed", default=None, metavar="W,I",
                    help="fpga backend: run the kernel in ap_fixed<W,I> instead of float (e.g. 16,6)")
+    p.add_argument("--fpga-par", default=None, metavar="IN,OUT",
+                   help="fpga backend (cosim): kernel parallelism, input columns x outputs per cycle (e.g. 32,16)")
+    p.add_argument("--fpga-bitstream", default=None, metavar="BIT", help="fpga backend (pynq): the .bit file")
+    p.add_argument("--fpga-xclbin", default=None, metavar="XCLBIN", help="fpga backend (xrt): the .xclbin file")
+    p.add_argument("--fpga-kernel-config", default=None, metavar="HEADER",
+                   help="fpga backend (pynq, xrt): the quattro_config.h the image was built from "
+                        "(default: the one beside the image)")
     p.add_argument("--model", default=None, help="checkpoint (default: the shipped model for the system)")
     p.add_argument("--x0", default=None, help="initial state, comma-separated, n values in the system's state order "
                    "(default: the system's start state)")
@@ -122,7 +139,7 @@ def run(args) -> int:
         x0 = parse_vector(args.x0, system.n, "--x0") if args.x0 else system.start.copy()
         if not args.duration > 0:
             raise InputError(f"--duration must be > 0 s, got {args.duration}")
-        options = fpga_options(args.fpga_transport, args.fpga_fixed)
+        options = fpga_options(args)
         policy, mpc, notes = make_policy(
             system.name, args.controller, derivatives=args.derivatives, backend=args.backend,
             model_path=args.model, reference=args.reference, eps_low=args.eps_low, eps_high=args.eps_high,
