@@ -9,8 +9,10 @@
 #   vitis_hls -f scripts/vitis_hls.tcl -tclargs CONFIG_DIR VECTORS_DIR [fixed W I] [PART] [CLOCK_NS] [STEPS]
 #     CONFIG_DIR   folder with quattro_config.h (quattro export-hls --out)
 #     VECTORS_DIR  folder with weights.bin, test_inputs.bin, test_expected.bin (--vectors N)
-#     fixed W I    ap_fixed<W,I> build (default: float)
-#     PART         default xcku060-ffva1156-2-e (a Kintex UltraScale, like the paper's board)
+#     fixed W I    ap_fixed<W,I> build (default: float; W I default 12 5, the narrowest width that
+#                  keeps iLQR-TF's quality in `quattro bench fpga`). Its testbench tolerance is read
+#                  from VECTORS_DIR/tolerance_fixedW_I.txt (export with --fixed W,I --vectors N).
+#     PART         default xcku15p-ffve1517-2-e (the Kintex UltraScale+ of the resource estimate)
 #     CLOCK_NS     default 12.5 (80 MHz, the paper's cart-pole clock); 5 for 200 MHz
 #     STEPS        any of csim,csynth,cosim,export (default all four)
 
@@ -25,10 +27,12 @@ set flags "-std=c++14 -I$here/include -I$config_dir"
 set rest 2
 if {[arg 2 ""] eq "fixed"} {
     set numtype fixed
-    append flags " -DQK_FIXED=1 -DQK_W=[arg 3 16] -DQK_I=[arg 4 6]"
+    set fixed_w [arg 3 12]
+    set fixed_i [arg 4 5]
+    append flags " -DQK_FIXED=1 -DQK_W=$fixed_w -DQK_I=$fixed_i"
     set rest 5
 }
-set part     [arg $rest "xcku060-ffva1156-2-e"]
+set part     [arg $rest "xcku15p-ffve1517-2-e"]
 set clock_ns [arg [expr {$rest + 1}] 12.5]
 set steps    [split [arg [expr {$rest + 2}] "csim,csynth,cosim,export"] ","]
 
@@ -41,8 +45,20 @@ set_part $part
 create_clock -period $clock_ns -name default
 
 set tb_args "$vectors_dir/weights.bin $vectors_dir/test_inputs.bin $vectors_dir/test_expected.bin"
-# The float kernel must match PyTorch to 1e-4; fixed point is only reported.
-if {$numtype eq "float"} { append tb_args " 1e-4" } else { append tb_args " 1e9" }
+# The float kernel must match PyTorch to 1e-4; fixed point to the error its bit-exact emulation
+# has on these vectors (+25 %), written by `quattro export-hls --fixed W,I --vectors N`.
+if {$numtype eq "float"} {
+    append tb_args " 1e-4"
+} else {
+    set tol_file "$vectors_dir/tolerance_fixed${fixed_w}_${fixed_i}.txt"
+    if {![file exists $tol_file]} {
+        puts "ERROR: $tol_file missing: quattro export-hls --fixed $fixed_w,$fixed_i --vectors N --out $vectors_dir"
+        exit 2
+    }
+    set fh [open $tol_file]
+    append tb_args " [string trim [read $fh]]"
+    close $fh
+}
 
 if {"csim" in $steps}   { csim_design -argv $tb_args }
 if {"csynth" in $steps} { csynth_design }

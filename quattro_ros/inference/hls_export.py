@@ -99,7 +99,26 @@ def export(model, out: Path, fixed: list[tuple[int, int]] = (), vectors: int = 0
             expected = model.decode(torch.from_numpy(h)).numpy()
         written["test_inputs"] = write_tensor(out / "test_inputs.bin", h)
         written["test_expected"] = write_tensor(out / "test_expected.bin", expected)
+        for w, i in fixed:
+            if w <= 32:  # the emulation's range
+                path = out / f"tolerance_fixed{w}_{i}.txt"
+                path.write_text(f"{fixed_tolerance(model, dims, flat, h, expected, w, i):.3e}\n")
+                written[f"tolerance_fixed{w}_{i}"] = path
     return written
+
+
+TOLERANCE_MARGIN = 1.25
+
+
+def fixed_tolerance(model, dims, flat, h, expected, width: int, int_bits: int) -> float:
+    """Testbench tolerance of an ap_fixed<width, int_bits> build on these vectors: the largest error of
+    the bit-exact emulation (the C simulation's own bits) against torch, with a 25 % margin. A Vitis
+    C simulation that rounds or saturates differently from g++'s shows up as a failure."""
+    from quattro_ros.inference.fpga_emulation import FixedPointEmulator
+
+    emu = FixedPointEmulator(dims, width, int_bits)
+    emu.load_weights(flat)
+    return TOLERANCE_MARGIN * float(np.abs(emu.decode(h) - expected).max())
 
 
 def sample_decoder_inputs(model, count: int, seed: int = 0) -> np.ndarray:
@@ -147,5 +166,5 @@ def run(args) -> int:
             print("round trip FAILED:\n  " + "\n  ".join(problems), file=sys.stderr)
             return 1
         print(f"round trip OK: {len(files)} weight file(s) reproduce the checkpoint's decoder tensors")
-    print(f"build the C simulation: make -C hls CONFIG_DIR={out}   (NUMTYPE=fixed W=16 I=6 for ap_fixed)")
+    print(f"build the C simulation: make -C hls CONFIG_DIR={out}   (NUMTYPE=fixed W=12 I=5 for ap_fixed)")
     return 0

@@ -3,8 +3,9 @@
 Per shipped model: C-simulation wall time per call (a SIMULATION on this CPU),
 the fixed-point error of each width against torch (and whether the bit-exact
 emulation transport reproduces the C simulation's bits on the same inputs),
-the cycle ESTIMATE of hls/cycle_model.py at 80 and 200 MHz beside the paper's
-latencies.
+the cycle and resource ESTIMATE of the latency-oriented build
+(quattro_ros/inference/fpga_cycles.py; ``python hls/cycle_model.py``) beside
+the paper's latencies.
 
 Width search (the default models of each system): iLQR-TF with the fpga
 backend in ap_fixed<W,I> on the acceptance sets of ``quattro bench tf`` (the
@@ -27,7 +28,7 @@ import numpy as np
 
 from ..inference.fpga_bench import DEFAULT_WIDTHS, run_fpga_bench
 from .bench_tf import CLOSED_LOOP_S, closed_loop, closed_loop_starts, shipped_models
-from .benchmarks_md import table
+from .benchmarks_md import load_average, machine, machine_line, table
 
 
 SAFETY_NET_NOTE = ("Success includes the work of the safety net: an iteration whose predicted gains do not lower "
@@ -166,6 +167,8 @@ def merge_saved(out: list, search: dict | None, saved_path: Path, systems) -> tu
         return out, search
     out = [r for r in saved.get("results", []) if r["system"] not in systems] + out
     old = saved.get("width_search")
+    if search is None:  # --skip-closed-loop: the saved search stays, with the machine line of its own run
+        return out, old
     if search is not None and old and old.get("transport") == search["transport"] \
             and old.get("seed") == search["seed"] and old.get("starts_per_system") == search["starts_per_system"]:
         per_width = {k: {n: r for n, r in v.items() if n not in systems} for k, v in old["per_width"].items()}
@@ -186,8 +189,10 @@ def run_suite(args) -> dict:
             print(name, path.name, r["cosim"]["median_ms_per_call"], file=sys.stderr)
     search = None
     if not args.skip_closed_loop:
+        info = {**machine(), "load_start": load_average()}
         search = width_search(args.systems, widths, args.starts, args.seed, args.fpga_transport,
                               args.confirm_starts, Path(args.out_dir) / "fpga_width_progress.json")
+        search["machine"] = {**info, "load_end": load_average()}
     out, search = merge_saved(out, search, Path(args.out_dir) / "fpga.json", args.systems)
     return {"results": out, "width_search": search, "markdown": markdown(out, search)}
 
@@ -197,17 +202,23 @@ def markdown(out: list, search: dict | None) -> str:
     md = ["## FPGA kernel (no board: C simulation, emulation and estimates)\n",
           "`quattro bench fpga`. The C simulation is the HLS C++ compiled with g++ -O3 and run on this CPU: "
           "its wall time is a SIMULATION, not FPGA latency. Cycle counts are an ESTIMATE from loop trip counts "
-          "and pragmas (hls/cycle_model.py), not synthesis results. The emulation "
+          "and pragmas read from the kernel sources (quattro_ros/inference/fpga_cycles.py), not synthesis results. The emulation "
           "(`fpga_transport=emulate`, quattro_ros/inference/fpga_emulation.py) recomputes the ap_fixed C "
           "simulation's arithmetic in numpy/numba; the column 'emulation = C-sim' says whether its outputs "
           "were bit-identical to the C simulation's on the inputs of that row.\n"]
+    cfgs = {"ap_fixed<{width},{int_bits}>, {par}x{par_out}".format(**r["cycle_estimate"]["config"]) for r in out}
+    md.append(f"The cycle and resource columns are for the latency-oriented build ({', '.join(sorted(cfgs))} "
+              f"MACs per cycle in the linear layers) on {out[0]['cycle_estimate']['resources']['part']}; "
+              "`python hls/cycle_model.py` has the other builds.\n")
     md.append(table(["model", "float cosim ms/call (simulation)", "torch decode ms (same CPU)",
                      "float max error vs torch", "cycles (ESTIMATE)", "ms at 80 / 200 MHz (ESTIMATE)",
-                     "paper FPGA ms"],
+                     "DSP / BRAM36 (ESTIMATE)", "fits", "paper FPGA ms"],
                     [(r["model_name"], f"{r['cosim']['median_ms_per_call']:.2f}",
                       f"{r['cosim']['torch_decode_median_ms_1thread']:.2f}", f"{r['cosim']['float_max_abs_error']:.1e}",
                       f"{r['cycle_estimate']['total_cycles']:,}",
                       " / ".join(f"{v:.2f}" for v in r["cycle_estimate"]["latency_ms"].values()),
+                      f"{r['cycle_estimate']['resources']['dsp']:,} / {r['cycle_estimate']['resources']['bram36']:,}",
+                      "yes" if r["cycle_estimate"]["resources"]["fits"] else "no",
                       r["cycle_estimate"]["paper_fpga_ms"].get(r["system"], "-")) for r in out]))
     md.append("\n### Fixed point against torch (decoder output, normalized units)\n")
     md.append(table(["model", "width", "decoder MSE", "max error", "gains MSE (normalized)",
@@ -245,4 +256,6 @@ def markdown(out: list, search: dict | None) -> str:
                   f"Smallest width that also keeps iLQR-TF's quality (every start passes, closed-loop cost at most "
                   f"{COST_TOL:.0%} and fallbacks at most {FALLBACK_TOL:.0%} above the widest width run): "
                   f"**{search.get('smallest_keeping_quality') or 'none of the widths run'}**.")
+        if search.get("machine"):
+            md.append(f"\nClosed-loop width search run: {machine_line(search['machine'])}")
     return "\n".join(md)

@@ -79,3 +79,28 @@ def test_makefile_testbench_passes_on_exported_vectors(checkpoint, tmp_path):
                            f"VECTORS={out}", "run-tb"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "PASS" in proc.stdout and "max_abs_error" in proc.stdout
+
+
+@needs_compiler
+@pytest.mark.skipif(shutil.which("make") is None, reason="make not installed")
+def test_fixed_point_testbench_tolerance_is_the_measured_error(checkpoint, tmp_path):
+    """The exported tolerance of ap_fixed<12,5> (what vitis_hls.tcl reads) passes the C simulation's
+    testbench, and half of it fails: it is the error of this width, not a number that always passes."""
+    from quattro_ros import cli
+    from conftest import ap_types_or_skip
+
+    ap_types = ap_types_or_skip()
+    out = tmp_path / "hls"
+    assert cli.main(["export-hls", "--model", str(checkpoint), "--out", str(out), "--fixed", "12,5",
+                     "--vectors", "3"]) == 0
+    tol = float((out / "tolerance_fixed12_5.txt").read_text())
+    assert 1e-4 < tol < 10
+
+    def run_tb(t):
+        return subprocess.run(["make", "-s", "-C", str(REPO / "hls"), f"CONFIG_DIR={out}", "NUMTYPE=fixed", "W=12",
+                               "I=5", f"AP_TYPES={ap_types}", f"BUILD_DIR={tmp_path / 'b'}", f"VECTORS={out}",
+                               f"TOL={t}", "run-tb"], capture_output=True, text=True, timeout=300)
+
+    passed, failed = run_tb(tol), run_tb(tol / 2)
+    assert passed.returncode == 0 and "PASS" in passed.stdout, passed.stdout + passed.stderr
+    assert failed.returncode != 0 and "FAIL" in failed.stdout
