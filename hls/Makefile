@@ -1,7 +1,7 @@
 # C simulation of the Quattro decoder kernel with g++ (no Vitis needed).
 #
 #   make CONFIG_DIR=models/cartpole/hls                 float build (default config: the paper's cart-pole)
-#   make CONFIG_DIR=... NUMTYPE=fixed W=16 I=6          ap_fixed<16,6> build
+#   make CONFIG_DIR=... NUMTYPE=fixed W=12 I=5          ap_fixed<12,5> build (PAR=32 PAR_OUT=16: the parallelism)
 #   make tb && make run-tb VECTORS=<export dir>         testbench on exported vectors
 #
 # Outputs go to BUILD_DIR (default build/<config>_<numtype>, gitignored).
@@ -14,6 +14,7 @@ NUMTYPE    ?= float
 W          ?= 16
 I          ?= 6
 PAR        ?= 16
+PAR_OUT    ?= 1
 CXX        ?= g++
 PYTHON     ?= python3
 OPT        ?= -O3
@@ -35,7 +36,7 @@ else
 endif
 
 BUILD_DIR ?= $(HERE)build/$(notdir $(abspath $(CONFIG_DIR)))_$(TYPE_TAG)
-CXXFLAGS  := -std=c++17 $(OPT) -fPIC -DQK_PAR=$(PAR) -Wall -Wno-unknown-pragmas -Wno-unused-label \
+CXXFLAGS  := -std=c++17 $(OPT) -fPIC -DQK_PAR=$(PAR) -DQK_PAR_OUT=$(PAR_OUT) -Wall -Wno-unknown-pragmas -Wno-unused-label \
              -I$(HERE)include -I$(CONFIG_DIR) $(TYPE_FLAGS)
 HEADERS   := $(wildcard $(HERE)include/*.h) $(CONFIG_DIR)/quattro_config.h
 KERNEL    := $(HERE)src/qk_decoder.cpp

@@ -569,3 +569,14 @@ def report(rows: list[dict]) -> str:
     lines.append(f"- partition check (every array read in a pipeline has banks for its II): "
                  f"{'; '.join(problems) if problems else 'passes for every configuration above'}.")
     return "\n".join(lines)
+
+
+README_MARKERS = ("<!-- cycle_model:start -->", "<!-- cycle_model:end -->")
+
+
+def with_report(readme: str, report_text: str) -> str:
+    """``readme`` with the text between README_MARKERS replaced by ``report_text``."""
+    start, end = README_MARKERS
+    head, rest = readme.split(start, 1)
+    _old, tail = rest.split(end, 1)
+    return f"{head}{start}\n{report_text}\n{end}{tail}"

@@ -116,3 +116,9 @@ def test_json_command_prints_one_object_per_configuration():
     for r in rows:
         assert {"system", "cycles", "dsp", "bram", "fits", "width", "parallelism", "part"} <= set(r)
         assert r["label"] == "ESTIMATE" and "Kintex UltraScale+" in r["part"]
+
+
+def test_readme_figures_are_the_command_output():
+    """hls/README.md's estimate section is what `python hls/cycle_model.py --write-readme` writes now."""
+    readme = (REPO / "hls" / "README.md").read_text()
+    assert fc.with_report(readme, fc.report(fc.configurations())) == readme
