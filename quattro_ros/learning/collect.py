@@ -21,12 +21,11 @@ import numpy as np
 from .. import __version__
 from ..systems import SYSTEMS, InputError, get_system
 
-# The paper's ranges (REFERENCE.md).
+# The paper's ranges (docs/reference.md, "Data sets").
 CARTPOLE_GRID = {"x": (-0.5, 0.5), "theta": (-0.5, 0.5), "step": 0.05}
 QUAD_RANGES = {"px": (-0.3, 0.3), "py": (-0.3, 0.3), "pz": (0.2, 0.5), "roll": (-0.2, 0.2),
                "pitch": (-0.2, 0.2), "yaw": (-0.5, 0.5)}
 QUAD_INDEX = {"px": 0, "py": 1, "pz": 2, "roll": 6, "pitch": 7, "yaw": 8}
-DEFAULT_DURATION = {"cartpole": 15.0, "quadrotor": 10.0}
 
 
 def cartpole_grid_starts() -> np.ndarray:
@@ -119,7 +118,8 @@ def configure(p):
     p.add_argument("--starts", type=int, default=None,
                    help="number of starts (cart-pole: a seeded subset of the 441-point grid; quadrotor: LHS, "
                         "default 2000)")
-    p.add_argument("--duration", type=float, default=None, help="seconds per episode (paper: 15 / 10)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds per episode (default: the system's scenario_s, the paper's 15 / 10)")
     p.add_argument("--every", type=int, default=1, help="log every N-th MPC step (subsampling)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=max(1, (mp.cpu_count() or 1)))
@@ -129,7 +129,7 @@ def configure(p):
 def run(args) -> int:
     from tqdm import tqdm
     system = get_system(args.system)
-    duration = args.duration or DEFAULT_DURATION[system.name]
+    duration = args.duration or system.scenario_s
     if args.every < 1 or duration <= 0 or args.workers < 1:
         raise InputError("--every and --workers must be >= 1 and --duration > 0")
     starts = make_starts(system.name, args.starts, args.seed)

@@ -28,7 +28,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-#: Paper configurations (REFERENCE.md): 3 layers, d_model 128, 4 heads, dropout 0.1.
+#: Paper configurations (docs/reference.md): 3 layers, d_model 128, 4 heads, dropout 0.1.
 PAPER_CONFIGS = {
     "cartpole": dict(n=4, m=1, horizon=30, prompt_len=5, d_model=128, nhead=4, dim_feedforward=256,
                      num_layers=3, dropout=0.1),

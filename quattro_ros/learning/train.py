@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-# Per-system defaults taken from the paper's configs (REFERENCE.md).
+# Per-system defaults taken from the paper's configs (docs/reference.md, "The transformer").
 SYSTEM_DEFAULTS = {
     "cartpole": dict(prompt_len=5, ff=256),
     "quadrotor": dict(prompt_len=1, ff=512),

@@ -46,10 +46,6 @@ def input_qos(profile):
     return replace(profile, depth=max(profile.depth, INPUT_DEPTH))
 
 
-def names(params) -> set[str]:
-    return {p.name for p in params}
-
-
 class Rejections:
     """Counts of rejected messages per topic, with the last reason (for diagnostics)."""
 

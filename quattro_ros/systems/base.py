@@ -118,6 +118,7 @@ class System:
     params: np.ndarray            # the compiled model's parameter vector (see the system's module)
     start: np.ndarray             # default start state of the simulator, ``quattro sim`` and the benches
     control_period: float         # s between MPC solves in closed loop (the command is held between)
+    scenario_s: float             # length of the paper's closed-loop scenario (data collection, bench mpc)
     default_horizon: int
     default_prompt_len: int
     blend_thresholds: tuple[float, float]  # (eps_low, eps_high) on the MPC's optimized cost J

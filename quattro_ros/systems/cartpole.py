@@ -85,6 +85,7 @@ def make_system() -> System:
         params=PARAMS.copy(),
         start=np.array([0.3, 0.0, 0.4, 0.0]),
         control_period=0.01,
+        scenario_s=15.0,
         default_horizon=30,
         default_prompt_len=5,
         blend_thresholds=(0.05, 1.0),

@@ -172,6 +172,7 @@ def make_system(mjcf: Path | None = None) -> System:
         params=pack_params(body),
         start=np.array([0.2, -0.2, 0.3, 0.0, 0.0, 0.0, 0.1, -0.1, 0.3, 0.0, 0.0, 0.0]),
         control_period=0.02,
+        scenario_s=10.0,
         default_horizon=50,
         default_prompt_len=1,
         blend_thresholds=(0.05, 1.0),

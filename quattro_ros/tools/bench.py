@@ -176,7 +176,6 @@ def bench_correctness(args) -> dict:
 def bench_mpc(args) -> dict:
     from sim_bridge.closed_loop import run_closed_loop
     from ..control.policies import MPCPolicy
-    durations = {"cartpole": 15.0, "quadrotor": 10.0}
     results = []
     for name in args.systems:
         system = get_system(name)
@@ -188,7 +187,7 @@ def bench_mpc(args) -> dict:
                 if notes:
                     continue
                 mpc.warmup()
-                run = run_closed_loop(system, MPCPolicy(mpc), system.start, durations[name])
+                run = run_closed_loop(system, MPCPolicy(mpc), system.start, system.scenario_s)
                 ms = np.array([i["solve_ms"] for i in run.infos])
                 its = np.array([i["iterations"] for i in run.infos])
                 err = float(np.linalg.norm(run.x_final - system.x_goal))

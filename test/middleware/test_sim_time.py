@@ -32,8 +32,10 @@ def test_now_and_timers_follow_clock(domain_id):
         clock.publish(cv.clock_msg(sim.types, t))
         return _spin_until([node], lambda: abs(node.now() - t) < 1e-9, 5.0)
 
-    while not publish(100.0):                              # discovery may drop the first samples (best effort)
-        pass
+    # Discovery may drop the first samples (best effort): republish, but not forever.
+    deadline = time.monotonic() + 30.0
+    while not publish(100.0):
+        assert time.monotonic() < deadline, "no /clock sample reached the node within 30 s"
     assert node.now() == 100.0
     for k in range(1, 6):
         assert publish(100.0 + 0.05 * k)
