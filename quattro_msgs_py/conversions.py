@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from quattro_ros.systems import cartpole, quadrotor
-from quattro_ros.systems.rotations import quat_to_mat, quat_to_rpy_scalar, rpy_to_mat, rpy_to_quat
+from quattro_ros.systems.rotations import quat_to_mat, quat_to_rpy_scalar, rpy_to_mat, rpy_to_quat_scalar
 
 CARTPOLE_JOINTS = ("cart_slider", "pole_hinge")
 WORLD_FRAME = "world"
@@ -137,11 +137,9 @@ def quadrotor_to_odometry(types, x, stamp: float | None = None):
     msg.child_frame_id = BODY_FRAME
     p = msg.pose.pose.position
     p.x, p.y, p.z = (float(v) for v in x[0:3])
-    wxyz = rpy_to_quat(x[6:9])
-    if wxyz[0] < 0:
-        wxyz = -wxyz
+    wxyz = rpy_to_quat_scalar(*x[6:9])
     q = msg.pose.pose.orientation
-    q.w, q.x, q.y, q.z = (float(v) for v in wxyz)
+    q.w, q.x, q.y, q.z = (-v for v in wxyz) if wxyz[0] < 0 else wxyz
     v_body = rpy_to_mat(x[6:9]).T @ x[3:6]
     lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
     lin.x, lin.y, lin.z = (float(v) for v in v_body)

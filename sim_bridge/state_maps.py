@@ -5,13 +5,11 @@ Rotations and their conventions are those of ``quattro_ros.systems.rotations``.
 """
 from __future__ import annotations
 
-import math
-
 import numba as nb
 import numpy as np
 
 from quattro_ros.systems.rotations import euler_rate_matrix, euler_rate_matrix_inv, quat_to_rpy, \
-    quat_to_rpy_scalar, rpy_to_quat
+    quat_to_rpy_scalar, rpy_to_quat, rpy_to_quat_scalar
 
 # ----------------------------------------------------------------------------------------------
 # Per-system maps between our state vector and MuJoCo's qpos/qvel.
@@ -104,18 +102,10 @@ class QuadrotorMap(StateMap):
     perm = np.array([0, 1, 2, 6, 7, 8, 3, 4, 5, 9, 10, 11])
 
     def to_mj(self, x, qpos, qvel):
-        # Scalar math: a handful of floats per step is faster than numpy's per-call overhead.
-        hr, hp, hy = 0.5 * x[6], 0.5 * x[7], 0.5 * x[8]
-        cr, sr = math.cos(hr), math.sin(hr)
-        cp, sp = math.cos(hp), math.sin(hp)
-        cy, sy = math.cos(hy), math.sin(hy)
         qpos[0] = x[0]
         qpos[1] = x[1]
         qpos[2] = x[2]
-        qpos[3] = cr * cp * cy + sr * sp * sy
-        qpos[4] = sr * cp * cy - cr * sp * sy
-        qpos[5] = cr * sp * cy + sr * cp * sy
-        qpos[6] = cr * cp * sy - sr * sp * cy
+        qpos[3], qpos[4], qpos[5], qpos[6] = rpy_to_quat_scalar(x[6], x[7], x[8])
         qvel[0:3] = x[3:6]
         qvel[3:6] = x[9:12]
 

@@ -69,6 +69,16 @@ def rpy_to_quat(rpy) -> np.ndarray:
     return q
 
 
+def rpy_to_quat_scalar(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """``rpy_to_quat`` of one set of angles -> ``(w, x, y, z)``, in scalar maths: for a handful of
+    floats per call (a simulator step, a message) numpy's per-call overhead would dominate."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy)
+
+
 @nb.vectorize(["float64(float64, float64)"], cache=True)
 def _nearest(a, ref):
     """The angle equal to ``a`` modulo 2 pi nearest to ``ref`` (on arrays, and in compiled code)."""

@@ -1,4 +1,4 @@
-"""Quaternion <-> ZYX Euler conversions and the Euler-rate matrix."""
+"""Rotations (quattro_ros.systems.rotations) and the state maps built on them."""
 import math
 
 import numpy as np
@@ -26,6 +26,10 @@ def test_rpy_quat_round_trip_and_matrix():
     np.testing.assert_allclose(rot.quat_to_rpy(-q), rpy, atol=1e-12)
     # Unnormalised input is fine.
     np.testing.assert_allclose(rot.quat_to_rpy(3.0 * q), rpy, atol=1e-12)
+    # The scalar forms (per step, per message) are the same functions.
+    for a, qa in zip(rpy[:50], q[:50]):
+        np.testing.assert_allclose(rot.rpy_to_quat_scalar(*a), qa, atol=1e-15)
+        np.testing.assert_allclose(rot.quat_to_rpy_scalar(*(2.0 * qa), 0.0, 0.0, 0.0, False), a, atol=1e-12)
 
 
 def test_canonical_ranges_and_yaw_wrap():
