@@ -24,7 +24,7 @@ from ..systems import SYSTEMS, get_system
 from .benchmarks_md import load_average, machine, machine_line, table, write_section
 from .factory import make_mpc
 
-SUITES = ("iteration", "correctness", "mpc", "tf", "graph", "fpga")
+SUITES = ("iteration", "correctness", "mpc", "tf", "graph", "fpga", "peers")
 
 
 def record_states(system_name: str, count: int):
