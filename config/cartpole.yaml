@@ -32,7 +32,7 @@
     max_iterations: 10
     tolerance: 1.0e-4
     rate_hz: 0.0                            # 0 = solve on each state
-    stale_timeout: 0.2                      # s of ROS time
+    stale_timeout: 0.2                      # wall s a state may wait to be solved
     derivatives: analytic
     reference: hover
 /**/blender_node:
@@ -41,6 +41,6 @@
     system: cartpole
     eps_low: 0.05
     eps_high: 1.0
-    stale_timeout: 0.1                      # s of ROS time
+    stale_timeout: 0.0                      # s of state time; 0 = 3 control periods
     mpc_wait: 0.0                           # quattro launch --mode lockstep sets 0.5
     reference: hover

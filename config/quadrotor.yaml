@@ -31,7 +31,7 @@
     max_iterations: 10
     tolerance: 1.0e-4
     rate_hz: 0.0
-    stale_timeout: 0.2
+    stale_timeout: 0.2                      # wall s a state may wait to be solved
     derivatives: analytic
     reference: hover                        # or figure8
 /**/blender_node:
@@ -40,6 +40,6 @@
     system: quadrotor
     eps_low: 0.05
     eps_high: 1.0
-    stale_timeout: 0.1
+    stale_timeout: 0.0                      # s of state time; 0 = 3 control periods
     mpc_wait: 0.0
     reference: hover

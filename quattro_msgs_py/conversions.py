@@ -219,6 +219,30 @@ def msg_to_command(msg, m: int, label: str | None = None) -> np.ndarray:
     return multiarray_to_array(msg, m, label, what="command")
 
 
+def solution_to_msg(types, u, stamp: float, actuators):
+    """A solve's first control ``u`` -> ``sensor_msgs/JointState`` (``mpc/solution``): ``effort`` per
+    actuator name, ``header.stamp`` the stamp of the state that solve answers."""
+    u = _checked("solution", u, len(actuators))
+    msg = types.JointState()
+    _header(msg, "", stamp)
+    msg.name = list(actuators)
+    msg.position, msg.velocity = [], []
+    msg.effort = [float(v) for v in u]
+    return msg
+
+
+def msg_to_solution(msg, actuators) -> tuple[float, np.ndarray]:
+    """``mpc/solution`` JointState -> (stamp of the state it answers, u in ``actuators`` order)."""
+    names = list(msg.name)
+    if sorted(names) != sorted(actuators) or len(set(names)) != len(names):
+        raise MessageError(f"solution names {names}, expected the actuators {list(actuators)}")
+    effort = _checked("solution.effort", msg.effort, len(names))
+    stamp = stamp_seconds(msg.header.stamp)
+    if not math.isfinite(stamp) or stamp < 0:
+        raise MessageError(f"solution stamp {stamp}, expected the stamp of a state")
+    return stamp, np.array([effort[names.index(a)] for a in actuators])
+
+
 def cost_to_msg(types, J: float):
     """Cost J -> ``std_msgs/Float64``."""
     msg = types.Float64()

@@ -8,6 +8,7 @@ Relative names resolve against the node's namespace (one per robot, e.g.
 | ``state`` | JointState (cart-pole) / Odometry (quadrotor) | sim -> mpc, blender |
 | ``mpc/command`` | Float64MultiArray | mpc -> blender |
 | ``mpc/cost`` | Float64 (J of the last solve) | mpc -> blender |
+| ``mpc/solution`` | JointState: ``effort`` = the solve's first control per actuator, ``header.stamp`` = the stamp of the state it answers | mpc -> blender |
 | ``command`` | Float64MultiArray (force / 4 thrusts) | blender -> sim |
 | ``reset`` | Float64MultiArray, label ``state`` (n values; empty = the sim's ``initial_state``) | user -> sim |
 | ``reference`` | Float64MultiArray, label ``reference`` (n values, our state order) | user -> mpc, blender |
@@ -24,6 +25,7 @@ from . import qos as _qos
 STATE = "state"
 MPC_COMMAND = "mpc/command"
 MPC_COST = "mpc/cost"
+MPC_SOLUTION = "mpc/solution"
 COMMAND = "command"
 RESET = "reset"
 REFERENCE = "reference"
@@ -42,6 +44,7 @@ DIAGNOSTIC_ARRAY = "diagnostic_msgs/DiagnosticArray"
 
 STATE_TYPES = {"cartpole": JOINT_STATE, "quadrotor": ODOMETRY}
 COMMAND_LABELS = {"cartpole": "force", "quadrotor": "thrust"}
+ACTUATORS = {"cartpole": ("cart_force",), "quadrotor": ("thrust1", "thrust2", "thrust3", "thrust4")}   # MJCF names
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,7 @@ def state_topic(system: str) -> Topic:
 GRAPH = {
     MPC_COMMAND: Topic(MPC_COMMAND, FLOAT64_MULTI_ARRAY, _qos.COMMAND),
     MPC_COST: Topic(MPC_COST, FLOAT64, _qos.COST),
+    MPC_SOLUTION: Topic(MPC_SOLUTION, JOINT_STATE, _qos.COMMAND),
     COMMAND: Topic(COMMAND, FLOAT64_MULTI_ARRAY, _qos.COMMAND),
     RESET: Topic(RESET, FLOAT64_MULTI_ARRAY, _qos.RESET),
     REFERENCE: Topic(REFERENCE, FLOAT64_MULTI_ARRAY, _qos.REFERENCE),

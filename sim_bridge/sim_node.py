@@ -34,6 +34,7 @@ import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main
+from quattro_ros.nodes.records import Ring
 from quattro_ros.systems import SYSTEMS, get_system
 
 MODES = ("realtime", "lockstep")
@@ -54,9 +55,12 @@ PARAMETERS = (
     Param("control_every", 0, "MuJoCo steps per control period (0 = the system's default)",
           read_only=True, value_range=(0, 100000, 1)),
     Param("realtime_factor", 1.0, "realtime mode: simulated seconds per wall second", value_range=(0.01, 100.0)),
-    Param("record_path", "", "write t, X, U and round-trip latencies to this .npz at exit ('' = off)",
-          read_only=True),
+    Param("record_path", "", "write t, X, U and round-trip latencies to this .npz at exit ('' = off; the "
+          "newest RECORD_LIMIT periods are kept)", read_only=True),
 )
+
+RECORD_LIMIT = 1_000_000      # periods kept for record_path (about 3 h at 100 Hz): a node must not grow
+LATENCY_WINDOW = 2000         # round trips the diagnostics' percentiles are over
 
 DEFAULT_START = {name: get_system(name).start.tolist() for name in SYSTEMS}
 
@@ -91,8 +95,9 @@ class SimNode:
         self.u = np.array(self._hold_command(), dtype=float)
         self.fresh = False           # a valid command arrived since the last state
         self.pending_reset = None
-        self.latency_ms, self._published_at = [], None
-        self.log_t, self.log_x, self.log_u = [], [], []
+        self.latency_ms, self._published_at = Ring(LATENCY_WINDOW), None
+        # t, x, u per period and every round trip: only kept when a record is asked for
+        self.record = (Ring(RECORD_LIMIT, (1 + self.n + self.m,)), Ring(RECORD_LIMIT)) if p["record_path"] else None
         self.x = np.empty(self.n)
         self.physics.reset(self.x0)
         self.physics.state(self.x)
@@ -116,7 +121,10 @@ class SimNode:
             self.rejections.reject(topics.COMMAND, exc)
             return
         if self._published_at is not None and not self.fresh:
-            self.latency_ms.append((time.perf_counter() - self._published_at) * 1e3)
+            latency_ms = (time.perf_counter() - self._published_at) * 1e3
+            self.latency_ms.append(latency_ms)
+            if self.record is not None:
+                self.record[1].append(latency_ms)
         self.u = u
         self.fresh = True
         self.counts["commands"] += 1
@@ -153,9 +161,8 @@ class SimNode:
     def advance(self) -> None:
         if self.physics.apply(self.u):
             self.counts["clipped"] += 1
-        self.log_t.append(self.t)
-        self.log_x.append(self.x.copy())
-        self.log_u.append(self.u.copy())
+        if self.record is not None:
+            self.record[0].append(np.concatenate(([self.t], self.x, self.u)))
         self.physics.step(self.every)
         self.counts["steps"] += 1
 
@@ -219,7 +226,7 @@ class SimNode:
             self.node.spin_once(0.05)
 
     def diagnostic_values(self):
-        lat = np.array(self.latency_ms[-2000:]) if self.latency_ms else None
+        lat = self.latency_ms.values() if len(self.latency_ms) else None
         values = {"system": self.system, "sim_mode": self.mode, "sim_time": f"{self.t:.4f}",
                   "control_period_ms": f"{self.period * 1e3:.3f}", **self.counts, **self.rejections.values()}
         if lat is not None:
@@ -236,10 +243,11 @@ class SimNode:
 
     def write_record(self) -> None:
         path = self.node.get_parameter("record_path")
-        if not path:
+        if not path or self.record is None:
             return
-        np.savez(path, t=np.array(self.log_t), X=np.array(self.log_x).reshape(-1, self.n),
-                 U=np.array(self.log_u).reshape(-1, self.m), latency_ms=np.array(self.latency_ms))
+        rows = self.record[0].values()
+        np.savez(path, t=rows[:, 0], X=rows[:, 1:1 + self.n], U=rows[:, 1 + self.n:],
+                 latency_ms=self.record[1].values(), dropped=self.record[0].dropped)
 
     def destroy(self) -> None:
         self.node.destroy()

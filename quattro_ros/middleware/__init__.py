@@ -19,11 +19,14 @@ API (both implementations)::
     Node.set_parameters({name: value}) -> (ok, reason)
     Node.add_on_set_parameters_callback(cb)            # cb({name: new value}) -> (ok, reason); rejected = unchanged
     Node.create_publisher(type_key, topic, qos=None) -> pub   # pub.publish(msg), pub.get_subscription_count()
-    Node.create_subscription(type_key, topic, callback, qos=None) -> sub
+    Node.create_subscription(type_key, topic, callback, qos=None, with_source_time=False) -> sub
+                                                       # with_source_time: callback(msg, t) with t the writer's
+                                                       # wall clock (s since the epoch) when it published msg
     Node.create_timer(period_s, callback) -> timer     # timer.cancel(); runs on ROS time with use_sim_time
     Node.now() -> float seconds                        # /clock time when use_sim_time is true
     Node.get_logger() -> .debug/.info/.warning/.error
-    Node.spin(); Node.spin_once(timeout_s=None); Node.destroy()
+    Node.spin(); Node.spin_once(timeout_s=None); Node.destroy()   # spin_once: waits up to timeout_s for
+                                                       # work, then runs every callback already waiting
 
 ``argv`` defaults to ``sys.argv[1:]`` and understands ``--ros-args -p
 name:=value --params-file FILE -r __ns:=/x -r __node:=y`` (see

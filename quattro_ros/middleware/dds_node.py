@@ -90,9 +90,16 @@ class Publisher:
 
 
 class Subscription:
-    def __init__(self, reader: DataReader, condition: ReadCondition, callback, topic_name: str, type_key: str):
+    def __init__(self, reader: DataReader, condition: ReadCondition, callback, topic_name: str, type_key: str,
+                 with_source_time: bool = False):
         self.reader, self.condition, self.callback = reader, condition, callback
-        self.topic_name, self.type_key = topic_name, type_key
+        self.topic_name, self.type_key, self.with_source_time = topic_name, type_key, with_source_time
+
+    def deliver(self, sample) -> None:
+        if self.with_source_time:
+            self.callback(sample, sample.sample_info.source_timestamp * 1e-9)
+        else:
+            self.callback(sample)
 
     def get_publisher_count(self) -> int:
         return len(self.reader.get_matched_publications())
@@ -190,12 +197,12 @@ class DdsNode:
         return writer
 
     def _make_reader(self, dds_name: str, type_key: str, topic: Topic | None, profile: q.QoS, callback,
-                     extra="") -> Subscription:
+                     extra="", with_source_time: bool = False) -> Subscription:
         topic = topic or self._topic(dds_name, type_key)
         reader = DataReader(self._dp, topic, qos=dds_qos(profile, user_data(type_key, extra)))
         condition = ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any)
         self._waitset.attach(condition)
-        sub = Subscription(reader, condition, callback, dds_name, type_key)
+        sub = Subscription(reader, condition, callback, dds_name, type_key, with_source_time)
         self._subs.append(sub)
         self._reader_gids.append(reader.guid.bytes)
         self._announce()
@@ -218,9 +225,11 @@ class DdsNode:
         writer = self._make_writer("rt" + name, type_key, None, q.as_qos(qos))
         return Publisher(self, writer, name, type_key)
 
-    def create_subscription(self, type_key: str, topic: str, callback, qos=None) -> Subscription:
+    def create_subscription(self, type_key: str, topic: str, callback, qos=None,
+                            with_source_time: bool = False) -> Subscription:
         name = self.resolve_topic_name(topic)
-        return self._make_reader("rt" + name, type_key, None, q.as_qos(qos), callback)
+        return self._make_reader("rt" + name, type_key, None, q.as_qos(qos), callback,
+                                 with_source_time=with_source_time)
 
     def create_timer(self, period_s: float, callback) -> Timer:
         timer = Timer(self, period_s, callback)
@@ -281,7 +290,7 @@ class DdsNode:
             if sub.condition.triggered:
                 for sample in sub.reader.take(N=256):
                     if getattr(sample, "sample_info", None) is not None and sample.sample_info.valid_data:
-                        sub.callback(sample)
+                        sub.deliver(sample)
                         count += 1
         now = self._timer_clock()
         for timer in list(self._timers):

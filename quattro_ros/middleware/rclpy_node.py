@@ -156,6 +156,7 @@ class RclpyNode:
         self.fully_qualified_name = self._node.get_fully_qualified_name()
         self.types = types
         self._constraints: dict[str, Parameter] = {}
+        self._callbacks_run = 0            # subscription and timer callbacks, for spin_once's drain
         self._node.add_on_set_parameters_callback(self._check_choices)
 
     # ------------------------------------------------------------ parameters
@@ -241,11 +242,22 @@ class RclpyNode:
     def create_publisher(self, type_key, topic, qos=None):
         return _Publisher(self._node.create_publisher(types[type_key], topic, rclpy_qos(qos)), self._node.context)
 
-    def create_subscription(self, type_key, topic, callback, qos=None):
-        return self._node.create_subscription(types[type_key], topic, callback, rclpy_qos(qos))
+    def create_subscription(self, type_key, topic, callback, qos=None, with_source_time=False):
+        if with_source_time:
+            def counted(msg, info):          # two parameters: rclpy passes the message info too
+                self._callbacks_run += 1
+                callback(msg, info["source_timestamp"] * 1e-9)
+        else:
+            def counted(msg):
+                self._callbacks_run += 1
+                callback(msg)
+        return self._node.create_subscription(types[type_key], topic, counted, rclpy_qos(qos))
 
     def create_timer(self, period_s, callback):
-        return self._node.create_timer(period_s, callback)
+        def counted():
+            self._callbacks_run += 1
+            callback()
+        return self._node.create_timer(period_s, counted)
 
     def resolve_topic_name(self, topic: str) -> str:
         return self._node.resolve_topic_name(topic)
@@ -269,7 +281,7 @@ class RclpyNode:
         # (e.g. to let writers deliver): after shutdown this only waits, as the DDS middleware's does.
         if self._node.context.ok():
             try:
-                self._executor.spin_once(timeout_sec=timeout_s)
+                self._drain(timeout_s)
                 return
             except ExternalShutdownException:
                 pass
@@ -277,6 +289,21 @@ class RclpyNode:
                 if self._node.context.ok():
                     raise
         time.sleep(min(max(timeout_s, 0.0), 1.0) if timeout_s is not None else 0.05)
+
+    # rclpy's spin_once runs one callback; the DDS middleware's runs all that are ready. Nodes solve the
+    # newest of the samples at hand after each spin_once, so here too it takes everything already waiting
+    # (bounded, so that a flood cannot keep the caller from its own work forever).
+    DRAIN_LIMIT = 1000
+
+    def _drain(self, timeout_s) -> None:
+        before = self._callbacks_run
+        self._executor.spin_once(timeout_sec=timeout_s)
+        for _ in range(self.DRAIN_LIMIT):
+            ran = self._callbacks_run
+            if ran == before:
+                return
+            before = ran
+            self._executor.spin_once(timeout_sec=0.0)
 
     def destroy(self) -> None:
         self._executor.remove_node(self._node)

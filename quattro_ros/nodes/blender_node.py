@@ -4,23 +4,27 @@
 ``u_lqr`` is LQR around the reference (``reference`` parameter: hover /
 figure8, or a fixed state received on the ``reference`` topic).
 
-Staleness is measured in ROS time (``use_sim_time`` with the simulator's
-``/clock``), so lockstep runs are deterministic: when the last valid
-``mpc/command`` arrived more than ``stale_timeout`` s of ROS time ago the
-blender sends pure LQR; it blends again as soon as fresh MPC commands
-return. Both transitions are logged and counted in ``/diagnostics``.
+The contract with ``mpc_node``: each ``mpc/solution`` (JointState) answers one
+state and carries that state's stamp. A solution acts on the state in hand only
+while that state is at most ``stale_timeout`` (in the states' own time base, the
+stamps; default three control periods) newer than the state the solution
+answers; otherwise LQR acts alone.
+So a frozen, dead, starved or overrunning MPC hands over to LQR within
+``stale_timeout`` of state time, whatever the clocks of the processes say, and
+blending resumes with the first fresh solution. The MPC publishes nothing for a
+state it could not solve. Both transitions are logged and counted in
+``/diagnostics``. No clock is compared with another: ``use_sim_time`` does not
+matter here.
+
+``mpc/command`` (an unstamped Float64MultiArray) is still read: it is validated
+and counted, and used only by a graph whose MPC publishes no ``mpc/solution``
+(another controller in its place); then freshness is its arrival within
+``stale_timeout`` wall seconds.
 
 ``mpc_wait`` > 0 (lockstep): send each state's command only with the MPC's
-answer to that state, waiting up to ``mpc_wait`` *wall* seconds for it (not
-at all while the MPC is stale). Float64MultiArray carries no stamp, so the
-answer is recognized by order: in lockstep the MPC's answer to state k can
-only exist after the blender sent command k-1, so the first ``mpc/command``
-received after that output answers state k, whether it arrives before or
-after state k itself (two writers, no ordering between them). After an
-output that was *not* triggered by an answer (a wait that timed out, pure
-LQR), a late answer to the previous state may still be on its way, so only
-a command received after the state counts; on timeout the newest command
-is used. 0 (realtime): send at once with the newest MPC command.
+solution for that very state (matched by stamp), waiting up to ``mpc_wait`` wall
+seconds for it (not at all while the MPC is stale); on timeout the newest usable
+solution, else LQR. 0 (realtime): send at once with the newest usable solution.
 """
 from __future__ import annotations
 
@@ -33,16 +37,22 @@ from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
 from quattro_ros.systems import SYSTEMS
 
+# A command applied a few periods after the state it was solved for is open loop for those periods; much
+# later than that, a fast plant (the cart-pole at 100 Hz) is better off with LQR on the current state.
+STALE_PERIODS = 3
+
 PARAMETERS = (
     Param("system", "cartpole", "system to control", read_only=True, choices=SYSTEMS),
     Param("eps_low", 0.05, "MPC cost J at or below which only LQR acts", value_range=(0.0, 1e9)),
     Param("eps_high", 1.0, "MPC cost J at or above which only the MPC acts", value_range=(0.0, 1e9)),
-    Param("stale_timeout", 0.1, "s (ROS time): an older MPC command is ignored and LQR acts alone",
-          value_range=(1e-4, 3600.0)),
+    Param("stale_timeout", 0.0, "s of state time: a solution for an older state is ignored and LQR acts alone "
+          f"(0 = {STALE_PERIODS} control periods of the system)", value_range=(0.0, 3600.0)),
     Param("mpc_wait", 0.0, "wall s to wait for the MPC's answer to each state (lockstep; 0 = do not wait)",
           value_range=(0.0, 60.0)),
     Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
 )
+
+MATCH_S = 1e-9      # a solution answers the state whose stamp it carries
 
 
 class BlenderNode:
@@ -60,29 +70,32 @@ class BlenderNode:
         self.lqr.command(s.x_goal)                           # first call outside the control loop
         self.reference = make_reference(s, p["reference"])
         self.label = topics.COMMAND_LABELS[s.name]
+        self.actuators = topics.ACTUATORS[s.name]
         self.rejections = Rejections(self.node.get_logger())
+        self.stale_timeout = p["stale_timeout"] or STALE_PERIODS * s.control_period
         self.counts = {"outputs": 0, "lqr_outputs": 0, "to_lqr": 0, "to_blend": 0, "mpc_wait_timeouts": 0,
-                       "mpc_commands": 0}
-        self.u_mpc, self.t_mpc, self.J = None, None, math.nan
-        self.x, self.t_state, self.first_state_t = None, None, None
-        self.answered = True                 # the current state already got its command
-        self.cmd_since_output = False        # an mpc/command arrived after our last output
-        self.last_by_answer = True           # our last output was triggered by the MPC's answer
-        self.deadline = None
+                       "mpc_solutions": 0, "mpc_commands": 0}
+        self.J = math.nan
+        self.solution = None                 # (stamp of the state it answers, u)
+        self.plain = None                    # (u, monotonic arrival) of the newest mpc/command
+        self.x, self.stamp, self.t_ref, self.first_stamp = None, None, None, None
+        self.waiting_until = None            # monotonic deadline while waiting for this state's solution
         self.mode = "lqr"
-        self.transition_t = None             # ROS time of the last blend <-> LQR transition
+        self.transition_t = None             # state time of the last blend <-> LQR transition
         self.w_last, self.w_sum = 0.0, 0.0
 
         self.pub = self.node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, qos.COMMAND)
         self.diag = Diagnostics(self.node)
         self.node.add_on_set_parameters_callback(self.on_set_parameters)
-        # Cost before command: when both are pending, the cost of a solve is read before its command.
+        # Cost before solution: when both are pending, the cost of a solve is read before its solution.
         self.node.create_subscription(topics.FLOAT64, topics.MPC_COST, self.on_cost, qos.COST)
+        self.node.create_subscription(topics.JOINT_STATE, topics.MPC_SOLUTION, self.on_solution,
+                                      input_qos(qos.COMMAND))
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.MPC_COMMAND, self.on_mpc_command,
                                       input_qos(qos.COMMAND))
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
                                       qos.REFERENCE)
-        # The MPC's command subscription exists before the state one: ready when state matches.
+        # The MPC's subscriptions exist before the state one: ready when state matches.
         self.node.create_subscription(topics.STATE_TYPES[s.name], topics.STATE, self.on_state, input_qos(qos.STATE))
 
     @staticmethod
@@ -93,6 +106,8 @@ class BlenderNode:
     # ------------------------------------------------------------ callbacks
     def on_set_parameters(self, changes: dict):
         from quattro_ros.tools.factory import make_reference
+        if "stale_timeout" in changes:
+            self.stale_timeout = changes["stale_timeout"] or STALE_PERIODS * self.system.control_period
         lo = changes.get("eps_low", self.node.get_parameter("eps_low"))
         hi = changes.get("eps_high", self.node.get_parameter("eps_high"))
         try:
@@ -119,17 +134,25 @@ class BlenderNode:
         except MessageError as exc:
             self.rejections.reject(topics.MPC_COST, exc)
 
+    def on_solution(self, msg) -> None:
+        try:
+            stamp, u = cv.msg_to_solution(msg, self.actuators)
+        except MessageError as exc:
+            self.rejections.reject(topics.MPC_SOLUTION, exc)
+            return
+        self.solution = (stamp, u)
+        self.counts["mpc_solutions"] += 1
+        if self.waiting_until is not None and abs(stamp - self.stamp) <= MATCH_S:
+            self.output()
+
     def on_mpc_command(self, msg) -> None:
         try:
             u = cv.msg_to_command(msg, self.system.m, self.label)
         except MessageError as exc:
             self.rejections.reject(topics.MPC_COMMAND, exc)
             return
-        self.u_mpc, self.t_mpc = u, self.node.now()
+        self.plain = (u, time.monotonic())
         self.counts["mpc_commands"] += 1
-        self.cmd_since_output = True
-        if not self.answered:
-            self.output(by_answer=True)
 
     def on_state(self, msg) -> None:
         try:
@@ -138,53 +161,66 @@ class BlenderNode:
             self.rejections.reject(topics.STATE, exc)
             return
         stamp = stamp_of(msg)
-        self.x, self.t_state = x, stamp if stamp > 0 else self.node.now()
-        if self.first_state_t is None:
-            self.first_state_t = self.t_state
-        self.answered = False
+        self.x, self.stamp = x, stamp
+        self.t_ref = stamp if stamp > 0 else self.node.now()
+        if self.first_stamp is None:
+            self.first_stamp = stamp
         wait = self.node.get_parameter("mpc_wait")
-        if wait > 0 and self._worth_waiting():
-            if self.last_by_answer and self.cmd_since_output:
-                self.output(by_answer=True)           # the answer came in before the state
-            else:
-                self.cmd_since_output = False         # strict: only a command after this state
-                self.deadline = time.monotonic() + wait
+        answered = self.solution is not None and abs(self.solution[0] - stamp) <= MATCH_S
+        if wait > 0 and not answered and self._worth_waiting():
+            self.waiting_until = time.monotonic() + wait
         else:
             self.output()
 
     # ------------------------------------------------------------ the blend
-    def mpc_fresh(self) -> bool:
-        return self.t_mpc is not None and self.node.now() - self.t_mpc <= self.node.get_parameter("stale_timeout")
+    def usable_mpc_command(self):
+        """The MPC's command for the state in hand, or None when LQR must act alone."""
+        timeout = self.stale_timeout
+        if self.solution is not None:
+            stamp, u = self.solution
+            # Same time base on both sides (the states' stamps); a solution newer than the state in hand
+            # answers a state this node has not taken yet: just as fresh.
+            if self.stamp > 0 and abs(self.stamp - stamp) <= timeout:
+                return u
+            if self.stamp > 0 or self.plain is None:
+                return None
+        if self.plain is not None and time.monotonic() - self.plain[1] <= timeout:
+            return self.plain[0]          # no stamps to compare: an MPC that publishes only mpc/command
+        return None
 
     def _worth_waiting(self) -> bool:
-        if self.t_mpc is None:   # no MPC command yet: wait for the first one during the first stale_timeout
-            return self.node.now() - self.first_state_t <= self.node.get_parameter("stale_timeout")
-        return self.mpc_fresh()
+        timeout = self.stale_timeout
+        if self.solution is None:   # no solution yet: wait for the first one during the first stale_timeout
+            return self.stamp - self.first_stamp <= timeout
+        return self.stamp - self.solution[0] <= timeout
 
-    def output(self, by_answer: bool = False) -> None:
-        self.answered, self.deadline = True, None
-        self.cmd_since_output, self.last_by_answer = False, by_answer
+    def output(self) -> None:
+        self.waiting_until = None
         s, x = self.system, self.x
-        x_ref = self.reference.sample(self.t_state, s.dt, 1)[0]
+        x_ref = self.reference.sample(self.t_ref, s.dt, 1)[0]
         u_lqr = self.lqr.command(x, x_ref)
-        fresh = self.mpc_fresh()
-        mode = "blend" if fresh else "lqr"
+        u_mpc = self.usable_mpc_command()
+        mode = "lqr" if u_mpc is None else "blend"
         if mode != self.mode:
             self.counts["to_lqr" if mode == "lqr" else "to_blend"] += 1
-            age = "none yet" if self.t_mpc is None else f"{self.node.now() - self.t_mpc:.3f} s old"
-            self.node.get_logger().info(
-                f"t={self.t_state:.3f}: " + ("MPC command stale (" + age + "): pure LQR" if mode == "lqr"
-                                             else "fresh MPC commands: blending again"))
-            self.mode, self.transition_t = mode, self.t_state
-        if fresh:
+            self.node.get_logger().info(f"t={self.stamp:.3f}: " + (
+                f"no MPC solution for a state within stale_timeout ({self._solution_age()}): pure LQR"
+                if mode == "lqr" else "fresh MPC solutions: blending again"))
+            self.mode, self.transition_t = mode, self.stamp
+        if u_mpc is not None:
             w = self._weight()
-            u = np.clip(w * self.u_mpc + (1.0 - w) * u_lqr, s.u_min, s.u_max)
+            u = np.clip(w * u_mpc + (1.0 - w) * u_lqr, s.u_min, s.u_max)
         else:
             w, u = 0.0, u_lqr
             self.counts["lqr_outputs"] += 1
         self.w_last, self.w_sum = w, self.w_sum + w
         self.counts["outputs"] += 1
         self.pub.publish(cv.command_to_msg(self.node.types, u, self.label))
+
+    def _solution_age(self) -> str:
+        if self.solution is None:
+            return "none yet"
+        return f"the last answers a state {self.stamp - self.solution[0]:.3f} s older"
 
     def _weight(self) -> float:
         from quattro_ros.control import blend_weight
@@ -194,9 +230,10 @@ class BlenderNode:
     def run(self) -> None:
         from quattro_ros import middleware
         while middleware.ok():
-            timeout = 0.05 if self.deadline is None else max(0.0, min(0.05, self.deadline - time.monotonic()))
+            deadline = self.waiting_until
+            timeout = 0.05 if deadline is None else max(0.0, min(0.05, deadline - time.monotonic()))
             self.node.spin_once(timeout)
-            if self.deadline is not None and not self.answered and time.monotonic() >= self.deadline:
+            if self.waiting_until is not None and time.monotonic() >= self.waiting_until:
                 self.counts["mpc_wait_timeouts"] += 1
                 self.output()
             self.diag.maybe_publish(self.diagnostic_values)
@@ -206,13 +243,13 @@ class BlenderNode:
         values = {"system": self.system.name, "mode": self.mode, **self.counts,
                   "blend_weight_last": f"{self.w_last:.4f}", "blend_weight_mean": f"{self.w_sum / n:.4f}",
                   "mpc_cost_last": f"{self.J:.6g}",
-                  "mpc_age_s": "none" if self.t_mpc is None else f"{self.node.now() - self.t_mpc:.4f}",
-                  "mpc_last_t": "none" if self.t_mpc is None else f"{self.t_mpc:.4f}",
+                  "mpc_solution_age_s": "none" if self.solution is None or self.stamp is None
+                  else f"{self.stamp - self.solution[0]:.4f}",
                   "last_transition_t": "none" if self.transition_t is None else f"{self.transition_t:.4f}",
                   **self.rejections.values()}
         level, message = cv.OK, f"mode {self.mode}"
         if self.mode == "lqr" and self.counts["outputs"]:
-            level, message = cv.WARN, "MPC stale: pure LQR"
+            level, message = cv.WARN, "no fresh MPC solution: pure LQR"
         if self.rejections.total:
             message += f"; {self.rejections.total} rejected messages"
         return values, level, message

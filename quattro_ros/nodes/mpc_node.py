@@ -2,15 +2,31 @@
 
 Subscribes ``state``, ``reset`` (a plant reset drops the warm start) and
 ``reference`` (a Float64MultiArray of n values, label ``reference``: holds
-that state as a fixed goal until the ``reference`` parameter is set again); publishes ``mpc/cost`` then ``mpc/command`` for each
-solve, ``mpc/predicted_path`` (quadrotor positions over the horizon) and
-``/diagnostics`` (solve time and phases, iterations, fallbacks, rejected
-messages, active backend and solver).
+that state as a fixed goal until the ``reference`` parameter is set again). For
+each solve it publishes ``mpc/cost``, ``mpc/solution`` (the first control, stamped
+with the stamp of the state it answers), ``mpc/command`` (the same control,
+unstamped, for clients that want a plain array) and, for the quadrotor,
+``mpc/predicted_path``; ``/diagnostics`` has solve time and phases, iterations,
+fallbacks, stale states, rejected messages, active backend and solver.
 
 Solves the newest valid state (``rate_hz`` = 0: once per spin, after every
-sample at hand was taken and validated, so a burst never queues stale solves)
-or on a ROS-time timer from the newest state. A state whose stamp is older
-than ``stale_timeout`` (ROS time) gets the safe hold command (the system's ``u_goal``) instead of a solve.
+sample at hand was taken and validated, so a burst or a backlog after a freeze
+never turns into solves of old states) or on a ROS-time timer from the newest
+state.
+
+The contract with the blender (see ``blender_node``): every solution answers one
+state and says which. When there is no valid solve for the newest state, nothing
+is published, and the blender's LQR takes over once the last solution is more than
+its ``stale_timeout`` older than the current state. That covers a state that is
+stale when it is taken (it waited longer than ``stale_timeout`` wall seconds
+since the simulator published it: this process was frozen or starved), a solve
+that raised, and a dead or frozen MPC. After such a gap the warm start is
+dropped: a plan for a state seconds old is no starting point.
+
+A state's age is measured on the wall clock from its publication (the DDS source
+timestamp), less the smallest such delay seen recently, so it needs no common
+time base: states stamped in simulated time work with or without
+``use_sim_time``, and a constant clock offset between hosts cancels out.
 
 Runtime changes of ``solver``, ``inference_backend``, ``model_path`` and
 ``fpga_transport`` load the new predictor on a worker thread; solves keep the
@@ -19,7 +35,6 @@ solve. A load that fails leaves exact iLQR in charge, and the diagnostics say wh
 """
 from __future__ import annotations
 
-import threading
 import time
 
 import numpy as np
@@ -27,6 +42,7 @@ import numpy as np
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.inference import fpga_params
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
+from quattro_ros.nodes.records import Ring, RunningMean, percentiles
 from quattro_ros.systems import SYSTEMS
 
 BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
@@ -55,27 +71,25 @@ PARAMETERS = (
           value_range=(0.0, 1e6)),
     Param("rate_hz", 0.0, "solve rate on ROS time (0 = solve on each state message)", read_only=True,
           value_range=(0.0, 10000.0)),
-    Param("stale_timeout", 0.2, "s (ROS time): an older state gets the safe hold command",
-          value_range=(1e-4, 3600.0)),
+    Param("stale_timeout", 0.2, "wall s a state may wait before it is solved; an older one is not solved, "
+          "and the warm start is dropped after such a gap", value_range=(1e-4, 3600.0)),
     Param("derivatives", "analytic", "Jacobians: analytic, fd or mujoco", read_only=True,
           choices=("analytic", "fd", "mujoco")),
     Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
-    Param("record_path", "", "write per-solve timings to this .npz at exit ('' = off)", read_only=True),
+    Param("record_path", "", "write per-solve timings to this .npz at exit ('' = off; the newest "
+          "RECORD_LIMIT solves are kept)", read_only=True),
 )
 
-
-def _percentiles(values) -> dict:
-    if not values:
-        return {}
-    a = np.asarray(values)
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "mean": float(a.mean()),
-            "max": float(a.max())}
+DIAGNOSTIC_WINDOW = 1000      # solves the diagnostics' percentiles are over
+RECORD_LIMIT = 1_000_000      # solves kept for record_path (about 3 h at 100 Hz): a node must not grow
+DELAY_WINDOW = 1000           # states over which the smallest publication -> take delay is tracked
 
 
 class MpcNode:
     def __init__(self, argv=None):
         from quattro_ros import middleware
         from quattro_ros.systems import get_system
+        from quattro_ros.inference.swap import BackgroundLoader
         from quattro_ros.tools.factory import make_mpc, make_reference
 
         self.node = middleware.create_node("mpc_node", argv=argv)
@@ -93,20 +107,21 @@ class MpcNode:
                                    predictor_budget_ms=p["predictor_budget_ms"])
         self.label = topics.COMMAND_LABELS[self.system.name]
         self.rejections = Rejections(log)
-        self.stats = {"solves": 0, "stale_holds": 0, "fallbacks": 0, "predicted_iterations": 0, "swaps": 0,
-                      "load_failures": 0, "reference_updates": 0}
-        self.solve_ms, self.callback_ms, self.iterations, self.stamps = [], [], [], []
+        self.stats = {"solves": 0, "stale_states": 0, "solve_errors": 0, "warm_start_resets": 0, "fallbacks": 0,
+                      "predicted_iterations": 0, "swaps": 0, "load_failures": 0, "reference_updates": 0}
+        self.solve_ms, self.callback_ms = Ring(DIAGNOSTIC_WINDOW), Ring(DIAGNOSTIC_WINDOW)
+        self.iterations = RunningMean()
+        self.record = Ring(RECORD_LIMIT, (4,)) if p["record_path"] else None   # t, solve, callback ms, iterations
         self.phase_sum = {}
         self.last = None
+        self.last_solved = None            # (stamp, perf_counter) of the last state solved
         self.notes = list(notes)
-        self._lock = threading.Lock()
-        self._generation = 0
-        self._ready = None                 # (generation, predictor or None, solver, description, error)
-        self._loading = None               # description of the configuration being loaded
+        self.loader = BackgroundLoader(self._load, discard=lambda result: _close(result[0]))
         self.backend_status = "exact iLQR"
         self.backend_error = ""
-        self.latest_state = None           # (x, stamp, perf_counter when received)
+        self.latest_state = None           # (x, stamp, age in s when taken, perf_counter when taken)
         self.state_pending = False         # a valid state arrived that has not been solved yet
+        self.delays = Ring(DELAY_WINDOW)   # publication -> take delays (s, sender's clock vs ours)
 
         # Load the requested predictor now (blocking is fine before we subscribe), then warm up.
         config = self._config({})
@@ -116,6 +131,8 @@ class MpcNode:
         log.info(f"warmed up in {warm_s:.2f} s: solver {self.mpc.settings.solver}, backend {self.backend_status}")
 
         self.cost_pub = self.node.create_publisher(topics.FLOAT64, topics.MPC_COST, qos.COST)
+        self.solution_pub = self.node.create_publisher(topics.JOINT_STATE, topics.MPC_SOLUTION, qos.COMMAND)
+        self.actuators = topics.ACTUATORS[self.system.name]
         self.cmd_pub = self.node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.MPC_COMMAND, qos.COMMAND)
         self.path_pub = (self.node.create_publisher(topics.PATH, topics.PREDICTED_PATH, qos.PATH)
                          if self.system.name == "quadrotor" else None)
@@ -131,7 +148,7 @@ class MpcNode:
             self.node.create_timer(1.0 / rate, self.on_timer)
         # Subscribing to state last: a matched state subscription means "warmed up and ready".
         self.node.create_subscription(topics.STATE_TYPES[self.system.name], topics.STATE, self.on_state,
-                                      input_qos(qos.STATE))
+                                      input_qos(qos.STATE), with_source_time=True)
 
     # ------------------------------------------------------------ predictor loading
     def _config(self, changes: dict) -> dict:
@@ -170,11 +187,8 @@ class MpcNode:
         old = self.mpc.predictor
         self.mpc.set_predictor(predictor)
         self.mpc.set_settings(self.mpc.settings.replace(solver=solver))
-        if old is not None and old is not predictor and hasattr(old, "close"):
-            try:
-                old.close()
-            except Exception:  # noqa: BLE001
-                pass
+        if old is not predictor:
+            _close(old)
         log = self.node.get_logger()
         if error:
             self.stats["load_failures"] += 1
@@ -187,29 +201,8 @@ class MpcNode:
         if not initial:
             self.stats["swaps"] += 1
 
-    def _load_in_background(self, config: dict) -> None:
-        with self._lock:
-            self._generation += 1
-            gen = self._generation
-            self._loading = self._describe(config)
-
-        def work():
-            result = self._load(config)
-            with self._lock:
-                if gen != self._generation:          # superseded by a newer change: drop it
-                    if result[0] is not None and hasattr(result[0], "close"):
-                        result[0].close()
-                    return
-                self._ready = result
-                self._loading = None
-
-        threading.Thread(target=work, name="predictor-loader", daemon=True).start()
-
     def _swap_if_ready(self) -> None:
-        if self._ready is None:
-            return
-        with self._lock:
-            result, self._ready = self._ready, None
+        result = self.loader.take()
         if result is not None:
             self._apply(result)
 
@@ -235,7 +228,7 @@ class MpcNode:
         if any(k in changes for k in RELOAD_ON):
             config = self._config(changes)
             self.node.get_logger().info(f"loading {self._describe(config)} in the background")
-            self._load_in_background(config)
+            self.loader.request(config, self._describe(config))
         return True, ""
 
     def on_reference(self, msg) -> None:
@@ -251,56 +244,79 @@ class MpcNode:
     def on_reset(self, msg) -> None:
         self.reset_pending = True
 
-    def on_state(self, msg) -> None:
-        received = time.perf_counter()
+    def on_state(self, msg, sent: float) -> None:
+        taken = time.perf_counter()
         try:
             x = cv.msg_to_state(self.system.name, msg)
         except MessageError as exc:
             self.rejections.reject(topics.STATE, exc)
             return
-        stamp = stamp_of(msg)
-        self.latest_state = (x, stamp if stamp > 0 else self.node.now(), received)
+        # How long this sample waited: publication -> now on the wall clock, less the smallest delay seen
+        # lately (transport latency and any clock offset between the hosts).
+        delay = time.time() - sent
+        self.delays.append(delay)
+        self.latest_state = (x, stamp_of(msg), delay - float(self.delays.values().min()), taken)
         # rate_hz = 0: solved by run() once the samples at hand are all taken, the newest only.
         self.state_pending = self.node.get_parameter("rate_hz") == 0
 
     def on_timer(self) -> None:
-        self.control(time.perf_counter())
+        self.control()
 
-    def control(self, received: float) -> None:
+    def control(self) -> None:
         if self.latest_state is None:
             return
-        x, t, _ = self.latest_state
-        age = self.node.now() - t
-        if age > self.node.get_parameter("stale_timeout"):
-            self.stats["stale_holds"] += 1
-            if self.stats["stale_holds"] == 1 or self.stats["stale_holds"] % 100 == 0:
-                self.node.get_logger().warning(f"state is {age:.3f} s old (> stale_timeout); holding u_goal")
-            self.cmd_pub.publish(cv.command_to_msg(self.node.types, self.system.u_goal, self.label))
+        x, stamp, waited, taken = self.latest_state
+        stale_timeout = self.node.get_parameter("stale_timeout")
+        # A timer solves the newest state again and again: its age grows from when it was taken.
+        age = waited + time.perf_counter() - taken
+        if age > stale_timeout:
+            self.stats["stale_states"] += 1
+            if self.stats["stale_states"] == 1 or self.stats["stale_states"] % 100 == 0:
+                self.node.get_logger().warning(
+                    f"state waited {age:.3f} s (> stale_timeout {stale_timeout:g} s): not solved, no command "
+                    f"published ({self.stats['stale_states']} so far); the blender's LQR acts meanwhile")
             return
         self._swap_if_ready()
-        if self.reset_pending:
+        t = stamp if stamp > 0 else self.node.now()     # the reference's time; the solution keeps the stamp
+        if self.reset_pending or self._after_gap(stamp):
+            self.stats["warm_start_resets"] += not self.reset_pending
             self.reset_pending = False
             self.mpc.reset()
         try:
             report = self.mpc.solve(x, t)
-        except Exception as exc:  # noqa: BLE001 - the node never dies on a solve
+        except Exception as exc:  # noqa: BLE001 - the node never dies on a solve; no command for this state
+            self.stats["solve_errors"] += 1
             self.rejections.reject("solve", exc)
-            self.cmd_pub.publish(cv.command_to_msg(self.node.types, self.system.u_goal, self.label))
             return
-        self.cost_pub.publish(cv.cost_to_msg(self.node.types, report.cost))
-        self.cmd_pub.publish(cv.command_to_msg(self.node.types, report.u, self.label))
-        self.callback_ms.append((time.perf_counter() - received) * 1e3)
+        self.last_solved = (stamp, time.perf_counter())
+        types = self.node.types
+        self.cost_pub.publish(cv.cost_to_msg(types, report.cost))
+        self.solution_pub.publish(cv.solution_to_msg(types, report.u, stamp, self.actuators))
+        self.cmd_pub.publish(cv.command_to_msg(types, report.u, self.label))
+        callback_ms = (time.perf_counter() - taken) * 1e3
         if self.path_pub is not None:
-            self.path_pub.publish(cv.path_from_positions(self.node.types, report.X[:, :3], stamp=t))
+            self.path_pub.publish(cv.path_from_positions(types, report.X[:, :3], stamp=t))
         self.last = report
         self.stats["solves"] += 1
         self.stats["fallbacks"] += report.fallbacks
         self.stats["predicted_iterations"] += report.predicted_iterations
         self.solve_ms.append(report.solve_ms)
-        self.iterations.append(report.iterations)
-        self.stamps.append(t)
+        self.callback_ms.append(callback_ms)
+        self.iterations.add(report.iterations)
+        if self.record is not None:
+            self.record.append((t, report.solve_ms, callback_ms, report.iterations))
         for k, v in report.timings_ms.items():
             self.phase_sum[k] = self.phase_sum.get(k, 0.0) + v
+
+    def _after_gap(self, stamp: float) -> bool:
+        """True when the warm start belongs to another time: the last solve was more than stale_timeout ago
+        (state time or wall time), or the states' clock went back (a restarted simulator)."""
+        if self.last_solved is None:
+            return False
+        last_stamp, last_wall = self.last_solved
+        timeout = self.node.get_parameter("stale_timeout")
+        return (stamp - last_stamp > timeout or stamp < last_stamp
+                or time.perf_counter() - last_wall > max(timeout, 1.0))
 
     # ------------------------------------------------------------ diagnostics
     def diagnostic_values(self):
@@ -311,19 +327,18 @@ class MpcNode:
                   "backend_requested": self.node.get_parameter("inference_backend"),
                   "backend_status": self.backend_status, "horizon": s.horizon, **self.stats,
                   **self.rejections.values()}
-        if self._loading:
-            values["loading"] = self._loading
+        if self.loader.loading:
+            values["loading"] = self.loader.loading
         if self.backend_error:
             values["backend_error"] = self.backend_error
         if self.notes:
             values["notes"] = "; ".join(self.notes)
-        recent = self.solve_ms[-1000:]
-        for k, v in _percentiles(recent).items():
+        for k, v in percentiles(self.solve_ms.values()).items():
             values[f"solve_ms_{k}"] = f"{v:.4f}"
-        for k, v in _percentiles(self.callback_ms[-1000:]).items():
+        for k, v in percentiles(self.callback_ms.values()).items():
             values[f"callback_ms_{k}"] = f"{v:.4f}"
-        if self.iterations:
-            values["iterations_mean"] = f"{np.mean(self.iterations):.3f}"
+        if self.iterations.count:
+            values["iterations_mean"] = f"{self.iterations.mean:.3f}"
         if self.stats["solves"]:
             for k, v in self.phase_sum.items():
                 values[f"phase_ms_mean[{k}]"] = f"{v / self.stats['solves']:.4f}"
@@ -333,8 +348,9 @@ class MpcNode:
         level, message = cv.OK, f"{s.solver} via {self.backend_status}"
         if self.backend_error:
             level, message = cv.WARN, self.backend_error
-        elif self.stats["stale_holds"]:
-            level, message = cv.WARN, f"{self.stats['stale_holds']} stale states held with u_goal"
+        elif self.stats["stale_states"] or self.stats["solve_errors"]:
+            level, message = cv.WARN, (f"{self.stats['stale_states']} stale states and {self.stats['solve_errors']} "
+                                       f"failed solves left unanswered (the blender's LQR acted)")
         return values, level, message
 
     def run(self) -> None:
@@ -343,16 +359,25 @@ class MpcNode:
             self.node.spin_once(0.05)
             if self.state_pending:
                 self.state_pending = False
-                self.control(self.latest_state[2])
+                self.control()
             self.diag.maybe_publish(self.diagnostic_values)
 
     def destroy(self) -> None:
         path = self.node.get_parameter("record_path")
-        if path:
-            np.savez(path, solve_ms=np.array(self.solve_ms), callback_ms=np.array(self.callback_ms),
-                     iterations=np.array(self.iterations), t=np.array(self.stamps))
+        if path and self.record is not None:
+            rows = self.record.values()
+            np.savez(path, t=rows[:, 0], solve_ms=rows[:, 1], callback_ms=rows[:, 2], iterations=rows[:, 3],
+                     dropped=self.record.dropped)
         self.diag.publish_final(self.diagnostic_values)
         self.node.destroy()
+
+
+def _close(predictor) -> None:
+    if predictor is not None and hasattr(predictor, "close"):
+        try:
+            predictor.close()
+        except Exception:  # noqa: BLE001 - a backend that fails to close must not stop the node
+            pass
 
 
 def main(argv=None) -> int:

@@ -24,7 +24,7 @@ from ..systems import SYSTEMS, get_system
 from .benchmarks_md import load_average, machine, machine_line, table, write_section
 from .factory import make_mpc
 
-SUITES = ("iteration", "correctness", "mpc", "tf", "graph", "fpga", "peers")
+SUITES = ("iteration", "correctness", "mpc", "tf", "graph", "faults", "soak", "fpga", "peers")
 
 
 def record_states(system_name: str, count: int):
@@ -223,6 +223,10 @@ def configure(p):
     p.add_argument("--confirm-starts", type=int, default=2,
                    help="fpga suite: starts per set re-run on the cosim transport and compared bit for bit")
     p.add_argument("--graph-duration", type=float, default=None, help="graph suite: seconds of sustained realtime")
+    p.add_argument("--middlewares", nargs="+", choices=("dds", "rclpy"), default=None,
+                   help="graph, faults, soak suites: middlewares to run (default: dds, and rclpy where importable)")
+    p.add_argument("--runs", type=int, default=5, help="faults suite: runs per fault, middleware and load")
+    p.add_argument("--minutes", type=float, default=30.0, help="soak suite: minutes per middleware")
     p.add_argument("--out-dir", default="bench_results")
     p.add_argument("--no-markdown", action="store_true", help="do not touch BENCHMARKS.md")
 

@@ -44,6 +44,7 @@ MODULES = {"sim_node": "sim_bridge.sim_node", "mpc_node": "quattro_ros.nodes.mpc
 SIM_TIME_NODES = ("mpc_node", "blender_node")
 LOCKSTEP_MPC_WAIT = 0.5     # wall s the blender waits for the MPC's answer in lockstep mode
 DEFAULT_DURATION = 10.0
+MONITOR_KEEP = 400_000      # samples per topic the monitor keeps (over an hour at 100 Hz)
 
 
 class LaunchError(ValueError):
@@ -140,6 +141,8 @@ class Monitor:
         self.system = system
         self.node = middleware.create_node("quattro_launch", namespace=namespace, argv=[], domain_id=domain_id)
         deep = QoS(depth=1000)       # a slow test thread must not lose samples to keep-last
+        # Bounded: a launch may run for days; past 2 x MONITOR_KEEP samples a topic's older half is dropped
+        # (the summary covers what is kept). Plain lists: readers in other threads iterate them.
         self.states, self.commands, self.costs, self.mpc_commands = [], [], [], []
         self.diagnostics: dict[str, dict] = {}
         self.diag_levels: dict[str, tuple[int, str]] = {}
@@ -157,6 +160,9 @@ class Monitor:
     def _spin(self):
         while not self._stop.is_set():
             self.node.spin_once(0.02)
+            for records in (self.states, self.commands, self.costs, self.mpc_commands):
+                if len(records) > 2 * MONITOR_KEEP:
+                    del records[:MONITOR_KEEP]
 
     def _on_state(self, msg):
         from quattro_msgs_py import MessageError, conversions as cv
@@ -366,6 +372,7 @@ class Graph:
 
         def seen() -> bool:
             end = len(m.states)
+            cursor[0] = min(cursor[0], end)             # the monitor dropped old samples meanwhile
             for t, x, _ in m.states[cursor[0]:end]:
                 if t > t_before and np.allclose(x, x0, rtol=0.0, atol=1e-9):
                     found.append(t)
@@ -434,7 +441,7 @@ class Graph:
                         "solves": num(mpc, "solves", int), "ms_p50": num(mpc, "solve_ms_p50"),
                         "ms_p99": num(mpc, "solve_ms_p99"), "ms_mean": num(mpc, "solve_ms_mean"),
                         "iterations_mean": num(mpc, "iterations_mean"), "fallbacks": num(mpc, "fallbacks", int),
-                        "stale_holds": num(mpc, "stale_holds", int), "notes": mpc.get("notes")}
+                        "stale_states": num(mpc, "stale_states", int), "notes": mpc.get("notes")}
         out["blender"] = {"mode": blender.get("mode"), "to_lqr": num(blender, "to_lqr", int),
                           "to_blend": num(blender, "to_blend", int),
                           "blend_weight_mean": num(blender, "blend_weight_mean")}

@@ -249,7 +249,7 @@ def test_wire_format_read_by_independent_subscriber(tf_graph):
 def test_killed_mpc_falls_back_to_lqr_then_blends_again(tf_graph):
     g = tf_graph
     upright(g)
-    stale = 0.1                                              # blender stale_timeout (config)
+    stale = 0.03                                             # blender stale_timeout: 3 control periods
     to_lqr, to_blend = diag_int(g, "blender_node", "to_lqr"), diag_int(g, "blender_node", "to_blend")
     assert g.diag("blender_node")["mode"] == "blend"
     t_kill = g.sim_time()
@@ -257,8 +257,8 @@ def test_killed_mpc_falls_back_to_lqr_then_blends_again(tf_graph):
     g.wait_for(lambda: diag_int(g, "blender_node", "to_lqr") > to_lqr and
                g.diag("blender_node")["mode"] == "lqr", 60, "the fallback to LQR")
     d = g.diag("blender_node")
-    # Measured in ROS time: LQR alone from the first state more than stale_timeout after the last MPC command.
-    assert float(d["last_transition_t"]) - float(d["mpc_last_t"]) <= stale + 0.011
+    # In state time: LQR alone from the first state more than stale_timeout newer than the last solved one.
+    assert t_kill < float(d["last_transition_t"]) <= t_kill + stale + 0.011
     g.wait_sim_time(g.sim_time() + 2.0, 60)
     # Up to stale_timeout the blender still mixes in the last (held) MPC command; the pole stays up.
     assert theta_max(g, t_kill) < 0.2
@@ -268,5 +268,5 @@ def test_killed_mpc_falls_back_to_lqr_then_blends_again(tf_graph):
                g.diag("blender_node")["mode"] == "blend", START_S, "blending to resume")
     g.wait_sim_time(g.sim_time() + 1.0, 60)
     assert theta_max(g, t_kill) < 0.2
-    assert int(g.diag("blender_node")["mpc_commands"]) > 0
+    assert int(g.diag("blender_node")["mpc_solutions"]) > 0
     assert g.exit_codes["mpc_node"] == [-signal.SIGKILL]      # the kill is visible, not hidden
