@@ -81,7 +81,7 @@ def fault_run(fault: str, middleware: str, fault_at: float, log_dir=None) -> dic
     return {"fault": fault, "middleware": middleware, "fault_at_s": float(t_fault),
             "theta_max": float(theta.max()), "theta_max_after_fault": float(after.max()) if len(after) else None,
             "holds": error is None and bool(len(after)) and float(theta.max()) < THETA_LIMIT,
-            "to_lqr": blender.get("to_lqr"), "to_blend": blender.get("to_blend"),
+            "to_lqr": blender.get("to_lqr"), "to_blend": blender.get("to_blend"), "blender_mode_end": blender.get("mode"),
             "missed_periods": summary.get("sim", {}).get("missed_periods"),
             "stale_states": summary.get("solve", {}).get("stale_states"), "error": error,
             "sim_time_s": float(t[-1]) if len(t) else None}
