@@ -23,17 +23,18 @@
 //            unrolled; the row max is a compare-select carried from j to
 //            j + 1 and restarted at j = 0.
 //   weighted j outer, i inner over the full square (entries i < j add
-//            nothing). The softmax's exp is taken here, where e_ij is
+//            nothing), row_par rows i per iteration. The softmax's exp is taken here, where e_ij is
 //            consumed: e_ij = exp(s_ij - max_i), total[i] += e_ij,
 //            acc[i][:] += e_ij v_j (an exp core per head, no separate exp
 //            pass). Consecutive iterations update different rows i, and the
 //            same row comes back only after seq_len iterations, so the float
 //            accumulation is not a loop-carried dependency at II = 1 (hence
-//            DEPENDENCE ... false; valid while seq_len exceeds the adder
-//            latency, see the static_assert). Visiting the square instead of
+//            DEPENDENCE ... false; valid while seq_len / row_par exceeds the
+//            adder latency, see the static_assert). Visiting the square instead of
 //            the triangle doubles the trip count but removes an II =
 //            adder-latency stall, which costs more.
-//   normalise one reciprocal per query row and head, hd multiplies each.
+//   normalise one reciprocal per query row and head, hd multiplies each,
+//            spread over norm_reuse cycles (fewer float multipliers).
 // Every sum runs over j in increasing order, as in the sequential loops of
 // fpga_emulation.py, so the reordering of the loops changes no bit.
 #ifndef QK_ATTENTION_H
@@ -46,13 +47,15 @@ namespace qk {
 
 // struct attention_config {
 //   static const unsigned seq_len, d_model, n_head, head_dim;
-//   static const unsigned triangle;  // seq_len * (seq_len + 1) / 2, the causal (i, j) pairs
+//   static const unsigned triangle;    // seq_len * (seq_len + 1) / 2, the causal (i, j) pairs
+//   static const unsigned row_par;     // query rows of the weighted sum per cycle
+//   static const unsigned norm_reuse;  // cycles per row of the normalisation (head_dim / norm_reuse multipliers a head)
 // };
 template <class CFG>
 void causal_attention(const data_t qkv[CFG::seq_len][3 * CFG::d_model],
                       data_t out[CFG::seq_len][CFG::d_model]) {
     static_assert(CFG::head_dim * CFG::n_head == CFG::d_model, "d_model must be n_head * head_dim");
-    static_assert(CFG::seq_len >= 8, "the weighted-sum loop relies on >= 8 iterations between updates of a row");
+    static_assert(CFG::seq_len >= 8 * CFG::row_par, "the weighted sum relies on >= 8 iterations between updates of a row");
     static_assert(CFG::triangle * 2 == CFG::seq_len * (CFG::seq_len + 1), "triangle must be L (L + 1) / 2");
     const nl_t scale = nl_t(1) / QK_SQRT(nl_t(CFG::head_dim));
     static nl_t score[CFG::n_head][CFG::seq_len][CFG::seq_len];
@@ -61,10 +64,14 @@ void causal_attention(const data_t qkv[CFG::seq_len][3 * CFG::d_model],
     static nl_t total[CFG::n_head][CFG::seq_len];
     nl_t m[CFG::n_head];
 #pragma HLS ARRAY_PARTITION variable = score complete dim = 1
+#pragma HLS ARRAY_PARTITION variable = score cyclic factor = CFG::row_par dim = 2
 #pragma HLS ARRAY_PARTITION variable = row_max complete dim = 1
+#pragma HLS ARRAY_PARTITION variable = row_max cyclic factor = CFG::row_par dim = 2
 #pragma HLS ARRAY_PARTITION variable = acc complete dim = 1
+#pragma HLS ARRAY_PARTITION variable = acc cyclic factor = CFG::row_par dim = 2
 #pragma HLS ARRAY_PARTITION variable = acc complete dim = 3
 #pragma HLS ARRAY_PARTITION variable = total complete dim = 1
+#pragma HLS ARRAY_PARTITION variable = total cyclic factor = CFG::row_par dim = 2
 #pragma HLS ARRAY_PARTITION variable = m complete
 #if QK_CSIM_FAST
     // C simulation only: q and k as raw integers for csim::dot (qk_csim_fast.h).
@@ -105,20 +112,24 @@ scores:
 keys:
     for (unsigned jj = 0; jj < CFG::seq_len; ++jj) {
     rows:
-        for (unsigned ii = 0; ii < CFG::seq_len; ++ii) {
+        for (unsigned i0 = 0; i0 < CFG::seq_len; i0 += CFG::row_par) {
 #pragma HLS PIPELINE II = 1
 #pragma HLS DEPENDENCE variable = acc inter false
 #pragma HLS DEPENDENCE variable = total inter false
-        weight_heads:
-            for (unsigned h = 0; h < CFG::n_head; ++h) {
-                if (ii >= jj) {
-                    const unsigned vo = 2 * CFG::d_model + h * CFG::head_dim;
-                    const nl_t e = QK_EXP(score[h][ii][jj] - row_max[h][ii]);
-                    // 0 + e, as a cleared accumulator would give: the same bits.
-                    total[h][ii] = (jj == 0 ? nl_t(0) : total[h][ii]) + e;
-                value_lanes:
-                    for (unsigned c = 0; c < CFG::head_dim; ++c) {
-                        acc[h][ii][c] = (jj == 0 ? nl_t(0) : acc[h][ii][c]) + e * nl_t(qkv[jj][vo + c]);
+        row_lanes:
+            for (unsigned r = 0; r < CFG::row_par; ++r) {
+                const unsigned ii = i0 + r;
+            weight_heads:
+                for (unsigned h = 0; h < CFG::n_head; ++h) {
+                    if (ii < CFG::seq_len && ii >= jj) {
+                        const unsigned vo = 2 * CFG::d_model + h * CFG::head_dim;
+                        const nl_t e = QK_EXP(score[h][ii][jj] - row_max[h][ii]);
+                        // 0 + e, as a cleared accumulator would give: the same bits.
+                        total[h][ii] = (jj == 0 ? nl_t(0) : total[h][ii]) + e;
+                    value_lanes:
+                        for (unsigned c = 0; c < CFG::head_dim; ++c) {
+                            acc[h][ii][c] = (jj == 0 ? nl_t(0) : acc[h][ii][c]) + e * nl_t(qkv[jj][vo + c]);
+                        }
                     }
                 }
             }
@@ -126,7 +137,7 @@ keys:
     }
 normalise:
     for (unsigned ii = 0; ii < CFG::seq_len; ++ii) {
-#pragma HLS PIPELINE II = 1
+#pragma HLS PIPELINE II = CFG::norm_reuse
     out_heads:
         for (unsigned h = 0; h < CFG::n_head; ++h) {
             const nl_t inv = nl_t(1) / total[h][ii];

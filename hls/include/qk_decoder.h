@@ -26,6 +26,10 @@ struct decoder_config {
     static const unsigned par_out = QK_PAR_OUT;
     static const unsigned part = QK_PAR > QK_PAR_OUT ? QK_PAR : QK_PAR_OUT;
     static const unsigned triangle = QK_SEQ_LEN * (QK_SEQ_LEN + 1) / 2;
+    // The attention's weighted sum takes 2 query rows per cycle where the sequence is long enough
+    // for the float accumulation's dependence distance; its normalisation 4 cycles per row.
+    static const unsigned row_par = QK_SEQ_LEN >= 32 ? 2 : 1;
+    static const unsigned norm_reuse = 4;
     static const unsigned ln_reuse = QK_D_MODEL / QK_LN_PAR;
     static constexpr float eps = QK_LN_EPS;
 };

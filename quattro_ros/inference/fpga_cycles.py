@@ -154,6 +154,7 @@ class Kernel:
     loops: dict         # "file:label" -> Loop
     partitions: list    # [Partition]
     calls: list         # function calls of decoder_layer, in order
+    constants: list     # (name, expression) of qk_decoder.h's decoder_config, in order
 
 
 _FOR = re.compile(r"for\s*\(\s*unsigned\s+(\w+)\s*=\s*[^;]+;\s*\w+\s*(<=?)\s*([^;]+);\s*(?:\+\+\w+|\w+\s*\+=\s*([^)]+))\)")
@@ -211,28 +212,33 @@ def read_kernel(root: Path | None = None) -> Kernel:
     for key, loop in loops.items():
         # Flattened by HLS when it holds a single inner loop (statements beside it are not checked).
         loop.perfect = sum(v.parent == key for v in loops.values()) <= 1
-    return Kernel(loops, parts, calls)
+    header = (root / "include" / "qk_decoder.h").read_text()
+    config = header[header.index("struct decoder_config"):]
+    constants = re.findall(r"static const unsigned (\w+) = ([^;]+);", config[:config.index("};")])
+    return Kernel(loops, parts, calls, constants)
 
 
-def symbols(cfg: Config, n_in: int | None = None, n_out: int | None = None) -> dict:
-    """Values of the names the kernel's loop bounds and pragmas use, for one configuration."""
+def symbols(cfg: Config, kernel: Kernel, n_in: int | None = None, n_out: int | None = None) -> dict:
+    """Values of the names the kernel's loop bounds and pragmas use, for one configuration: the build
+    macros, then decoder_config's constants evaluated as qk_decoder.h defines them, then a linear's."""
     s = cfg.shape
-    part = max(cfg.par, cfg.par_out)
-    v = {"seq_len": s.seq_len, "d_model": s.d_model, "n_head": s.n_head, "head_dim": s.d_model // s.n_head,
-         "d_ff": s.d_ff, "n_layers": s.n_layers, "par": cfg.par, "par_out": cfg.par_out, "part": part,
-         "triangle": s.seq_len * (s.seq_len + 1) // 2, "ln_reuse": s.d_model // cfg.ln_par}
-    if n_in is not None:
-        v.update(n_in=n_in, n_out=n_out, reuse=n_in // cfg.par)
-    macros = {"QK_PAR": cfg.par, "QK_PAR_OUT": cfg.par_out, "QK_LN_PAR": cfg.ln_par, "QK_D_MODEL": s.d_model,
-              "QK_SEQ_LEN": s.seq_len}
-    return {**v, **macros}
+    env = {"QK_SEQ_LEN": s.seq_len, "QK_D_MODEL": s.d_model, "QK_N_HEAD": s.n_head, "QK_D_FF": s.d_ff,
+           "QK_N_LAYERS": s.n_layers, "QK_PAR": cfg.par, "QK_PAR_OUT": cfg.par_out, "QK_LN_PAR": cfg.ln_par}
+    for name, expr in kernel.constants:
+        env[name] = evaluate(expr, env)
+    if n_in is not None:  # linear_shape (qk_linear.h)
+        env.update(n_in=n_in, n_out=n_out, reuse=n_in // cfg.par)
+    return env
 
 
 def evaluate(expr: str, env: dict) -> int:
     """A kernel expression (``CFG::reuse``, ``cfg::d_model``, ``2 * CFG::d_model``, ``QK_PAR``) -> int."""
     text = re.sub(r"\b(?:CFG|cfg)::", "", expr)
-    if not re.fullmatch(r"[\w\s*+/()-]+", text):
+    if not re.fullmatch(r"[\w\s*+/()<>=?:-]+", text):
         raise ValueError(f"cannot evaluate kernel expression {expr!r}")
+    cond = re.fullmatch(r"(.+?)\?(.+?):(.+)", text)  # C's a ? b : c
+    if cond:
+        text = f"({cond.group(2)}) if ({cond.group(1)}) else ({cond.group(3)})"
     try:
         return int(eval(text.replace("/", "//"), {"__builtins__": {}}, env))  # noqa: S307 - names checked above
     except NameError as exc:
@@ -254,15 +260,16 @@ def adder_tree(n: int) -> int:
     return max(1, math.ceil(math.log2(max(n, 2))))
 
 
-def stages(cfg: Config) -> list[tuple[str, str, dict]]:
+def stages(cfg: Config, kernel: Kernel) -> list[tuple[str, str, dict]]:
     """(stage, function, its shape symbols) of one decoder layer, in call order (qk_decoder_layer.h)."""
     s = cfg.shape
     d, f = s.d_model, s.d_ff
-    lin = lambda n_in, n_out: symbols(cfg, n_in, n_out)  # noqa: E731
-    return [("in_proj", "linear", lin(d, 3 * d)), ("attention", "causal_attention", symbols(cfg)),
-            ("out_proj", "linear", lin(d, d)), ("layernorm1", "add_layernorm", symbols(cfg)),
+    env = symbols(cfg, kernel)
+    lin = lambda n_in, n_out: symbols(cfg, kernel, n_in, n_out)  # noqa: E731
+    return [("in_proj", "linear", lin(d, 3 * d)), ("attention", "causal_attention", env),
+            ("out_proj", "linear", lin(d, d)), ("layernorm1", "add_layernorm", env),
             ("linear1", "linear", lin(d, f)), ("linear2", "linear", lin(f, d)),
-            ("layernorm2", "add_layernorm", symbols(cfg))]
+            ("layernorm2", "add_layernorm", env)]
 
 
 # The calls of qk_decoder_layer.h that `stages` describes (feedforward holds linear1 and linear2).
@@ -283,9 +290,9 @@ READS = {
                           "g_linear1_w", "g_linear2_w"), "par_out * n_in"),
                           ("b", ("g_in_proj_b", "g_out_proj_b", "g_linear1_b", "g_linear2_b"), "par_out")],
     "qk_attention.h:scores": [("qkv", ("qkv",), "2 * d_model")],
-    "qk_attention.h:rows": [("qkv", ("qkv",), "d_model"), ("score", ("score",), "n_head"),
-                            ("row_max", ("row_max",), "n_head"), ("acc", ("acc",), "d_model"),
-                            ("total", ("total",), "n_head")],
+    "qk_attention.h:rows": [("qkv", ("qkv",), "d_model"), ("score", ("score",), "n_head * row_par"),
+                            ("row_max", ("row_max",), "n_head * row_par"), ("acc", ("acc",), "d_model * row_par"),
+                            ("total", ("total",), "n_head * row_par")],
     "qk_attention.h:normalise": [("acc", ("acc",), "d_model"), ("total", ("total",), "n_head")],
     "qk_layernorm.h:tokens": [("x", ("x",), "d_model"), ("b", ("branch",), "d_model"),
                               ("gamma", ("g_norm1_w", "g_norm2_w"), "d_model"),
@@ -317,7 +324,7 @@ ARRAY_DIMS = {
 def partition_problems(kernel: Kernel, cfg: Config) -> list[str]:
     """Every array read in a pipelined loop with fewer banks x 2 ports than words per cycle it needs."""
     problems = []
-    for stage, func, env in stages(cfg) + [("io", "io", symbols(cfg))]:
+    for stage, func, env in stages(cfg, kernel) + [("io", "io", symbols(cfg, kernel))]:
         for key in PIPELINES[func]:
             loop = kernel.loops[key]
             ii = evaluate(loop.ii, env)
@@ -387,21 +394,21 @@ def estimate(shape, assumptions: Assumptions | None = None, cfg: Config | None =
     kernel = kernel or read_kernel()
     dep = depths(cfg, a)
     per_layer = {}
-    for stage, func, env in stages(cfg):
+    for stage, func, env in stages(cfg, kernel):
         total = a.call_overhead
         for key in PIPELINES[func]:
             d = dep[key](env["n_in"]) if callable(dep[key]) else dep[key]
             total += pipeline_cycles(kernel, key, env, d)
         per_layer[stage] = total
     res = resources(kernel, cfg, a, part)
-    env = symbols(cfg)
+    env = symbols(cfg, kernel)
     io_env = {**env, "par": io_words_per_cycle(cfg, a)}  # a wider burst than the bus is served at bus width
     io = sum(pipeline_cycles(kernel, k, io_env, dep[k]) for k in PIPELINES["io"])
     layer_total = sum(per_layer.values())
     if not res["weights_on_chip"]:
         # Weights from DDR (model only, see resources()): tokens are the linears' outer loop, so every
         # token re-reads the layer's weights and the linears wait for the bus.
-        words = sum(env_["n_in"] * env_["n_out"] for _, f, env_ in stages(cfg) if f == "linear")
+        words = sum(env_["n_in"] * env_["n_out"] for _, f, env_ in stages(cfg, kernel) if f == "linear")
         stream = math.ceil(s.seq_len * words * cfg.container_bits / a.axi_bits)
         lin = sum(v for k, v in per_layer.items() if k in ("in_proj", "out_proj", "linear1", "linear2"))
         layer_total += max(0, stream - lin)
@@ -475,11 +482,15 @@ def resources(kernel: Kernel, cfg: Config, a: Assumptions, part: Part = PART) ->
         else:
             dsp += macs * (a.dsp_fmul + a.dsp_fadd)
             lut += macs * (a.lut_fmul + a.lut_fadd)
-    # Attention: d fixed multipliers for q.k, one scale multiply per head; per head an exp, hd float
-    # multiply-adds and one add for the weighted sum; per head a divider and hd multiplies to normalise.
+    # Attention: d fixed multipliers for q.k, one scale multiply per head; per head and row lane an
+    # exp, hd float multiply-adds and one add for the weighted sum; per head a divider and
+    # hd / norm_reuse multipliers to normalise.
+    env = symbols(cfg, kernel)
+    rows, norm_mul = env["row_par"], d // env["norm_reuse"]
     dsp += d * (mul_dsp if cfg.fixed else a.dsp_fmul) + H * a.dsp_fmul
-    dsp += H * (a.dsp_exp + hd * (a.dsp_fmul + a.dsp_fadd) + a.dsp_fadd) + d * a.dsp_fmul
-    lut += H * (a.lut_exp + hd * (a.lut_fmul + a.lut_fadd) + a.lut_fadd + a.lut_div) + d * a.lut_fmul
+    dsp += rows * H * (a.dsp_exp + hd * (a.dsp_fmul + a.dsp_fadd) + a.dsp_fadd) + norm_mul * a.dsp_fmul
+    lut += rows * H * (a.lut_exp + hd * (a.lut_fmul + a.lut_fadd) + a.lut_fadd) + H * a.lut_div
+    lut += norm_mul * a.lut_fmul
     lut += d * acc_bits * a.lut_per_acc_bit
     # Layer norm (two instances): the d elements of a token in d/ln_par cycles; per element lane
     # 5 adds/subtracts and 3 multiplies, per instance a divider, a sqrt and two float divisions.

@@ -122,3 +122,13 @@ def test_readme_figures_are_the_command_output():
     """hls/README.md's estimate section is what `python hls/cycle_model.py --write-readme` writes now."""
     readme = (REPO / "hls" / "README.md").read_text()
     assert fc.with_report(readme, fc.report(fc.configurations())) == readme
+
+
+def test_derived_constants_are_read_from_the_config_struct(hls_copy):
+    """decoder_config's row_par (two rows of the weighted sum per cycle) comes from qk_decoder.h."""
+    cfg = fc.Config(QUADROTOR, par=32, par_out=16)
+    two = fc.estimate(QUADROTOR, cfg=cfg, kernel=fc.read_kernel(hls_copy))
+    edit(hls_copy, "include/qk_decoder.h", "row_par = QK_SEQ_LEN >= 32 ? 2 : 1;", "row_par = 1;")
+    one = fc.estimate(QUADROTOR, cfg=cfg, kernel=fc.read_kernel(hls_copy))
+    assert one["per_layer_cycles"]["attention"] - two["per_layer_cycles"]["attention"] == 101 * (101 - 51)
+    assert one["resources"]["dsp"] < two["resources"]["dsp"]

@@ -97,3 +97,15 @@ def test_emulation_refuses_what_it_does_not_model(tiny_model):
     h[0, 0, 0] = np.nan
     with pytest.raises(FpgaError, match="non-finite"):
         emu.decode(h)
+
+
+@needs_compiler
+def test_emulation_is_bit_identical_at_a_shipped_sequence_length(system_model):
+    """The shipped models' sequences (61, 101 tokens) take the kernel's two-rows-per-cycle weighted sum
+    (decoder_config::row_par), which the tiny model's 11 tokens do not."""
+    ap_types_or_skip()
+    h = recorded_inputs(system_model, 2)
+    cosim, emu = _pair(system_model, 12, 5)
+    want, got = cosim.decode(h), emu.decode(h)
+    assert np.array_equal(_bits(got), _bits(want)), f"max difference {np.abs(got - want).max()}"
+    cosim.close(), emu.close()
