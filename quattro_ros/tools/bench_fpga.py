@@ -236,21 +236,24 @@ def markdown(out: list, search: dict | None) -> str:
                   "success as in `quattro bench tf`). The last column re-runs the first starts of each set with "
                   "the `cosim` transport (the C simulation) and counts bit-identical trajectories. "
                   + SAFETY_NET_NOTE + "\n")
+        # A search assembled from several runs names each row's run (``v["run"]``) and describes the runs.
+        runs = search.get("runs") or {}
         rows = []
         for k, per_system in search["per_width"].items():
             for name, v in per_system.items():
+                run = (v.get("run", ""),) if runs else ()
                 if "error" in v:
-                    rows.append((k, name, "error: " + v["error"][:80], "-", "-", "-", "-", "-", "-", "-"))
+                    rows.append((k, name, "error: " + v["error"][:80], "-", "-", "-", "-", "-", "-", "-", *run))
                     continue
                 c = v.get("cosim_confirmation", {})
                 rows.append((k, name, f"{v['success']} / {v['starts']}", f"{v['iterations_mean']:.2f}",
                              f"{v['predicted_fraction']:.0%}", v["fallbacks"], f"{v['cost_total']:.1f}",
                              f"{v['worst_final_error']:.1e}", f"{v['wall_s']:.0f}",
                              f"{c['identical_trajectories']} / {c['starts']}" if "starts" in c else
-                             c.get("error", "-")))
+                             c.get("error", "-"), *run))
         md.append(table(["width", "system", "success / starts", "iters/solve", "predicted iterations",
                          "fallbacks to exact", "closed-loop cost (sum)", "worst final error",
-                         "wall s", "cosim: identical / re-run"], rows))
+                         "wall s", "cosim: identical / re-run"] + (["run"] if runs else []), rows))
         md.append(f"\nSmallest width passing every start of both systems: "
                   f"**{search['smallest_passing'] or 'none of the widths run'}** (with the safety net's help). "
                   f"Smallest width that also keeps iLQR-TF's quality (every start passes, closed-loop cost at most "
@@ -258,4 +261,6 @@ def markdown(out: list, search: dict | None) -> str:
                   f"**{search.get('smallest_keeping_quality') or 'none of the widths run'}**.")
         if search.get("machine"):
             md.append(f"\nClosed-loop width search run: {machine_line(search['machine'])}")
+        for label_, run in runs.items():
+            md.append(f"\nRun {label_}: {run if isinstance(run, str) else machine_line(run)}")
     return "\n".join(md)
