@@ -49,13 +49,15 @@ namespace qk {
 //   static const unsigned seq_len, d_model, n_head, head_dim;
 //   static const unsigned triangle;    // seq_len * (seq_len + 1) / 2, the causal (i, j) pairs
 //   static const unsigned row_par;     // query rows of the weighted sum per cycle
-//   static const unsigned norm_reuse;  // cycles per row of the normalisation (head_dim / norm_reuse multipliers a head)
+//   static const unsigned norm_reuse;  // cycles per row of the normalisation
+//                                      // (head_dim / norm_reuse multipliers per head)
 // };
 template <class CFG>
 void causal_attention(const data_t qkv[CFG::seq_len][3 * CFG::d_model],
                       data_t out[CFG::seq_len][CFG::d_model]) {
     static_assert(CFG::head_dim * CFG::n_head == CFG::d_model, "d_model must be n_head * head_dim");
-    static_assert(CFG::seq_len >= 8 * CFG::row_par, "the weighted sum relies on >= 8 iterations between updates of a row");
+    static_assert(CFG::seq_len >= 8 * CFG::row_par,
+                  "the weighted sum relies on >= 8 iterations between updates of a row");
     static_assert(CFG::triangle * 2 == CFG::seq_len * (CFG::seq_len + 1), "triangle must be L (L + 1) / 2");
     const nl_t scale = nl_t(1) / QK_SQRT(nl_t(CFG::head_dim));
     static nl_t score[CFG::n_head][CFG::seq_len][CFG::seq_len];

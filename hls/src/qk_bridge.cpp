@@ -51,7 +51,8 @@ QK_EXPORT long qk_weight_words(void) { return static_cast<long>(qk::kWeightWords
 
 QK_EXPORT const char *qk_build_info(void) {
 #if defined(QK_FIXED) && QK_FIXED
-    return "quattro decoder C-sim, ap_fixed<" QK_STR(QK_W) "," QK_STR(QK_I) ">, par " QK_STR(QK_PAR) "x" QK_STR(QK_PAR_OUT);
+    return "quattro decoder C-sim, ap_fixed<" QK_STR(QK_W) "," QK_STR(QK_I) ">, par " QK_STR(QK_PAR) "x" QK_STR(
+        QK_PAR_OUT);
 #else
     return "quattro decoder C-sim, float, par " QK_STR(QK_PAR) "x" QK_STR(QK_PAR_OUT);
 #endif

@@ -157,7 +157,9 @@ class Kernel:
     constants: list     # (name, expression) of qk_decoder.h's decoder_config, in order
 
 
-_FOR = re.compile(r"for\s*\(\s*unsigned\s+(\w+)\s*=\s*[^;]+;\s*\w+\s*(<=?)\s*([^;]+);\s*(?:\+\+\w+|\w+\s*\+=\s*([^)]+))\)")
+_FOR = re.compile(r"for\s*\(\s*unsigned\s+(\w+)\s*=\s*[^;]+;"      # for (unsigned i = ...;
+                  r"\s*\w+\s*(<=?)\s*([^;]+);"                       # i < BOUND;
+                  r"\s*(?:\+\+\w+|\w+\s*\+=\s*([^)]+))\)")            # ++i or i += STEP)
 _PRAGMA = re.compile(r"#pragma\s+HLS\s+(.*)")
 _PART = re.compile(r"ARRAY_(PARTITION|RESHAPE)\s+variable\s*=\s*(\w+)\s+(?:cyclic\s+factor\s*=\s*(\S+)|complete)"
                    r"(?:\s+dim\s*=\s*(\d+))?")

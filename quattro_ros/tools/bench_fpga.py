@@ -202,7 +202,8 @@ def markdown(out: list, search: dict | None) -> str:
     md = ["## FPGA kernel (no board: C simulation, emulation and estimates)\n",
           "`quattro bench fpga`. The C simulation is the HLS C++ compiled with g++ -O3 and run on this CPU: "
           "its wall time is a SIMULATION, not FPGA latency. Cycle counts are an ESTIMATE from loop trip counts "
-          "and pragmas read from the kernel sources (quattro_ros/inference/fpga_cycles.py), not synthesis results. The emulation "
+          "and pragmas read from the kernel sources (quattro_ros/inference/fpga_cycles.py), not synthesis "
+          "results. The emulation "
           "(`fpga_transport=emulate`, quattro_ros/inference/fpga_emulation.py) recomputes the ap_fixed C "
           "simulation's arithmetic in numpy/numba; the column 'emulation = C-sim' says whether its outputs "
           "were bit-identical to the C simulation's on the inputs of that row.\n"]

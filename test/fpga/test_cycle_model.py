@@ -43,7 +43,8 @@ def test_linear_cycles_are_trip_counts_times_the_ii_read_from_the_pragma(hls_cop
     base = fc.estimate(CARTPOLE, a, cfg, fc.read_kernel(hls_copy))["per_layer_cycles"]["in_proj"]
     depth = a.fixed_mul + fc.adder_tree(128) + 2
     assert base == a.call_overhead + 61 * (384 // 16) * (128 // 32) + depth
-    edit(hls_copy, "include/qk_linear.h", "#pragma HLS PIPELINE II = CFG::reuse", "#pragma HLS PIPELINE II = 2 * CFG::reuse")
+    edit(hls_copy, "include/qk_linear.h", "#pragma HLS PIPELINE II = CFG::reuse",
+         "#pragma HLS PIPELINE II = 2 * CFG::reuse")
     doubled = fc.estimate(CARTPOLE, a, cfg, fc.read_kernel(hls_copy))["per_layer_cycles"]["in_proj"]
     assert doubled - base == 61 * 24 * 4
 
@@ -72,7 +73,8 @@ def test_every_array_read_in_a_pipeline_is_partitioned_for_its_ii(par, par_out):
 
 
 def test_missing_layernorm_partition_is_found(hls_copy):
-    edit(hls_copy, "src/qk_decoder.cpp", "#pragma HLS ARRAY_PARTITION variable = g_norm1_w cyclic factor = QK_LN_PAR dim = 2\n", "")
+    edit(hls_copy, "src/qk_decoder.cpp",
+         "#pragma HLS ARRAY_PARTITION variable = g_norm1_w cyclic factor = QK_LN_PAR dim = 2\n", "")
     problems = fc.partition_problems(fc.read_kernel(hls_copy), fc.Config(CARTPOLE, par=32, par_out=16))
     assert problems and all("g_norm1_w (gamma)" in p for p in problems)
 
