@@ -103,6 +103,25 @@ class OurStateResidual(crocoddyl.ResidualModelAbstract):
         OurStateResidual.seconds += time.perf_counter() - t0
 
 
+class CartActuation(crocoddyl.ActuationModelAbstract):
+    """tau = [u, 0]: only the cart is actuated (a zero-width box on a pole torque stalls BoxFDDP)."""
+
+    def __init__(self, state):
+        crocoddyl.ActuationModelAbstract.__init__(self, state, 1)
+
+    def calc(self, data, x, u):
+        data.tau[:] = [u[0], 0.0]
+
+    def calcDiff(self, data, x, u):
+        data.dtau_du[0] = 1.0  # a [2, 1] matrix, seen from Python as a vector
+
+    def commands(self, data, x, tau):
+        data.u[:] = tau[:1]
+
+    def torqueTransform(self, data, x, u):
+        data.Mtau[0] = 1.0
+
+
 def cartpole_model(system):
     mc, mp, l, _ = (float(v) for v in system.params[:4])
     model = pin.Model()
@@ -114,9 +133,7 @@ def cartpole_model(system):
                             pin.SE3.Identity())
     model.gravity.linear = np.array([0.0, 0.0, -float(system.params[3])])
     state = crocoddyl.StateMultibody(model)
-    actuation = crocoddyl.ActuationModelFull(state)
-    lb, ub = np.array([system.u_min[0], 0.0]), np.array([system.u_max[0], 0.0])
-    return state, actuation, CartpoleCoordinates(), lb, ub
+    return state, CartActuation(state), CartpoleCoordinates(), system.u_min.copy(), system.u_max.copy()
 
 
 def quadrotor_model(system):
@@ -125,6 +142,7 @@ def quadrotor_model(system):
     root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
     model.appendBodyToJoint(root, pin.Inertia(body["mass"], np.zeros(3), np.diag(body["inertia"])),
                             pin.SE3.Identity())
+    model.addJointFrame(root)
     model.gravity.linear = np.array([0.0, 0.0, -GRAVITY])
     state = crocoddyl.StateMultibody(model)
     # A clockwise thruster's reaction torque is +c about body z in Crocoddyl; the MJCF's sign picks the type.
@@ -163,35 +181,24 @@ class CrocoddylMPC(PeerController):
 
     name = "crocoddyl"
 
-    def __init__(self, ocp: OCP, max_iterations: int = 10, th_stop: float = 1e-5):
+    def __init__(self, ocp: OCP, max_iterations: int = 10, th_stop: float = 1e-5, native: bool = True):
         super().__init__(ocp)
         s, T, c = ocp.system, ocp.horizon, ocp.cost
         self.state, actuation, self.coords, lb, ub = MODELS[s.name](s)
-        nu = actuation.nu
-        self.nu_extra = nu - s.m  # the cart-pole's unactuated pole torque
-        u_ref = np.concatenate([s.u_goal, np.zeros(self.nu_extra)])
-        R = np.zeros(nu)
-        R[:s.m] = np.diag(c.R)
-        R[s.m:] = np.diag(c.R).min()  # the pole torque is boxed to 0; a weight keeps Quu positive
-        self.residuals = []
+        self.native = native
+        self.references = []  # per node: the residuals whose reference follows Xref
         running = []
         for _ in range(T):
-            costs = crocoddyl.CostModelSum(self.state, nu)
+            costs = crocoddyl.CostModelSum(self.state, s.m)
             costs.addCost("u", crocoddyl.CostModelResidual(
-                self.state, crocoddyl.ActivationModelWeightedQuad(R / s.dt),
-                crocoddyl.ResidualModelControl(self.state, u_ref)), 1.0)
-            if s.name == "cartpole":
-                res = crocoddyl.ResidualModelState(self.state, self.coords.to_croc(s.x_goal), nu)
-                act = crocoddyl.ActivationModelWeightedQuad(self.coords.to_croc(np.diag(c.Q)) / s.dt)
-            else:
-                res = OurStateResidual(self.state, nu, self.coords, np.diag(np.sqrt(np.diag(c.Q) / s.dt)), s.x_goal)
-                act = crocoddyl.ActivationModelQuad(s.n)
-            self.residuals.append(res)
-            costs.addCost("x", crocoddyl.CostModelResidual(self.state, act, res), 1.0)
+                self.state, crocoddyl.ActivationModelWeightedQuad(np.diag(c.R) / s.dt),
+                crocoddyl.ResidualModelControl(self.state, s.u_goal)), 1.0)
+            for key, activation, residual in self._state_costs(s, c.Q):
+                costs.addCost(key, crocoddyl.CostModelResidual(self.state, activation, residual), 1.0)
             running.append(self._integrated(actuation, costs, lb, ub, s.dt))
-        costs = crocoddyl.CostModelSum(self.state, nu)
-        res = OurStateResidual(self.state, nu, self.coords, np.linalg.cholesky(c.Qf).T, s.x_goal)
-        self.residuals.append(res)
+        costs = crocoddyl.CostModelSum(self.state, s.m)
+        res = OurStateResidual(self.state, s.m, self.coords, np.linalg.cholesky(c.Qf).T, s.x_goal)
+        self.references.append([res])
         costs.addCost("x", crocoddyl.CostModelResidual(self.state, crocoddyl.ActivationModelQuad(s.n), res), 1.0)
         terminal = self._integrated(actuation, costs, lb, ub, 0.0)
         self.problem = crocoddyl.ShootingProblem(self.coords.to_croc(s.x_goal), running, terminal)
@@ -199,6 +206,30 @@ class CrocoddylMPC(PeerController):
         self.solver.th_stop = th_stop
         self.max_iterations = max_iterations
         self._xs = self._us = None
+
+    def _state_costs(self, s, Q):
+        """(name, activation, residual) of one node's running state cost, weights divided by dt."""
+        w = np.diag(Q) / s.dt
+        nu = s.m
+        if s.name == "cartpole":  # a Euclidean state: Crocoddyl's state residual is ours, reordered
+            res = crocoddyl.ResidualModelState(self.state, self.coords.to_croc(s.x_goal), nu)
+            self.references.append([res])
+            return [("x", crocoddyl.ActivationModelWeightedQuad(self.coords.to_croc(w)), res)]
+        if not self.native:
+            res = OurStateResidual(self.state, nu, self.coords, np.diag(np.sqrt(w)), s.x_goal)
+            self.references.append([res])
+            return [("x", crocoddyl.ActivationModelQuad(s.n), res)]
+        # Native residuals: world position and world-frame velocities are ours exactly (the rate
+        # weights are equal, so world and body rates cost the same); the attitude term weighs the
+        # rotation vector log(R) instead of the Euler angles, equal to first order.
+        fid = self.state.pinocchio.getFrameId("root_joint")
+        pos = crocoddyl.ResidualModelFrameTranslation(self.state, fid, s.x_goal[:3], nu)
+        vel = crocoddyl.ResidualModelFrameVelocity(self.state, fid, pin.Motion.Zero(), pin.LOCAL_WORLD_ALIGNED, nu)
+        rot = crocoddyl.ResidualModelFrameRotation(self.state, fid, np.eye(3), nu)
+        self.references.append([pos, vel])
+        return [("p", crocoddyl.ActivationModelWeightedQuad(w[0:3]), pos),
+                ("v", crocoddyl.ActivationModelWeightedQuad(np.concatenate([w[3:6], w[9:12]])), vel),
+                ("R", crocoddyl.ActivationModelWeightedQuad(w[6:9]), rot)]
 
     def _integrated(self, actuation, costs, lb, ub, dt):
         dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(self.state, actuation, costs)
@@ -211,11 +242,16 @@ class CrocoddylMPC(PeerController):
         self._xs = self._us = None
 
     def _set_reference(self, Xref):
-        for t, res in enumerate(self.residuals):
-            if isinstance(res, OurStateResidual):
-                res.s_ref = Xref[t]
-            else:
-                res.reference = self.coords.to_croc(Xref[t])
+        for r, residuals in zip(Xref, self.references):
+            for res in residuals:
+                if isinstance(res, OurStateResidual):
+                    res.s_ref = r
+                elif isinstance(res, crocoddyl.ResidualModelState):
+                    res.reference = self.coords.to_croc(r)
+                elif isinstance(res, crocoddyl.ResidualModelFrameTranslation):
+                    res.reference = r[:3]
+                else:
+                    res.reference = pin.Motion(r[3:6], np.zeros(3))
 
     def _solve(self, x0, Xref, shift):
         s = self.ocp.system
@@ -226,7 +262,7 @@ class CrocoddylMPC(PeerController):
             U = self.ocp.Uref
             X = self.ocp.model.rollout(x0, U)
             xs = [self.coords.to_croc(x) for x in X]
-            us = [np.concatenate([u, np.zeros(self.nu_extra)]) for u in U]
+            us = list(U)
         else:
             xs = list(shift_stages(np.array(self._xs), shift))
             us = list(shift_stages(np.array(self._us), shift))
@@ -234,7 +270,7 @@ class CrocoddylMPC(PeerController):
         python_s = OurStateResidual.seconds
         self.solver.solve(xs, us, self.max_iterations, False)
         self._xs, self._us = [np.array(x) for x in self.solver.xs], [np.array(u) for u in self.solver.us]
-        U = np.array(self._us)[:, :s.m]
+        U = np.array(self._us)
         converged = self.solver.stop <= self.solver.th_stop
         return U, self.solver.cost, self.solver.iter, converged, \
             {"python_residual_ms": (OurStateResidual.seconds - python_s) * 1e3}

@@ -43,7 +43,7 @@ class OSQPDirect:
 
     name = "osqp"
 
-    def __init__(self, ocp: OCP, eps: float = 1e-5, max_iter: int = 4000):
+    def __init__(self, ocp: OCP, eps: float = 1e-5, max_iter: int = 20000):
         import osqp
         s, T = ocp.system, ocp.horizon
         n, m = s.n, s.m
@@ -130,7 +130,7 @@ class CvxpyQP:
 
     WARM = ("OSQP", "SCS")
 
-    def __init__(self, ocp: OCP, solver: str, eps: float = 1e-5):
+    def __init__(self, ocp: OCP, solver: str, eps: float = 1e-5, max_iter: int = 20000):
         import cvxpy as cp
         s, T, c = ocp.system, ocp.horizon, ocp.cost
         n, m = s.n, s.m
@@ -154,7 +154,7 @@ class CvxpyQP:
         self.problem = cp.Problem(cp.Minimize(objective), cons)
         if not self.problem.is_dpp():
             raise RuntimeError("the CVXPY problem is not DPP: every solve would recompile it")
-        self.options = {"OSQP": {"eps_abs": eps, "eps_rel": eps, "max_iter": 4000, "polish": False},
+        self.options = {"OSQP": {"eps_abs": eps, "eps_rel": eps, "max_iter": max_iter, "polish": False},
                         "SCS": {"eps_abs": eps, "eps_rel": eps},
                         "ECOS": {}, "CLARABEL": {}}[solver]
 
@@ -220,7 +220,7 @@ class SQPController(PeerController):
             if not ok:
                 failed = True
                 break
-            accepted = False
+            accepted, best = False, np.inf
             for alpha in s.alphas:
                 Un = np.clip(U + alpha * (Uqp - U), ocp.system.u_min, ocp.system.u_max)
                 Xn = ocp.model.rollout(x0, Un)
@@ -228,8 +228,12 @@ class SQPController(PeerController):
                 if Jn < J:
                     accepted = True
                     break
+                best = min(best, Jn)
             if not accepted:
-                converged = True  # no descent along the QP step: at the optimum to within the QP's accuracy
+                # No descent along the QP's step: converged if no trial moved the cost by more than
+                # the stopping test allows, otherwise the QP's answer was too inexact to help.
+                converged = s.converged(best - J, J)
+                failed = not converged
                 break
             dJ = J - Jn
             X, U, J = Xn, Un, Jn
