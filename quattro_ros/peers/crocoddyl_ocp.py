@@ -3,8 +3,8 @@
 Models (from our own descriptions, so the peer's robot is ours):
 - cart-pole: a prismatic joint along x carrying the cart, a revolute joint about y carrying
   the pole (a uniform rod: mass and half-length from ``system.params``, inertia m l^2 / 3
-  about its centre); ``ActuationModelFull`` with the pole's torque boxed to [0, 0], so only
-  the cart is actuated and everything stays in Crocoddyl's C++;
+  about its centre); ``CartActuation`` drives the cart only (a small Python actuation model:
+  boxing a pole torque to [0, 0] instead stalls BoxFDDP's line search);
 - quadrotor: a free-flyer with the MJCF's mass and diagonal inertia
   (``systems.quadrotor.read_mjcf``) and four ``Thruster``s at the rotor sites with the
   MJCF's yaw-torque coefficients (``ActuationModelFloatingBaseThrusters``).
@@ -13,13 +13,14 @@ Dynamics: Pinocchio's forward dynamics with its analytic derivatives, one RK4 st
 per node (``IntegratedActionModelRK``, the same discretization as ours; the quadrotor's
 RK4 runs on the Lie group, ours on Euler angles, a difference of higher order in dt).
 
-Cost: ours, in our coordinates. Crocoddyl's RK4 integrates the running cost over the four
-stages (dt (l1 + 2 l2 + 2 l3 + l4) / 6) where ours sums l at the knots: the running weights
-are divided by dt, and the small remaining difference is why the cost match compares our
-cost of the peer's inputs. The cart-pole's running state cost is Crocoddyl's own
-``ResidualModelState``; the quadrotor's (Euler angles, world-frame velocity) and every
-terminal cost (the full LQR matrix) go through ``OurStateResidual``, a Python residual with
-its analytic Jacobian, whose time per solve the bench reports separately.
+Cost: ours, as closely as Crocoddyl's own residuals allow. Its RK4 integrates the running
+cost over the four stages (dt (l1 + 2 l2 + 2 l3 + l4) / 6) where ours sums l at the knots:
+the running weights are divided by dt, and the small remaining difference is why the cost
+match compares our cost of the peer's inputs. Running state costs are Crocoddyl's own
+residuals: the cart-pole's state residual (exactly ours, reordered); the quadrotor's world
+position and world-frame velocities (exactly ours) and its rotation vector log(R) in place of
+our Euler angles (equal to first order). The terminal cost (the full LQR matrix, in our
+coordinates) is ``OurStateResidual``, a Python residual with its analytic Jacobian.
 """
 from __future__ import annotations
 
@@ -158,8 +159,8 @@ MODELS = {"cartpole": cartpole_model, "quadrotor": quadrotor_model}
 
 def self_check(tol: float = 1e-8) -> str | None:
     """None if Crocoddyl's forward dynamics agree with Pinocchio's ABA on Pinocchio's sample
-    manipulator, else why not. (The PyPI wheels libcrocoddyl 3.2.1 and libpinocchio 4.1.0,
-    which pip pairs, disagree here: a binary mismatch between the two libraries.)"""
+    manipulator, else why not. (crocoddyl 3.2.1 with pin 4.1.0, the pair pip picks without
+    the extra's pins, disagree here: a binary mismatch between the two wheels.)"""
     model = pin.buildSampleModelManipulator()
     state = crocoddyl.StateMultibody(model)
     actuation = crocoddyl.ActuationModelFull(state)
@@ -181,11 +182,10 @@ class CrocoddylMPC(PeerController):
 
     name = "crocoddyl"
 
-    def __init__(self, ocp: OCP, max_iterations: int = 10, th_stop: float = 1e-5, native: bool = True):
+    def __init__(self, ocp: OCP, max_iterations: int = 10, th_stop: float = 1e-5):
         super().__init__(ocp)
         s, T, c = ocp.system, ocp.horizon, ocp.cost
         self.state, actuation, self.coords, lb, ub = MODELS[s.name](s)
-        self.native = native
         self.references = []  # per node: the residuals whose reference follows Xref
         running = []
         for _ in range(T):
@@ -215,10 +215,6 @@ class CrocoddylMPC(PeerController):
             res = crocoddyl.ResidualModelState(self.state, self.coords.to_croc(s.x_goal), nu)
             self.references.append([res])
             return [("x", crocoddyl.ActivationModelWeightedQuad(self.coords.to_croc(w)), res)]
-        if not self.native:
-            res = OurStateResidual(self.state, nu, self.coords, np.diag(np.sqrt(w)), s.x_goal)
-            self.references.append([res])
-            return [("x", crocoddyl.ActivationModelQuad(s.n), res)]
         # Native residuals: world position and world-frame velocities are ours exactly (the rate
         # weights are equal, so world and body rates cost the same); the attitude term weighs the
         # rotation vector log(R) instead of the Euler angles, equal to first order.

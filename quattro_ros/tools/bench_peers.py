@@ -189,7 +189,59 @@ def plot(results, path: Path) -> None:
     plt.close(fig)
 
 
-def markdown(match, results, skipped, args) -> str:
+NOTES = """How each peer was set up (what makes the comparison fair, and where it is not):
+
+- QP peers run SQP per control period: linearize our RK4 model (our analytic Jacobians, timed as part of
+  the solve) about the rollout of the current inputs, solve the QP, line search on our nonlinear cost with
+  iLQR's step sizes, stop with iLQR's test (|dJ| <= max(1e-4 |J|, 1e-5)) or after 10 QPs (iLQR's
+  max_iterations). QP tolerances 1e-5 (1e-7 in the cost match). `osqp` is OSQP on its own sparse matrices,
+  set up once, updated with `update(Ax=...)` and warm-started from the previous primal and dual solution
+  shifted by the elapsed steps; `osqp-rti` is the same with one QP per period (real-time iteration: cheaper,
+  not converged). `cvxpy-*` is one DPP problem compiled once; OSQP and SCS get CVXPY's warm start (the
+  previous, unshifted solution); ECOS and Clarabel are interior-point solvers without one.
+- CasADi: multiple shooting on CasADi's restatement of our ODE with the same RK4 step (checked equal to our
+  model in test/peers), derivatives by CasADi's AD evaluated in its virtual machine (compiling them with gcc
+  -O1 took more than 10 minutes for the quadrotor here, so no code generation); IPOPT (MUMPS) and Fatrop,
+  tolerance 1e-6, warm-started from the shifted primal solution and multipliers (IPOPT with
+  `warm_start_init_point`).
+- Crocoddyl 3.1.0 (pin 3.8.0): BoxFDDP, at most 10 iterations, `th_stop` 1e-5, warm-started from the
+  shifted (xs, us). Differences from our problem: RK4 integrates the running cost over its stages; the
+  quadrotor's running attitude cost is on log(R) instead of Euler angles; the cart-pole's actuation and the
+  terminal costs are small Python models (Crocoddyl calls back into Python at every node).
+- Not compared here: acados and MuJoCo MPC. `pip download --no-deps` of `acados`, `acados_template`,
+  `mujoco_mpc` and `mjpc` finds no distribution on the package index reachable from this machine (both are
+  built from source with their own toolchains)."""
+
+
+def summary(match, results) -> str:
+    """What the tables say, in numbers: the cost match and, per case, the fastest peer against iLQR."""
+    lines = []
+    for name in dict.fromkeys(r["system"] for r in match):
+        peers = [r for r in match if r["system"] == name and r["solver"] != "ilqr"]
+        states = sorted({r["state"] for r in peers})
+        within = [i for i in states if all(abs(r["gap"]) <= MATCH_TOLERANCE for r in peers if r["state"] == i)]
+        below = [i for i in states if all(r["gap"] < -1e-3 for r in peers if r["state"] == i)]
+        line = f"- cost match, {name}: every peer within 1 % of exact iLQR at {len(within)} of {len(states)} states"
+        if below:
+            line += (f"; at state(s) {', '.join(map(str, below))} every peer is below iLQR (by up to "
+                     f"{-100 * min(r['gap'] for r in peers if r['state'] in below):.2f} %): there our iLQR stops "
+                     "short of the constrained optimum, not the peers")
+        lines.append(line + ".")
+    for case in dict.fromkeys(r["case"] for r in results):
+        rows = [r for r in results if r["case"] == case]
+        ilqr = next(r for r in rows if r["solver"] == "ilqr")
+        peers = [r for r in rows if r["solver"] not in {b for b, _, _ in OURS}]
+        fair = [r for r in peers if r["cost_vs_ilqr"] <= 1.01]
+        if not fair:
+            continue
+        best = min(fair, key=lambda r: r["solve_ms_median"])
+        lines.append(f"- {case}: exact iLQR {ilqr['solve_ms_median']:.3f} ms per period (median); fastest peer at "
+                     f"equal closed-loop cost (within 1 %) {best['solver']} {best['solve_ms_median']:.3f} ms, "
+                     f"{best['solve_ms_median'] / ilqr['solve_ms_median']:.1f}x iLQR's time.")
+    return "\n".join(lines)
+
+
+def markdown(match, results, skipped, count) -> str:
     mrows = [(r["system"], r["state"], r["solver"], f"{r['cost']:.6f}", f"{r['own_cost']:.6f}",
               f"{100 * r['gap']:+.4f} %", r["iterations"]) for r in match]
     bases = [b for b, _, _ in OURS]
@@ -199,21 +251,36 @@ def markdown(match, results, skipped, args) -> str:
               " / ".join(f"{r[f'time_vs {b}']:.2f}" if f"time_vs {b}" in r else "-" for b in bases))
              for r in results]
     skip = "".join(f"\n- {k}: {v}" for k, v in skipped.items()) or " none"
-    return (f"## Peers on the same problems\n\n`quattro bench peers --starts {args.starts}`: the cart-pole (T=30) and "
+    return (f"## Peers on the same problems\n\n`quattro bench peers --starts {count}`: the cart-pole (T=30) and "
             "quadrotor (T=50) MPC problems of our controllers (same RK4 model, dt, weights, LQR terminal cost, "
             "input limits, reference) given to other solvers.\n\n"
-            f"Same problem first: from the same cold start (inputs u_goal), each peer solved to tight tolerances; "
-            "'our cost' is our cost J of its inputs rolled out in our model, 'own' the peer's own objective, "
-            "gap = our cost / exact iLQR's optimum - 1 (must be under 1 %).\n\n"
+            + summary(match, results) + "\n\n"
+            f"Same problem first: from the same cold start (inputs u_goal) at the first {MATCH_STATES} starts of "
+            "each set, each peer solved to tight tolerances; 'our cost' is our cost J of its inputs rolled out in "
+            "our model, 'own' the peer's own objective, gap = our cost / exact iLQR's optimum - 1.\n\n"
             + table(["system", "state", "solver", "our cost", "own objective", "gap", "iterations"], mrows)
-            + "\n\nClosed loop in MuJoCo, one solve per control period (cart-pole 10 ms, quadrotor 20 ms), every "
-            "solver on a start before the next start; time per period = the whole solve call (reference, "
-            "linearization, modelling layer, solver). Iterations: iLQR iterations, QPs per period (SQP), IPOPT / "
-            "Fatrop iterations. Cost: sum over runs of the closed-loop cost (1/2 |x - r|^2_Q + 1/2 |u - u_ref|^2_R "
-            "per control instant).\n\n"
+            + f"\n\nClosed loop in MuJoCo from the first {count} starts of each correctness set (cart-pole 5 s, "
+            "quadrotor 6 s) and one figure-eight lap (8 s from hover), one solve per control period (cart-pole "
+            "10 ms, quadrotor 20 ms), every solver on a start before the next start; time per period = the whole "
+            "solve call (reference, linearization, modelling layer, solver). Iterations: iLQR / FDDP iterations, "
+            "QPs per period (SQP), IPOPT / Fatrop iterations. Cost: sum over runs of the closed-loop cost "
+            "(1/2 |x - r|^2_Q + 1/2 |u - u_ref|^2_R per control instant). iLQR-TF uses the shipped models "
+            "(torch).\n\n"
             + table(["case", "solver", "solves", "ms median / p99", "iters", "closed-loop cost (vs ilqr)", "success",
                      "unconverged solves", "time vs " + " / ".join(bases)], crows)
-            + f"\n\nSkipped here:{skip}\n\n![solve time vs closed-loop cost](bench_results/peers.png)")
+            + f"\n\n{NOTES}\n\nSkipped in this run:{skip}\n\n"
+            "![solve time per period vs closed-loop cost](bench_results/peers.png)")
+
+
+def render(path: Path = Path("bench_results/peers.json")) -> str:
+    """The BENCHMARKS.md section again from a saved run (no solving)."""
+    from .benchmarks_md import machine_line, write_section
+    out = json.loads(path.read_text())
+    count = max(r["runs"] for r in out["results"] if r["case"] != "figure8")
+    md = markdown(out["match"], out["results"], out["skipped"], count)
+    plot(out["results"], path.with_suffix(".png"))
+    write_section("peers", md + "\n\n" + machine_line(out["machine"]))
+    return md
 
 
 def run_suite(args) -> dict:
@@ -243,13 +310,14 @@ def run_suite(args) -> dict:
         (out_dir / "peers_partial.json").write_text(json.dumps({"match": match, "results": results}, default=float))
     plot(results, out_dir / "peers.png")
     return {"match": match, "results": results, "skipped": skipped, "match_failures": len(bad),
-            "markdown": markdown(match, results, skipped, args)}
+            "markdown": markdown(match, results, skipped, count)}
 
 
 def configure(p):
     from .bench import configure as bench_configure
     bench_configure(p)
     p.add_argument("--peers", nargs="+", default=None, choices=list(PEERS) + ["osqp-rti"])
+    p.add_argument("--render", action="store_true", help="rewrite the BENCHMARKS.md section from bench_results/peers.json")
 
 
 def main(argv=None) -> int:
@@ -259,6 +327,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="bench_peers")
     configure(p)
     args = p.parse_args(["peers"] + (sys.argv[1:] if argv is None else argv))
+    if args.render:
+        print(render(Path(args.out_dir) / "peers.json"))
+        return 0
     return run(args)
 
 
