@@ -68,14 +68,42 @@ _CHOICES = ("rclpy", "dds")
 _init_argv = None
 
 
+_rclpy_probe: tuple[bool, str] | None = None
+
+
+def rclpy_status() -> tuple[bool, str]:
+    """(usable, why not): rclpy and the message packages the graph uses import in this Python.
+
+    A sourced ROS 2 puts rclpy on ``PYTHONPATH`` for every Python, but its compiled message packages
+    only load in the Python and numpy they were built for (Jazzy's: numpy 1.x); elsewhere importing
+    them fails, and the DDS middleware is the one that works.
+    """
+    global _rclpy_probe
+    if _rclpy_probe is None:
+        if importlib.util.find_spec("rclpy") is None:
+            _rclpy_probe = (False, "rclpy is not importable (no ROS 2 sourced)")
+        else:
+            try:
+                import rclpy  # noqa: F401
+                from sensor_msgs.msg import JointState  # noqa: F401 - a compiled message package
+                _rclpy_probe = (True, "")
+            except Exception as exc:  # noqa: BLE001 - any import failure means: not usable here
+                import numpy
+                _rclpy_probe = (False, f"rclpy is on the path but does not load in this Python "
+                                       f"({type(exc).__name__}: {exc}; numpy {numpy.__version__} here, ROS 2 "
+                                       f"Jazzy's packages are built against numpy 1.x)")
+    return _rclpy_probe
+
+
 def backend_name() -> str:
-    """The middleware in use: ``QUATTRO_MIDDLEWARE``, else rclpy if importable, else dds."""
+    """The middleware in use: ``QUATTRO_MIDDLEWARE``, else rclpy if it loads here (:func:`rclpy_status`),
+    else dds."""
     chosen = os.environ.get("QUATTRO_MIDDLEWARE", "").strip().lower()
     if chosen:
         if chosen not in _CHOICES:
             raise ValueError(f"QUATTRO_MIDDLEWARE={chosen!r}: expected one of {_CHOICES}")
         return chosen
-    return "rclpy" if importlib.util.find_spec("rclpy") is not None else "dds"
+    return "rclpy" if rclpy_status()[0] else "dds"
 
 
 def _impl():
@@ -112,4 +140,4 @@ def create_node(name: str, namespace: str | None = None, argv=None, domain_id: i
     return cls(name, namespace=namespace, argv=argv if argv is not None else _init_argv, domain_id=domain_id)
 
 
-__all__ = ["backend_name", "create_node", "init", "ok", "shutdown"]
+__all__ = ["backend_name", "create_node", "init", "ok", "rclpy_status", "shutdown"]

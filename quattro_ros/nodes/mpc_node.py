@@ -42,12 +42,15 @@ import numpy as np
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.inference import fpga_params
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
+from quattro_ros.control.settings import SolverSettings
 from quattro_ros.nodes.records import Ring, RunningMean, percentiles
 from quattro_ros.systems import SYSTEMS
 
 BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
 TRANSPORTS = ("cosim", "pynq", "xrt", "emulate")
 RELOAD_ON = ("solver", "inference_backend", "model_path", "fpga_transport", *fpga_params.FPGA_PARAMETER_NAMES)
+
+_SOLVER = SolverSettings()    # the solver parameters' defaults are the solver's own
 
 PARAMETERS = (
     Param("system", "cartpole", "system to control", read_only=True, choices=SYSTEMS),
@@ -65,9 +68,10 @@ PARAMETERS = (
     *(Param(name, default, description, choices=choices, value_range=value_range)
       for name, default, description, choices, value_range, _keyword in fpga_params.FPGA_PARAMETERS),
     Param("model_path", "", "checkpoint directory ('' = the shipped models/<system>)"),
-    Param("max_iterations", 10, "iLQR iterations per solve", value_range=(1, 1000, 1)),
-    Param("tolerance", 1e-4, "relative cost change that ends the iterations", value_range=(1e-12, 1.0)),
-    Param("predictor_budget_ms", 0.0, "discard predictions slower than this (0 = no budget)",
+    Param("max_iterations", _SOLVER.max_iterations, "iLQR iterations per solve", value_range=(1, 1000, 1)),
+    Param("tolerance", _SOLVER.tolerance, "relative cost change that ends the iterations",
+          value_range=(1e-12, 1.0)),
+    Param("predictor_budget_ms", _SOLVER.predictor_budget_ms, "discard predictions slower than this (0 = no budget)",
           value_range=(0.0, 1e6)),
     Param("rate_hz", 0.0, "solve rate on ROS time (0 = solve on each state message)", read_only=True,
           value_range=(0.0, 10000.0)),

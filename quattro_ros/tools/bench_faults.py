@@ -13,7 +13,6 @@ each at another fault time. The property holds only if every run holds.
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import os
 import signal
 import subprocess
@@ -33,7 +32,8 @@ FAULT_TIMES = (0.2, 0.5, 1.0, 0.3, 2.0, 0.7, 1.5, 0.4)   # s of sim time, one pe
 
 
 def middlewares() -> list[str]:
-    return ["dds"] + (["rclpy"] if importlib.util.find_spec("rclpy") is not None else [])
+    from quattro_ros.middleware import rclpy_status
+    return ["dds"] + (["rclpy"] if rclpy_status()[0] else [])
 
 
 @contextlib.contextmanager

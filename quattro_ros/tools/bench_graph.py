@@ -50,14 +50,15 @@ def _pct(a, q) -> float:
     return float(np.percentile(a, q)) if len(a) else float("nan")
 
 
-def graph_overhead(samples: int = OVERHEAD_SAMPLES, tmp: Path | None = None, monitor: bool = False) -> dict:
+def graph_overhead(samples: int = OVERHEAD_SAMPLES, tmp: Path | None = None, monitor: bool = False,
+                   middleware: str = "dds") -> dict:
     import tempfile
     tmp = Path(tmp or tempfile.mkdtemp(prefix="bench-graph-"))
     sim_rec, mpc_rec = tmp / "sim.npz", tmp / "mpc.npz"
     duration = samples * 0.01
     g = Graph("cartpole", "lockstep", ["solver:=ilqr", f"sim_node:record_path:={sim_rec}",
                                        f"mpc_node:record_path:={mpc_rec}"], duration=duration, log_dir=tmp / "logs",
-              monitor=monitor)
+              monitor=monitor, middleware=middleware)
     t0 = time.monotonic()
     try:
         g.start()
@@ -74,11 +75,12 @@ def graph_overhead(samples: int = OVERHEAD_SAMPLES, tmp: Path | None = None, mon
             "solve_ms_p50": _pct(solve[:n], 50), "solve_ms_p99": _pct(solve[:n], 99),
             "mpc_callback_ms_p50": _pct(callback[:n], 50),
             "overhead_ms_p50": _pct(overhead, 50), "overhead_ms_p99": _pct(overhead, 99),
-            "overhead_ms_max": float(overhead.max()) if n else float("nan"), "wall_s": wall, "monitor": monitor}
+            "overhead_ms_max": float(overhead.max()) if n else float("nan"), "wall_s": wall, "monitor": monitor,
+            "middleware": middleware}
 
 
-def sustained(system: str, solver: str, duration: float, extra=()) -> dict:
-    g = Graph(system, "realtime", [f"solver:={solver}", *extra], duration=duration)
+def sustained(system: str, solver: str, duration: float, extra=(), middleware: str = "dds") -> dict:
+    g = Graph(system, "realtime", [f"solver:={solver}", *extra], duration=duration, middleware=middleware)
     try:
         g.start()
         g.wait_for(lambda: g.sim_time() >= 0, 300, "the first state")
@@ -93,7 +95,7 @@ def sustained(system: str, solver: str, duration: float, extra=()) -> dict:
     finally:
         g.stop()
     steps = int(sim.get("steps", 0)) or 1
-    return {"system": system, "solver": solver, "rate_hz": 100, "duration_s": duration, "wall_s": wall,
+    return {"system": system, "solver": solver, "middleware": middleware, "rate_hz": 100, "duration_s": duration, "wall_s": wall,
             "periods": steps, "missed_periods": int(sim.get("missed_periods", 0)),
             "missed_pct": 100.0 * int(sim.get("missed_periods", 0)) / steps,
             "overruns": int(sim.get("overruns", 0)),
@@ -147,29 +149,32 @@ def run_suite(args) -> dict:
     duration = _duration(args)
     model = default_model_path("cartpole")
     shipped = {"path": str(model), "present": (model / "model.safetensors").exists()}
-    over = graph_overhead()
-    over_monitored = graph_overhead(monitor=True)
-    runs = [sustained("cartpole", "ilqr_tf", duration),
-            sustained("quadrotor", "ilqr", duration, ["sim_node:control_every:=10"])]
+    from .bench_faults import middlewares
+    mws = getattr(args, "middlewares", None) or middlewares()
+    overheads, runs = [], []
+    for mw in mws:              # the middlewares side by side: each measurement for each, in turn
+        overheads += [("the three nodes (lockstep)", graph_overhead(middleware=mw)),
+                      ("plus the launcher's monitor on 4 topics", graph_overhead(monitor=True, middleware=mw))]
+    for mw in mws:
+        runs += [sustained("cartpole", "ilqr_tf", duration, middleware=mw),
+                 sustained("quadrotor", "ilqr", duration, ["sim_node:control_every:=10"], middleware=mw)]
     check = launch_check()
-    rows = [(label, o["samples"], f"{o['round_trip_ms_p50']:.3f} / {o['round_trip_ms_p99']:.3f}",
+    rows = [(label, o["middleware"], o["samples"], f"{o['round_trip_ms_p50']:.3f} / {o['round_trip_ms_p99']:.3f}",
              f"{o['solve_ms_p50']:.3f} / {o['solve_ms_p99']:.3f}",
-             f"{o['overhead_ms_p50']:.3f} / {o['overhead_ms_p99']:.3f}")
-            for label, o in (("the three nodes (lockstep)", over),
-                             ("plus the launcher's monitor on 4 topics", over_monitored))]
+             f"{o['overhead_ms_p50']:.3f} / {o['overhead_ms_p99']:.3f}") for label, o in overheads]
     from .benchmarks_md import table
-    body = ("## ROS graph\n\n`quattro bench graph`: the three nodes as processes on the DDS middleware "
-            "(loopback). Overhead = simulator-timed round trip state -> command minus the MPC's solve time of "
+    body = ("## ROS graph\n\n`quattro bench graph`: the three nodes as processes on each middleware "
+            f"({', '.join(mws)}; loopback), one measurement after the other in one run. Overhead = simulator-timed round trip state -> command minus the MPC's solve time of "
             "the same state (lockstep, exact iLQR, one pair per control period). The first row is the graph "
             "alone; the second adds `quattro launch`'s monitor, a fourth process subscribed to state, command, "
             "mpc/cost and mpc/command (what any recorder or echo on those topics costs the loop on this "
             "2-core machine).\n\n"
-            + table(["measurement", "samples", "round trip ms p50 / p99", "solve ms p50 / p99",
+            + table(["measurement", "middleware", "samples", "round trip ms p50 / p99", "solve ms p50 / p99",
                      "overhead ms p50 / p99"], rows)
             + f"\n\nSustained realtime closed loop at 100 Hz, {duration:g} s each (CPU: % of one core):\n\n"
-            + table(["system", "solver (backend)", "periods", "missed %", "overruns", "solve ms p50 / p99",
-                     "CPU sim / mpc / blender %", "success"],
-                    [(r["system"], f"{r['solver']} ({r['backend']})", r["periods"], f"{r['missed_pct']:.2f}",
+            + table(["system", "middleware", "solver (backend)", "periods", "missed %", "overruns",
+                     "solve ms p50 / p99", "CPU sim / mpc / blender %", "success"],
+                    [(r["system"], r["middleware"], f"{r['solver']} ({r['backend']})", r["periods"], f"{r['missed_pct']:.2f}",
                       r["overruns"], f"{r['solve_ms_p50']:.3f} / {r['solve_ms_p99']:.3f}",
                       " / ".join(f"{r['cpu_pct'].get(n, float('nan')):.0f}" for n in NODES), r["success"])
                      for r in runs])
@@ -178,7 +183,7 @@ def run_suite(args) -> dict:
               f"{check['backend']}, {check['wall_s']:.1f} s wall for the 10 s run, exit {check['exit_code']}).")
     body += (f"\n\nCart-pole iLQR-TF model: {shipped['path']} "
              + ("(shipped)." if shipped["present"] else "(absent: exact iLQR ran instead)."))
-    return {"results": {"overhead": over, "overhead_with_monitor": over_monitored, "sustained": runs,
+    return {"results": {"overhead": [o for _, o in overheads], "sustained": runs,
                         "launch_check": check, "duration_s": duration,
                         "cartpole_model": shipped},
             "markdown": body}

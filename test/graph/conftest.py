@@ -17,12 +17,12 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 
 from model_fixture import train_tiny_cartpole  # noqa: E402
+from quattro_ros.middleware import rclpy_status  # noqa: E402
 
 _used: set[int] = set()
-HAVE_RCLPY = importlib.util.find_spec("rclpy") is not None
+HAVE_RCLPY, RCLPY_MISSING = rclpy_status()
 MIDDLEWARES = [pytest.param("dds", id="dds"),
-               pytest.param("rclpy", id="rclpy",
-                            marks=pytest.mark.skipif(not HAVE_RCLPY, reason="rclpy not importable"))]
+               pytest.param("rclpy", id="rclpy", marks=pytest.mark.skipif(not HAVE_RCLPY, reason=RCLPY_MISSING))]
 
 
 def fresh_domain() -> int:

@@ -5,16 +5,17 @@ import math
 
 import pytest
 
-from conftest import fresh_domain
+from conftest import MIDDLEWARES, fresh_domain
 
 
+@pytest.mark.parametrize("middleware", MIDDLEWARES)
 @pytest.mark.parametrize("monitor", [False, True], ids=["nodes-alone", "with-monitor"])
-def test_graph_overhead_pairs_every_period(tmp_path, monkeypatch, monitor):
+def test_graph_overhead_pairs_every_period(tmp_path, monkeypatch, monitor, middleware):
     from quattro_ros.tools.bench_graph import graph_overhead
 
     monkeypatch.setenv("ROS_DOMAIN_ID", str(fresh_domain()))
-    r = graph_overhead(samples=80, tmp=tmp_path, monitor=monitor)
-    assert r["monitor"] is monitor
+    r = graph_overhead(samples=80, tmp=tmp_path, monitor=monitor, middleware=middleware)
+    assert r["monitor"] is monitor and r["middleware"] == middleware
     # Lockstep: one state, one solve and one command per period, paired one to one.
     assert 75 <= r["samples"] <= 81
     for key in ("round_trip_ms_p50", "round_trip_ms_p99", "solve_ms_p50", "overhead_ms_p50", "overhead_ms_p99"):

@@ -1,6 +1,4 @@
 """Middleware selection, node naming, and a loose latency check of the DDS path."""
-import importlib.util
-
 import pytest
 
 pytest.importorskip("cyclonedds")
@@ -21,7 +19,7 @@ def test_selection(monkeypatch, domain_id):
     with pytest.raises(ValueError, match="QUATTRO_MIDDLEWARE"):
         middleware.backend_name()
     monkeypatch.delenv("QUATTRO_MIDDLEWARE")
-    expected = "rclpy" if importlib.util.find_spec("rclpy") else "dds"
+    expected = "rclpy" if middleware.rclpy_status()[0] else "dds"
     assert middleware.backend_name() == expected
 
 
