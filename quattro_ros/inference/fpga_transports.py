@@ -12,8 +12,9 @@ backend can refuse a kernel built for another checkpoint.
 - :class:`PynqTransport` drives the IP on a Zynq/Kria board through PYNQ.
 - :class:`XrtTransport` drives it as an Alveo/Versal kernel through pyxrt.
 
-Without the package, bitstream or device, the board transports fail at
-construction with an :class:`FpgaError` that says which.
+Without the package, the image (bitstream, xclbin), the quattro_config.h it
+was built from (or with one for another shape) or the device, the board
+transports fail at construction with an :class:`FpgaError` that says which.
 """
 from __future__ import annotations
 
