@@ -308,6 +308,7 @@ def run_suite(args) -> dict:
         results += closed_loop(case, name, x0s, peers, backend)
         print(f"{case}: {time.time() - t0:.0f} s", file=sys.stderr)
         (out_dir / "peers_partial.json").write_text(json.dumps({"match": match, "results": results}, default=float))
+    (out_dir / "peers_partial.json").unlink()  # the run finished: peers.json has it all
     plot(results, out_dir / "peers.png")
     return {"match": match, "results": results, "skipped": skipped, "match_failures": len(bad),
             "markdown": markdown(match, results, skipped, count)}
