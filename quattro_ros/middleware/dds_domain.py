@@ -1,11 +1,9 @@
 """Cyclone DDS domains and participants, kept on this machine unless told otherwise.
 
 Unless ``CYCLONEDDS_URI`` is set, every participant this package creates
-joins a domain configured from :data:`LOOPBACK_CONFIG`: the loopback
-interface only, multicast off, unicast discovery to 127.0.0.1 over the
-participant-index port range (enough for :data:`MAX_PARTICIPANTS` processes
-per domain on the machine). With ``CYCLONEDDS_URI`` set, that configuration
-is used untouched.
+joins a domain configured from :data:`.loopback.LOOPBACK_CONFIG` (loopback
+only, multicast off). With ``CYCLONEDDS_URI`` set, that configuration is used
+untouched.
 
 The domain id comes from the argument, else ``ROS_DOMAIN_ID``, else 0.
 """
@@ -16,19 +14,7 @@ import threading
 
 from cyclonedds.domain import Domain, DomainParticipant
 
-MAX_PARTICIPANTS = 32
-
-LOOPBACK_CONFIG = f"""<CycloneDDS xmlns="https://cdds.io/config"><Domain id="any">
-  <General>
-    <Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>
-    <AllowMulticast>false</AllowMulticast>
-  </General>
-  <Discovery>
-    <ParticipantIndex>auto</ParticipantIndex>
-    <MaxAutoParticipantIndex>{MAX_PARTICIPANTS - 1}</MaxAutoParticipantIndex>
-    <Peers><Peer address="127.0.0.1"/></Peers>
-  </Discovery>
-</Domain></CycloneDDS>"""
+from .loopback import LOOPBACK_CONFIG, MAX_PARTICIPANTS  # noqa: F401 - MAX_PARTICIPANTS: part of this API
 
 _lock = threading.Lock()
 _domains: dict[int, Domain] = {}

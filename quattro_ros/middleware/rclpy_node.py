@@ -1,7 +1,8 @@
 """The rclpy middleware: the same small node API over rclpy (ROS 2 Jazzy), kept thin.
 
 Only imported when ``QUATTRO_MIDDLEWARE=rclpy`` (or by default when rclpy is
-importable). Everything ROS does itself (argument parsing, parameter
+importable). Like the DDS middleware it keeps to loopback unless ``CYCLONEDDS_URI``
+is set (:mod:`.loopback`; rmw_cyclonedds reads that variable). Everything ROS does itself (argument parsing, parameter
 services, ``use_sim_time``, discovery) is left to rclpy; this layer maps our
 plain-data QoS, the ``(ok, reason)`` on-set callbacks, ``choices`` and
 ``value_range`` onto rclpy's API.
@@ -24,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from quattro_msgs_py import qos as q
 from quattro_msgs_py.definitions import MESSAGES, canonical_name
 
+from .loopback import ensure_cyclonedds_uri
 from .params import Parameter, type_of, BOOL_ARRAY, DOUBLE, DOUBLE_ARRAY, INTEGER, INTEGER_ARRAY, STRING_ARRAY
 
 # rclpy infers BYTE_ARRAY for an empty list (Parameter.Type.from_parameter_value([])); our empty default
@@ -91,6 +93,7 @@ def _first_sigint_only_shuts_down() -> None:
 def init(argv=None) -> None:
     if not rclpy.ok():
         _first_sigint_only_shuts_down()
+        ensure_cyclonedds_uri()
         rclpy.init(args=argv)
 
 
@@ -107,6 +110,7 @@ def _context_for(argv, domain_id):
     domain is its domain, else one context per extra domain. ``None`` stands for the default context."""
     if not rclpy.ok():
         _first_sigint_only_shuts_down()
+        ensure_cyclonedds_uri()
         rclpy.init(args=argv, domain_id=domain_id)
         return None
     if domain_id is None or int(domain_id) == rclpy.get_default_context().get_domain_id():

@@ -78,7 +78,7 @@ class BlenderNode:
         self.J = math.nan
         self.solution = None                 # (stamp of the state it answers, u)
         self.plain = None                    # (u, monotonic arrival) of the newest mpc/command
-        self.x, self.stamp, self.t_ref, self.first_stamp = None, None, None, None
+        self.x, self.stamp, self.first_stamp = None, None, None
         self.waiting_until = None            # monotonic deadline while waiting for this state's solution
         self.mode = "lqr"
         self.transition_t = None             # state time of the last blend <-> LQR transition
@@ -162,7 +162,6 @@ class BlenderNode:
             return
         stamp = stamp_of(msg)
         self.x, self.stamp = x, stamp
-        self.t_ref = stamp if stamp > 0 else self.node.now()
         if self.first_stamp is None:
             self.first_stamp = stamp
         wait = self.node.get_parameter("mpc_wait")
@@ -197,7 +196,7 @@ class BlenderNode:
     def output(self) -> None:
         self.waiting_until = None
         s, x = self.system, self.x
-        x_ref = self.reference.sample(self.t_ref, s.dt, 1)[0]
+        x_ref = self.reference.sample(self.stamp, s.dt, 1)[0]
         u_lqr = self.lqr.command(x, x_ref)
         u_mpc = self.usable_mpc_command()
         mode = "lqr" if u_mpc is None else "blend"

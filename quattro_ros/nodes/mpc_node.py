@@ -281,7 +281,7 @@ class MpcNode:
                     f"published ({self.stats['stale_states']} so far); the blender's LQR acts meanwhile")
             return
         self._swap_if_ready()
-        t = stamp if stamp > 0 else self.node.now()     # the reference's time; the solution keeps the stamp
+        t = stamp        # the reference's time is the states' time (0 throughout for unstamped states)
         if self.reset_pending or self._after_gap(stamp):
             self.stats["warm_start_resets"] += not self.reset_pending
             self.reset_pending = False

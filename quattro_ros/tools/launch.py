@@ -210,7 +210,7 @@ class Graph:
 
     def __init__(self, system: str, mode: str = "realtime", params=(), duration: float = DEFAULT_DURATION,
                  domain_id: int | None = None, namespace: str | None = None, log_dir=None, env=None,
-                 monitor: bool = True, middleware: str | None = None):
+                 monitor: bool = True, middleware: str | None = None, params_file: bool = True):
         from quattro_ros.paths import data_dir
         if system not in ("cartpole", "quadrotor"):
             raise LaunchError(f"unknown system {system!r}; choose cartpole or quadrotor")
@@ -231,6 +231,7 @@ class Graph:
         if middleware:
             self.env["QUATTRO_MIDDLEWARE"] = middleware
         self.want_monitor = monitor
+        self.params_file = params_file      # False: as a user starts the nodes by hand, defaults and -p only
         self.procs: dict[str, subprocess.Popen] = {}
         self.exit_codes: dict[str, list[int]] = {n: [] for n in NODES}
         self.starts: dict[str, int] = {n: 0 for n in NODES}
@@ -243,12 +244,13 @@ class Graph:
         if node == "sim_node":
             extra += [f"sim_mode:={self.mode}", f"duration:={self.duration}",
                       f"wait_for_subscribers:={3 if self.want_monitor else 2}"]
-        if node in SIM_TIME_NODES:
+        if node in SIM_TIME_NODES and self.params_file:
             extra.append("use_sim_time:=true")
         if node == "blender_node" and self.mode == "lockstep":
             extra.append(f"mpc_wait:={LOCKSTEP_MPC_WAIT}")
-        args = [sys.executable, "-m", MODULES[node], "--ros-args", "-r", f"__ns:={self.namespace}",
-                "--params-file", str(self.config)]
+        args = [sys.executable, "-m", MODULES[node], "--ros-args", "-r", f"__ns:={self.namespace}"]
+        if self.params_file:
+            args += ["--params-file", str(self.config)]
         for a in extra + self.routed[node]:      # user overrides last: they win
             args += ["-p", a]
         return args

@@ -55,9 +55,9 @@ def graph_factory(tmp_path_factory):
 
     graphs = []
 
-    def make(system, mode="lockstep", params=(), duration=0.0, middleware="dds", start=True):
+    def make(system, mode="lockstep", params=(), duration=0.0, middleware="dds", start=True, params_file=True):
         g = Graph(system, mode, list(params), duration, domain_id=fresh_domain(),
-                  log_dir=tmp_path_factory.mktemp(f"{system}_logs"), middleware=middleware)
+                  log_dir=tmp_path_factory.mktemp(f"{system}_logs"), middleware=middleware, params_file=params_file)
         graphs.append(g)
         return g.start() if start else g
 
