@@ -176,11 +176,11 @@ def plot(results, path: Path) -> None:
     for ax, case in zip(axes[0], cases):
         for r in (r for r in results if r["case"] == case):
             j = solvers.index(r["solver"])
-            ax.scatter(r["solve_ms_median"], r["cost_vs_ilqr"], marker=markers[j % len(markers)], s=60,
+            ax.scatter(r["solve_ms_median"], 100 * (r["cost_vs_ilqr"] - 1), marker=markers[j % len(markers)], s=60,
                        label=r["solver"], color=plt.cm.tab20(j % 20))
         ax.set_xscale("log")
         ax.set_xlabel("solve time per control period, median [ms]")
-        ax.set_ylabel("closed-loop cost / exact iLQR's")
+        ax.set_ylabel("closed-loop cost above exact iLQR's [%]")
         ax.set_title(case)
         ax.grid(True, which="both", alpha=0.3)
     axes[0][-1].legend(fontsize=7, loc="best")
@@ -273,13 +273,14 @@ def markdown(match, results, skipped, count) -> str:
 
 
 def render(path: Path = Path("bench_results/peers.json")) -> str:
-    """The BENCHMARKS.md section again from a saved run (no solving)."""
-    from .benchmarks_md import machine_line, write_section
+    """The BENCHMARKS.md section again from a saved run (no solving); a run cut short leaves
+    ``peers_partial.json`` (no machine line of its own: this machine's is used)."""
+    from .benchmarks_md import machine, machine_line, write_section
     out = json.loads(path.read_text())
     count = max(r["runs"] for r in out["results"] if r["case"] != "figure8")
-    md = markdown(out["match"], out["results"], out["skipped"], count)
-    plot(out["results"], path.with_suffix(".png"))
-    write_section("peers", md + "\n\n" + machine_line(out["machine"]))
+    md = markdown(out["match"], out["results"], out.get("skipped", {}), count)
+    plot(out["results"], path.with_name("peers.png"))
+    write_section("peers", md + "\n\n" + machine_line(out.get("machine") or machine()))
     return md
 
 
