@@ -43,3 +43,32 @@ def participant(domain_id: int | None = None) -> DomainParticipant:
         if not os.environ.get("CYCLONEDDS_URI") and domain_id not in _domains:
             _domains[domain_id] = Domain(domain_id, LOOPBACK_CONFIG)
     return DomainParticipant(domain_id)
+
+
+def delete_entity(entity) -> None:
+    """Delete a DDS entity now rather than at garbage collection (cyclonedds-python keeps a registry)."""
+    ref = getattr(entity, "_ref", None)
+    if ref is not None and ref in entity._entities:
+        del entity._entities[ref]
+        entity._delete(ref)
+
+
+def participants_on(domain_id: int, wait: float) -> int:
+    """How many DDS participants other than a probe of ours are on ``domain_id`` (listens up to
+    ``wait`` s; on loopback an existing participant answers a new one's announcement in ~30 ms)."""
+    import time
+
+    from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsParticipant
+
+    dp = participant(domain_id)
+    try:
+        reader = BuiltinDataReader(dp, BuiltinTopicDcpsParticipant)
+        me, seen = dp.guid, set()
+        deadline = time.monotonic() + wait
+        while True:
+            seen.update(s.key for s in reader.read(N=64) if s.key != me)
+            if seen or time.monotonic() >= deadline:
+                return len(seen)
+            time.sleep(0.02)
+    finally:
+        delete_entity(dp)

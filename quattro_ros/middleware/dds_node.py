@@ -33,7 +33,7 @@ from quattro_msgs_py.dds import message_class, types as dds_types
 from quattro_msgs_py.type_hash import user_data
 
 from . import ros_args
-from .dds_domain import participant
+from .dds_domain import delete_entity as _delete_entity, participant
 from .logs import node_logger
 from .params import ParameterStore, to_parameter_value
 
@@ -53,14 +53,6 @@ def dds_qos(profile: q.QoS, userdata: bytes | None = None) -> Qos:
     if userdata is not None:
         policies.append(Policy.Userdata(userdata))
     return Qos(*policies)
-
-
-def _delete_entity(entity) -> None:
-    """Delete a DDS entity now rather than at garbage collection (cyclonedds-python keeps a registry)."""
-    ref = getattr(entity, "_ref", None)
-    if ref is not None and ref in entity._entities:
-        del entity._entities[ref]
-        entity._delete(ref)
 
 
 def wake_all() -> None:

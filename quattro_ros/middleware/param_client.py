@@ -29,8 +29,8 @@ from quattro_msgs_py.dds import message_class, service_classes
 from quattro_msgs_py.type_hash import user_data
 
 from . import params as P
-from .dds_domain import domain_id_from_env, participant
-from .dds_node import _delete_entity, dds_qos
+from .dds_domain import delete_entity as _delete_entity, domain_id_from_env, participant
+from .dds_node import dds_qos
 from .dds_params import PARAMETER_SERVICES, new_endpoint_id, wire_topic_names
 from .ros_args import parse_value
 

@@ -55,24 +55,9 @@ DOMAIN_PROBE_S = 0.5        # wall s to listen for other participants before tak
 
 
 def domain_participants(domain_id: int, wait: float = DOMAIN_PROBE_S) -> int:
-    """How many DDS participants other than a probe of ours are on ``domain_id`` (listens up to
-    ``wait`` s; on loopback an existing participant answers a new one's announcement in ~30 ms)."""
-    from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsParticipant
-    from quattro_ros.middleware.dds_domain import participant
-    from quattro_ros.middleware.dds_node import _delete_entity
-
-    dp = participant(domain_id)
-    try:
-        reader = BuiltinDataReader(dp, BuiltinTopicDcpsParticipant)
-        me, seen = dp.guid, set()
-        deadline = time.monotonic() + wait
-        while True:
-            seen.update(s.key for s in reader.read(N=64) if s.key != me)
-            if seen or time.monotonic() >= deadline:
-                return len(seen)
-            time.sleep(0.02)
-    finally:
-        _delete_entity(dp)
+    """How many participants other than a probe answer on ``domain_id`` within ``wait`` s."""
+    from quattro_ros.middleware.dds_domain import participants_on
+    return participants_on(domain_id, wait)
 
 
 def pick_free_domain(exclude=(), wait: float = DOMAIN_PROBE_S, tries: int = 40) -> int:
