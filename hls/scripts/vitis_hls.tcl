@@ -15,6 +15,8 @@
 #     PART         default xcku15p-ffve1517-2-e (the Kintex UltraScale+ of the resource estimate)
 #     CLOCK_NS     default 12.5 (80 MHz, the paper's cart-pole clock); 5 for 200 MHz
 #     STEPS        any of csim,csynth,cosim,export (default all four)
+#   Environment: QK_PAR, QK_PAR_OUT (default 32 and 16: the latency-oriented build of the cycle
+#   and resource ESTIMATE, python hls/cycle_model.py), QK_LN_PAR (default 8).
 
 set here [file normalize [file dirname [info script]]/..]
 set argv_ $argv
@@ -23,7 +25,9 @@ proc arg {i default} { global argv_; if {[llength $argv_] > $i} { return [lindex
 set config_dir  [file normalize [arg 0 "$here/configs/cartpole_paper"]]
 set vectors_dir [file normalize [arg 1 $config_dir]]
 set numtype float
+proc env_or {name default} { if {[info exists ::env($name)]} { return $::env($name) } { return $default } }
 set flags "-std=c++14 -I$here/include -I$config_dir"
+append flags " -DQK_PAR=[env_or QK_PAR 32] -DQK_PAR_OUT=[env_or QK_PAR_OUT 16] -DQK_LN_PAR=[env_or QK_LN_PAR 8]"
 set rest 2
 if {[arg 2 ""] eq "fixed"} {
     set numtype fixed
