@@ -208,6 +208,12 @@ NOTES = """How each peer was set up (what makes the comparison fair, and where i
   shifted (xs, us). Differences from our problem: RK4 integrates the running cost over its stages; the
   quadrotor's running attitude cost is on log(R) instead of Euler angles; the cart-pole's actuation and the
   terminal costs are small Python models (Crocoddyl calls back into Python at every node).
+- Reading the ratios: every peer gets analytic derivatives (ours for the QPs, CasADi's AD, Pinocchio's), so
+  the like-for-like baseline is exact iLQR with analytic derivatives. Peers that beat `ilqr mujoco` or
+  `ilqr_tf` do so because those pay for MuJoCo's finite differences or the transformer's inference, which
+  only pay off where no analytic model exists (see the iteration and tf sections). `cvxpy-osqp` against `osqp`
+  is the same solver on the same QP: the difference is what CVXPY's layer (parameter substitution, problem
+  data, solution retrieval) and its unshifted warm start cost per period.
 - Not compared here: acados and MuJoCo MPC. `pip download --no-deps` of `acados`, `acados_template`,
   `mujoco_mpc` and `mjpc` finds no distribution on the package index reachable from this machine (both are
   built from source with their own toolchains)."""
