@@ -7,7 +7,7 @@ figure8, or a fixed state received on the ``reference`` topic).
 The contract with ``mpc_node``: each ``mpc/solution`` (JointState) answers one
 state and carries that state's stamp. A solution acts on the state in hand only
 while that state is at most ``stale_timeout`` (in the states' own time base, the
-stamps; default three control periods) newer than the state the solution
+stamps; default two control periods) newer than the state the solution
 answers; otherwise LQR acts alone.
 So a frozen, dead, starved or overrunning MPC hands over to LQR within
 ``stale_timeout`` of state time, whatever the clocks of the processes say, and
@@ -39,7 +39,7 @@ from quattro_ros.systems import SYSTEMS
 
 # A command applied a few periods after the state it was solved for is open loop for those periods; much
 # later than that, a fast plant (the cart-pole at 100 Hz) is better off with LQR on the current state.
-STALE_PERIODS = 3
+STALE_PERIODS = 2
 
 PARAMETERS = (
     Param("system", "cartpole", "system to control", read_only=True, choices=SYSTEMS),
@@ -80,6 +80,7 @@ class BlenderNode:
         self.plain = None                    # (u, monotonic arrival) of the newest mpc/command
         self.x, self.stamp, self.first_stamp = None, None, None
         self.waiting_until = None            # monotonic deadline while waiting for this state's solution
+        self.state_pending = False           # a valid state arrived that has no command yet
         self.mode = "lqr"
         self.transition_t = None             # state time of the last blend <-> LQR transition
         self.w_last, self.w_sum = 0.0, 0.0
@@ -164,8 +165,15 @@ class BlenderNode:
         self.x, self.stamp = x, stamp
         if self.first_stamp is None:
             self.first_stamp = stamp
+        # Answered by run() once the samples at hand are all taken: the newest state only, so that a node
+        # that fell behind (descheduled, starved) sends one command for the current state, not a burst of
+        # commands for old ones.
+        self.state_pending, self.waiting_until = True, None
+
+    def on_new_state(self) -> None:
+        self.state_pending = False
         wait = self.node.get_parameter("mpc_wait")
-        answered = self.solution is not None and abs(self.solution[0] - stamp) <= MATCH_S
+        answered = self.solution is not None and abs(self.solution[0] - self.stamp) <= MATCH_S
         if wait > 0 and not answered and self._worth_waiting():
             self.waiting_until = time.monotonic() + wait
         else:
@@ -232,6 +240,8 @@ class BlenderNode:
             deadline = self.waiting_until
             timeout = 0.05 if deadline is None else max(0.0, min(0.05, deadline - time.monotonic()))
             self.node.spin_once(timeout)
+            if self.state_pending:
+                self.on_new_state()
             if self.waiting_until is not None and time.monotonic() >= self.waiting_until:
                 self.counts["mpc_wait_timeouts"] += 1
                 self.output()

@@ -249,7 +249,7 @@ def test_wire_format_read_by_independent_subscriber(tf_graph):
 def test_killed_mpc_falls_back_to_lqr_then_blends_again(tf_graph):
     g = tf_graph
     upright(g)
-    stale = 0.03                                             # blender stale_timeout: 3 control periods
+    stale = 0.02                                             # blender stale_timeout: 2 control periods
     to_lqr, to_blend = diag_int(g, "blender_node", "to_lqr"), diag_int(g, "blender_node", "to_blend")
     assert g.diag("blender_node")["mode"] == "blend"
     t_kill = g.sim_time()
