@@ -17,7 +17,8 @@ def test_fixed_point_builds_are_finite_and_bounded(tiny_model):
     mse = {}
     for w, i in ((16, 6), (24, 10)):
         backend = FpgaBackend(model=tiny_model, number_type="fixed", fixed_width=w, fixed_int_bits=i)
-        assert backend.transport.compiled == {"number_type": "fixed", "width": w, "int_bits": i, "par": 16}
+        assert backend.transport.compiled == {"number_type": "fixed", "width": w, "int_bits": i, "par": 16,
+                                            "par_out": 1}
         got = backend.decode(h)
         assert np.isfinite(got).all()
         err = got - want
