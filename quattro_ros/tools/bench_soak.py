@@ -5,7 +5,8 @@ The cart-pole graph (iLQR-TF, the torch backend, the shipped model) in realtime 
 is sampled once a minute; missed periods, overruns and rejected messages come
 from the nodes' diagnostics at the end. Growth is measured from the first
 minute's sample (imports, JIT caches and DDS discovery settle in the first
-minute) to the last. Targets: growth under ``GROWTH_TARGET_PCT`` %, missed
+minute) to the last; each row says the load average at its start and end (a row can be re-run alone:
+``--middlewares rclpy`` keeps the saved rows of the others). Targets: growth under ``GROWTH_TARGET_PCT`` %, missed
 periods under ``MISSED_TARGET_PCT`` %.
 """
 from __future__ import annotations
@@ -14,6 +15,7 @@ import sys
 import time
 
 from .bench_faults import middlewares
+from .benchmarks_md import load_average
 from .launch import NODES, Graph
 
 GROWTH_TARGET_PCT = 5.0
@@ -31,6 +33,7 @@ def rss_kb(pid: int) -> int:
 
 def soak(middleware: str, minutes: float, sample_s: float = SAMPLE_S) -> dict:
     duration = minutes * 60.0
+    load0 = load_average()
     g = Graph("cartpole", "realtime", ["solver:=ilqr_tf", "inference_backend:=torch"], duration=0.0,
               middleware=middleware)
     samples = []                       # (wall s since the first state, {node: kB})
@@ -53,7 +56,7 @@ def soak(middleware: str, minutes: float, sample_s: float = SAMPLE_S) -> dict:
     first = next((s for s in samples if s[0] >= sample_s - 1.0), samples[0])[1]
     last = samples[-1][1]
     steps = int(sim.get("steps", 0)) or 1
-    return {"middleware": middleware, "minutes": minutes, "samples": samples,
+    return {"middleware": middleware, "minutes": minutes, "samples": samples, "load": f"{load0} / {load_average()}",
             "rss_kb_first_minute": first, "rss_kb_end": last,
             "growth_pct": {n: 100.0 * (last[n] - first[n]) / first[n] for n in NODES if n in first and n in last},
             "periods": steps, "missed_periods": int(sim.get("missed_periods", 0)),
@@ -63,11 +66,23 @@ def soak(middleware: str, minutes: float, sample_s: float = SAMPLE_S) -> dict:
             "crashed": summary.get("crashed")}
 
 
+def saved_results(out_dir) -> list[dict]:
+    """Rows of an earlier soak run (``out_dir/soak.json``), so that one middleware can be soaked at a time."""
+    import json
+    from pathlib import Path
+    try:
+        return json.loads((Path(out_dir) / "soak.json").read_text())["results"]
+    except (OSError, ValueError, KeyError):
+        return []
+
+
 def run_suite(args) -> dict:
     from .benchmarks_md import table
     minutes = getattr(args, "minutes", None) or 30.0
-    results = [soak(mw, minutes) for mw in (getattr(args, "middlewares", None) or middlewares())]
-    rows = [(r["middleware"], f"{r['minutes']:g}", r["periods"], f"{r['missed_pct']:.3f}", r["overruns"],
+    new = [soak(mw, minutes) for mw in (getattr(args, "middlewares", None) or middlewares())]
+    ran = {r["middleware"] for r in new}
+    results = [r for r in saved_results(getattr(args, "out_dir", "bench_results")) if r["middleware"] not in ran] + new
+    rows = [(r["middleware"], f"{r['minutes']:g}", r.get("load", ""), r["periods"], f"{r['missed_pct']:.3f}", r["overruns"],
              " / ".join(f"{r['rss_kb_first_minute'][n] / 1024:.1f} -> {r['rss_kb_end'][n] / 1024:.1f}" for n in NODES),
              " / ".join(f"{r['growth_pct'][n]:+.2f}" for n in NODES),
              sum(v or 0 for v in (r["rejected"] or {}).values()), r["backend"], r["success"])
@@ -76,7 +91,7 @@ def run_suite(args) -> dict:
             "shipped model) in realtime at 100 Hz; resident memory of each node sampled every minute, growth "
             f"from the first minute's sample to the last (targets: growth < {GROWTH_TARGET_PCT:g} %, missed "
             f"periods < {MISSED_TARGET_PCT:g} %).\n\n"
-            + table(["middleware", "minutes", "periods", "missed %", "overruns",
+            + table(["middleware", "minutes", "load avg start / end", "periods", "missed %", "overruns",
                      "RSS MB sim / mpc / blender (1 min -> end)", "growth % sim / mpc / blender", "rejected",
                      "backend", "success"], rows))
     return {"results": results, "markdown": body}
