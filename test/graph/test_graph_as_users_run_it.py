@@ -22,8 +22,11 @@ TILTED = "sim_node:initial_state:=[0.1, 0.0, 0.15, 0.0]"
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
 def test_nodes_by_hand_without_params_file(graph_factory, middleware, mode):
     g = graph_factory("cartpole", mode, params=[], middleware=middleware, params_file=False)
-    g.wait_sim_time(5.0, START_S)
-    s = g.summary()
+    try:
+        g.wait_sim_time(5.0, START_S)
+        s = g.summary()
+    finally:
+        g.stop()              # a realtime graph left running would load the machine for the later tests
     assert s["success"] and s["pole_up_within_5s"], s
     solves = diag_int(g, "mpc_node", "solves")
     assert solves > (100 if mode == "lockstep" else 20), s          # the MPC solves: no silent hold
@@ -59,6 +62,7 @@ def _tools_beside(graph, commands, rounds=3):
     for _ in range(rounds):                    # tools join and leave while the pole comes up
         results += _run_all(commands, env)
     graph.wait_sim_time(graph.sim_time() + 1.0, 60)
+    graph.stop()
     for c, code, text in results:
         assert code == 0, (c, text[-2000:])
     assert theta_max(graph, t0) < 0.2
