@@ -24,7 +24,10 @@ and counted, and used only by a graph whose MPC publishes no ``mpc/solution``
 ``mpc_wait`` > 0 (lockstep): send each state's command only with the MPC's
 solution for that very state (matched by stamp), waiting up to ``mpc_wait`` wall
 seconds for it (not at all while the MPC is stale); on timeout the newest usable
-solution, else LQR. 0 (realtime): send at once with the newest usable solution.
+solution, else LQR. 0 (realtime): send at once with the newest usable solution
+(usually the previous state's), and once more when the solution for this very
+state arrives: the simulator applies the newest command it has when the period
+ends, so an MPC that answers within the period acts without a period's delay.
 """
 from __future__ import annotations
 
@@ -74,13 +77,14 @@ class BlenderNode:
         self.rejections = Rejections(self.node.get_logger())
         self.stale_timeout = p["stale_timeout"] or STALE_PERIODS * s.control_period
         self.counts = {"outputs": 0, "lqr_outputs": 0, "to_lqr": 0, "to_blend": 0, "mpc_wait_timeouts": 0,
-                       "mpc_solutions": 0, "mpc_commands": 0}
+                       "mpc_solutions": 0, "mpc_commands": 0, "refined_outputs": 0}
         self.J = math.nan
         self.solution = None                 # (stamp of the state it answers, u)
         self.plain = None                    # (u, monotonic arrival) of the newest mpc/command
         self.x, self.stamp, self.first_stamp = None, None, None
         self.waiting_until = None            # monotonic deadline while waiting for this state's solution
         self.state_pending = False           # a valid state arrived that has no command yet
+        self.refined = False                 # realtime: the state's own solution already sent a second command
         self.mode = "lqr"
         self.transition_t = None             # state time of the last blend <-> LQR transition
         self.w_last, self.w_sum = 0.0, 0.0
@@ -143,7 +147,15 @@ class BlenderNode:
             return
         self.solution = (stamp, u)
         self.counts["mpc_solutions"] += 1
-        if self.waiting_until is not None and abs(stamp - self.stamp) <= MATCH_S:
+        answers_current = self.stamp is not None and abs(stamp - self.stamp) <= MATCH_S
+        if self.waiting_until is not None and answers_current:
+            self.output()
+        elif answers_current and not self.state_pending and self.node.get_parameter("mpc_wait") == 0 \
+                and not self.refined:
+            # Realtime: the command for this state went out at once with the previous state's solution; the
+            # plant applies the newest command it has at the end of the period, so send the exact one too.
+            self.refined = True
+            self.counts["refined_outputs"] += 1
             self.output()
 
     def on_mpc_command(self, msg) -> None:
@@ -168,7 +180,7 @@ class BlenderNode:
         # Answered by run() once the samples at hand are all taken: the newest state only, so that a node
         # that fell behind (descheduled, starved) sends one command for the current state, not a burst of
         # commands for old ones.
-        self.state_pending, self.waiting_until = True, None
+        self.state_pending, self.waiting_until, self.refined = True, None, False
 
     def on_new_state(self) -> None:
         self.state_pending = False
