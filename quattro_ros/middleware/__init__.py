@@ -133,9 +133,18 @@ def ok() -> bool:
     return _impl().ok()
 
 
-def create_node(name: str, namespace: str | None = None, argv=None, domain_id: int | None = None):
-    """A node on the selected middleware (see the module docstring); argv defaults to init's, then sys.argv[1:]."""
-    impl = _impl()
+def create_node(name: str, namespace: str | None = None, argv=None, domain_id: int | None = None,
+                implementation: str | None = None):
+    """A node on the selected middleware (see the module docstring), or on ``implementation`` (``dds`` |
+    ``rclpy``) when given; argv defaults to init's, then sys.argv[1:]."""
+    if implementation not in (None, *_CHOICES):
+        raise ValueError(f"implementation must be one of {_CHOICES}, got {implementation!r}")
+    if implementation == "dds":
+        from . import dds_node as impl
+    elif implementation == "rclpy":
+        from . import rclpy_node as impl
+    else:
+        impl = _impl()
     cls = impl.RclpyNode if hasattr(impl, "RclpyNode") else impl.DdsNode
     return cls(name, namespace=namespace, argv=argv if argv is not None else _init_argv, domain_id=domain_id)
 

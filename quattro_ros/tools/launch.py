@@ -124,7 +124,10 @@ class Monitor:
         from quattro_ros import middleware
 
         self.system = system
-        self.node = middleware.create_node("quattro_launch", namespace=namespace, argv=[], domain_id=domain_id)
+        # On the DDS middleware whatever the nodes run on (the wire is the same): an observer should cost the
+        # graph it watches as little as it can, and rclpy's executor costs about twice the CPU per message.
+        self.node = middleware.create_node("quattro_launch", namespace=namespace, argv=[], domain_id=domain_id,
+                                           implementation="dds")
         deep = QoS(depth=1000)       # a slow test thread must not lose samples to keep-last
         # Bounded: a launch may run for days; past 2 x MONITOR_KEEP samples a topic's older half is dropped
         # (the summary covers what is kept). Plain lists: readers in other threads iterate them.
