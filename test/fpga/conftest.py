@@ -18,23 +18,7 @@ torch = pytest.importorskip("torch")
 
 from quattro_ros.inference.fpga_layout import KernelDims  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[2]
-N_RECORDED = 100
-
-needs_compiler = pytest.mark.skipif(not (shutil.which("g++") or shutil.which("c++") or shutil.which("clang++")),
-                                    reason="no C++ compiler for the cosim transport")
-
-
-def ap_types_or_skip():
-    """The ap_types folder for fixed-point builds, or skip the test saying why there is none."""
-    from quattro_ros.inference.fpga_layout import FpgaError
-    from quattro_ros.inference.fpga_build import ap_types_dir
-
-    try:
-        return ap_types_dir()
-    except FpgaError as exc:
-        pytest.skip(str(exc))
-
+from fpga_helpers import REPO, TINY, ap_types_or_skip, float_backend, needs_compiler, recorded_inputs  # noqa: E402,F401
 
 def _shipped_checkpoints() -> list[Path]:
     return sorted(p.parent for p in (REPO / "models").glob("*/model_card.json"))
@@ -66,7 +50,7 @@ def load_case(case):
 
 
 _MODELS: dict = {}
-_BACKENDS: dict = {}
+
 
 
 @pytest.fixture(scope="session", params=_model_cases())
@@ -76,24 +60,6 @@ def system_model(request):
     return _MODELS[request.param]
 
 
-def float_backend(model):
-    """One float cosim backend per model for the whole session."""
-    from quattro_ros.inference.fpga import FpgaBackend
-
-    key = id(model)
-    if key not in _BACKENDS:
-        _BACKENDS[key] = FpgaBackend(model=model, transport="cosim")
-    return _BACKENDS[key]
-
-
-def recorded_inputs(model, count: int = N_RECORDED, seed: int = 123) -> np.ndarray:
-    from quattro_ros.inference.hls_export import sample_decoder_inputs
-
-    return sample_decoder_inputs(model, count, seed)
-
-
-# A small shape for the slow (ap_fixed C-simulation) and build tests.
-TINY = KernelDims(seq_len=11, d_model=32, n_head=4, d_ff=64, n_layers=2)
 
 
 @pytest.fixture(scope="session")

@@ -2,7 +2,7 @@
 import numpy as np
 import torch
 
-from conftest import float_backend, needs_compiler, recorded_inputs
+from fpga_helpers import float_backend, needs_compiler, recorded_inputs
 
 pytestmark = needs_compiler
 

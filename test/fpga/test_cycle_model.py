@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from conftest import REPO
+from fpga_helpers import REPO
 from quattro_ros.inference import fpga_cycles as fc
 
 CARTPOLE = fc.Shape.of(fc.PAPER_SHAPES["cartpole"])

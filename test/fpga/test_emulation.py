@@ -5,7 +5,7 @@ import ctypes.util
 import numpy as np
 import pytest
 
-from conftest import ap_types_or_skip, needs_compiler, recorded_inputs
+from fpga_helpers import ap_types_or_skip, needs_compiler, recorded_inputs
 
 
 WIDTHS = [(4, 2), (8, 4), (12, 5), (16, 6), (24, 10), (32, 12)]

@@ -5,7 +5,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import REPO, needs_compiler
+from fpga_helpers import REPO, ap_types_or_skip, needs_compiler
 
 
 @pytest.fixture()
@@ -87,7 +87,6 @@ def test_fixed_point_testbench_tolerance_is_the_measured_error(checkpoint, tmp_p
     """The exported tolerance of ap_fixed<12,5> (what vitis_hls.tcl reads) passes the C simulation's
     testbench, and half of it fails: it is the error of this width, not a number that always passes."""
     from quattro_ros import cli
-    from conftest import ap_types_or_skip
 
     ap_types = ap_types_or_skip()
     out = tmp_path / "hls"

@@ -2,7 +2,7 @@
 import numpy as np
 import torch
 
-from conftest import ap_types_or_skip, needs_compiler, recorded_inputs
+from fpga_helpers import ap_types_or_skip, needs_compiler, recorded_inputs
 
 pytestmark = needs_compiler
 

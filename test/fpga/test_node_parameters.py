@@ -8,7 +8,7 @@ import random
 
 import pytest
 
-from conftest import REPO
+from fpga_helpers import REPO
 from quattro_ros.inference.fpga_layout import KernelDims, config_header
 
 MODEL = REPO / "models" / "cartpole_small"

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import TINY, needs_compiler, recorded_inputs
+from fpga_helpers import TINY, needs_compiler, recorded_inputs
 from quattro_ros.control.predictor import PredictorError
 from quattro_ros.inference.fpga_layout import FpgaError, KernelDims
 

@@ -7,31 +7,15 @@ is importable, on rclpy.
 """
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+from graph_helpers import fresh_domain  # noqa: E402
 from model_fixture import train_tiny_cartpole  # noqa: E402
-from quattro_ros.middleware import rclpy_status  # noqa: E402
-
-_used: set[int] = set()
-HAVE_RCLPY, RCLPY_MISSING = rclpy_status()
-MIDDLEWARES = [pytest.param("dds", id="dds"),
-               pytest.param("rclpy", id="rclpy", marks=pytest.mark.skipif(not HAVE_RCLPY, reason=RCLPY_MISSING))]
-
-
-def fresh_domain() -> int:
-    """A random domain id not used by this session and on which no participant answers (another
-    pytest run or benchmark on this machine may be using some)."""
-    from quattro_ros.tools.launch import pick_free_domain
-    d = pick_free_domain(exclude=_used)
-    _used.add(d)
-    return d
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -64,15 +48,3 @@ def graph_factory(tmp_path_factory):
     yield make
     for g in graphs:
         g.stop()
-
-
-def theta_max(graph, since: float) -> float:
-    t, X = graph.trajectory(since)
-    return float(np.max(np.abs(X[:, 2]))) if len(t) else float("inf")
-
-
-def diag_int(graph, node: str, key: str, default: int = 0) -> int:
-    try:
-        return int(graph.diag(node)[key])
-    except (KeyError, ValueError):
-        return default

@@ -10,7 +10,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import MIDDLEWARES, diag_int, theta_max
+from graph_helpers import MIDDLEWARES, diag_int, theta_max
 
 from quattro_ros.middleware.loopback import ensure_cyclonedds_uri
 

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from conftest import MIDDLEWARES, fresh_domain
+from graph_helpers import MIDDLEWARES, fresh_domain
 
 
 @pytest.mark.parametrize("middleware", MIDDLEWARES)

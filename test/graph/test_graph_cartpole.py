@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import MIDDLEWARES, diag_int, fresh_domain, theta_max
+from graph_helpers import MIDDLEWARES, diag_int, fresh_domain, theta_max
 
 from quattro_ros.control.metrics import evaluate_run
 from quattro_ros.tools.launch import NODES

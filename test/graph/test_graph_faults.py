@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from conftest import MIDDLEWARES
+from graph_helpers import MIDDLEWARES
 from quattro_ros.tools.bench_faults import THETA_LIMIT, fault_run
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import MIDDLEWARES
+from graph_helpers import MIDDLEWARES
 
 from quattro_ros.control.metrics import evaluate_run
 
