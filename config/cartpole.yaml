@@ -12,7 +12,6 @@
     wait_for_subscribers: 2                 # mpc_node + blender_node
 /**/mpc_node:
   ros__parameters:
-    use_sim_time: true
     system: cartpole
     horizon: 30
     dt: 0.01
@@ -37,7 +36,6 @@
     reference: hover
 /**/blender_node:
   ros__parameters:
-    use_sim_time: true
     system: cartpole
     eps_low: 0.05
     eps_high: 1.0

@@ -11,7 +11,6 @@
     wait_for_subscribers: 2
 /**/mpc_node:
   ros__parameters:
-    use_sim_time: true
     system: quadrotor
     horizon: 50
     dt: 0.01
@@ -36,7 +35,6 @@
     reference: hover                        # or figure8
 /**/blender_node:
   ros__parameters:
-    use_sim_time: true
     system: quadrotor
     eps_low: 0.05
     eps_high: 1.0

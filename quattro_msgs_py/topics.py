@@ -6,14 +6,14 @@ Relative names resolve against the node's namespace (one per robot, e.g.
 | topic | type | from -> to |
 |---|---|---|
 | ``state`` | JointState (cart-pole) / Odometry (quadrotor) | sim -> mpc, blender |
-| ``mpc/command`` | Float64MultiArray | mpc -> blender |
+| ``mpc/command`` | Float64MultiArray | mpc -> plain-array clients (the blender reads ``mpc/solution``) |
 | ``mpc/cost`` | Float64 (J of the last solve) | mpc -> blender |
 | ``mpc/solution`` | JointState: ``effort`` = the solve's first control per actuator, ``header.stamp`` = the stamp of the state it answers | mpc -> blender |
 | ``command`` | Float64MultiArray (force / 4 thrusts) | blender -> sim |
 | ``reset`` | Float64MultiArray, label ``state`` (n values; empty = the sim's ``initial_state``) | user -> sim |
 | ``reference`` | Float64MultiArray, label ``reference`` (n values, our state order) | user -> mpc, blender |
 | ``mpc/predicted_path`` | nav_msgs/Path (quadrotor positions over the horizon) | mpc -> rviz |
-| ``/clock`` | rosgraph_msgs/Clock | sim -> all (use_sim_time) |
+| ``/clock`` | rosgraph_msgs/Clock | sim -> nodes run with ``use_sim_time:=true`` |
 | ``/diagnostics`` | DiagnosticArray | every node |
 """
 from __future__ import annotations

@@ -17,7 +17,9 @@ import time
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (ConditionReachedException, ExternalShutdownException, ShutdownException,
+                             SingleThreadedExecutor, TimeoutException)
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node as _RclpyNode
 from rclpy.parameter import Parameter as _RclpyParameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -145,6 +147,28 @@ class _Publisher:
         return getattr(self._publisher, name)
 
 
+class _BatchExecutor(SingleThreadedExecutor):
+    """A single-threaded executor whose ``spin_batch`` runs every callback one wait finds ready.
+
+    rclpy's ``spin_once`` runs one and rebuilds the wait set for the next (a change of timeout starts a
+    new wait). Building it walks every entity of the node in Python (the parameter services, each
+    subscription's QoS-event handlers): about 0.4 ms on a 2 GHz core, per message on a 100 Hz graph.
+    ``_wait_for_ready_callbacks`` is the generator rclpy's own executors are built on.
+    """
+
+    def spin_batch(self, timeout_sec) -> int:
+        ran = 0
+        try:
+            for handler, _entity, _node in self._wait_for_ready_callbacks(timeout_sec):
+                handler()
+                if handler.exception() is not None:
+                    raise handler.exception()
+                ran += 1
+        except (TimeoutException, ShutdownException, ConditionReachedException):
+            pass
+        return ran
+
+
 class RclpyNode:
     backend = "rclpy"
 
@@ -153,14 +177,13 @@ class RclpyNode:
         self._node = _RclpyNode(name, namespace=namespace or "", context=context)
         # One executor per node: rclpy.spin_once(node) would share the global executor between threads
         # (e.g. quattro launch's Monitor thread) and is tied to the default context.
-        self._executor = SingleThreadedExecutor(context=context)
+        self._executor = _BatchExecutor(context=context)
         self._executor.add_node(self._node)
         self.name = self._node.get_name()
         self.namespace = self._node.get_namespace()
         self.fully_qualified_name = self._node.get_fully_qualified_name()
         self.types = types
         self._constraints: dict[str, Parameter] = {}
-        self._callbacks_run = 0            # subscription and timer callbacks, for spin_once's drain
         self._node.add_on_set_parameters_callback(self._check_choices)
 
     # ------------------------------------------------------------ parameters
@@ -243,25 +266,24 @@ class RclpyNode:
         self._node.add_on_set_parameters_callback(wrapped)
 
     # ------------------------------------------------------------ graph
+    # rclpy gives every publisher and subscription QoS-event handlers that only log a mismatch; each is one
+    # more entity in every wait set (about a third of a wait's cost with five topics). The peer with the
+    # mismatched QoS logs it on its side, and `ros2 topic info -v` shows both.
     def create_publisher(self, type_key, topic, qos=None):
-        return _Publisher(self._node.create_publisher(types[type_key], topic, rclpy_qos(qos)), self._node.context)
+        publisher = self._node.create_publisher(types[type_key], topic, rclpy_qos(qos),
+                                                event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        return _Publisher(publisher, self._node.context)
 
     def create_subscription(self, type_key, topic, callback, qos=None, with_source_time=False):
+        take = callback
         if with_source_time:
-            def counted(msg, info):          # two parameters: rclpy passes the message info too
-                self._callbacks_run += 1
+            def take(msg, info):             # two parameters: rclpy passes the message info too
                 callback(msg, info["source_timestamp"] * 1e-9)
-        else:
-            def counted(msg):
-                self._callbacks_run += 1
-                callback(msg)
-        return self._node.create_subscription(types[type_key], topic, counted, rclpy_qos(qos))
+        return self._node.create_subscription(types[type_key], topic, take, rclpy_qos(qos),
+                                              event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
     def create_timer(self, period_s, callback):
-        def counted():
-            self._callbacks_run += 1
-            callback()
-        return self._node.create_timer(period_s, counted)
+        return self._node.create_timer(period_s, callback)
 
     def resolve_topic_name(self, topic: str) -> str:
         return self._node.resolve_topic_name(topic)
@@ -294,20 +316,16 @@ class RclpyNode:
                     raise
         time.sleep(min(max(timeout_s, 0.0), 1.0) if timeout_s is not None else 0.05)
 
-    # rclpy's spin_once runs one callback; the DDS middleware's runs all that are ready. Nodes solve the
-    # newest of the samples at hand after each spin_once, so here too it takes everything already waiting
-    # (bounded, so that a flood cannot keep the caller from its own work forever).
-    DRAIN_LIMIT = 1000
+    # The DDS middleware's spin_once runs every callback that is ready; nodes solve the newest of the
+    # samples at hand after it, so here too it takes everything already waiting: batches until one finds
+    # nothing (bounded, so that a flood cannot keep the caller from its own work forever).
+    DRAIN_LIMIT = 100
 
     def _drain(self, timeout_s) -> None:
-        before = self._callbacks_run
-        self._executor.spin_once(timeout_sec=timeout_s)
-        for _ in range(self.DRAIN_LIMIT):
-            ran = self._callbacks_run
-            if ran == before:
-                return
-            before = ran
-            self._executor.spin_once(timeout_sec=0.0)
+        if self._executor.spin_batch(timeout_s):
+            for _ in range(self.DRAIN_LIMIT):
+                if not self._executor.spin_batch(0.0):
+                    return
 
     def destroy(self) -> None:
         self._executor.remove_node(self._node)

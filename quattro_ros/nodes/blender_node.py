@@ -8,7 +8,9 @@ The contract with ``mpc_node``: each ``mpc/solution`` (JointState) answers one
 state and carries that state's stamp. A solution acts on the state in hand only
 while that state is at most ``stale_timeout`` (in the states' own time base, the
 stamps; default two control periods) newer than the state the solution
-answers; otherwise LQR acts alone.
+answers; otherwise LQR acts alone. (States without a stamp give no state time:
+then a solution acts while it arrived at most ``stale_timeout`` ago on this
+node's monotonic clock.)
 So a frozen, dead, starved or overrunning MPC hands over to LQR within
 ``stale_timeout`` of state time, whatever the clocks of the processes say, and
 blending resumes with the first fresh solution. The MPC publishes nothing for a
@@ -16,10 +18,9 @@ state it could not solve. Both transitions are logged and counted in
 ``/diagnostics``. No clock is compared with another: ``use_sim_time`` does not
 matter here.
 
-``mpc/command`` (an unstamped Float64MultiArray) is still read: it is validated
-and counted, and used only by a graph whose MPC publishes no ``mpc/solution``
-(another controller in its place); then freshness is its arrival within
-``stale_timeout`` wall seconds.
+``mpc/command`` (the same control, unstamped) is not read: without a stamp its
+freshness could only be judged on this node's clock. A controller that takes the
+MPC's place publishes ``mpc/solution``.
 
 ``mpc_wait`` > 0 (lockstep): send each state's command only with the MPC's
 solution for that very state (matched by stamp), waiting up to ``mpc_wait`` wall
@@ -55,7 +56,10 @@ PARAMETERS = (
     Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
 )
 
-MATCH_S = 1e-9      # a solution answers the state whose stamp it carries
+# Stamps arrive as float seconds: 0.28 - 0.26 is 0.020000000000000018, and a wall-clock stamp near 1.8e9 s
+# carries about 2e-7 s of rounding. Stamps this close are the same instant (a solution answers the state whose
+# stamp it carries), and an age this much over stale_timeout is still within it.
+STAMP_TOLERANCE_S = 1e-6
 
 
 class BlenderNode:
@@ -77,10 +81,9 @@ class BlenderNode:
         self.rejections = Rejections(self.node.get_logger())
         self.stale_timeout = p["stale_timeout"] or STALE_PERIODS * s.control_period
         self.counts = {"outputs": 0, "lqr_outputs": 0, "to_lqr": 0, "to_blend": 0, "mpc_wait_timeouts": 0,
-                       "mpc_solutions": 0, "mpc_commands": 0, "refined_outputs": 0}
+                       "mpc_solutions": 0, "refined_outputs": 0}
         self.J = math.nan
-        self.solution = None                 # (stamp of the state it answers, u)
-        self.plain = None                    # (u, monotonic arrival) of the newest mpc/command
+        self.solution = None                 # (stamp of the state it answers, u, monotonic arrival)
         self.x, self.stamp, self.first_stamp = None, None, None
         self.waiting_until = None            # monotonic deadline while waiting for this state's solution
         self.state_pending = False           # a valid state arrived that has no command yet
@@ -96,12 +99,14 @@ class BlenderNode:
         self.node.create_subscription(topics.FLOAT64, topics.MPC_COST, self.on_cost, qos.COST)
         self.node.create_subscription(topics.JOINT_STATE, topics.MPC_SOLUTION, self.on_solution,
                                       input_qos(qos.COMMAND))
-        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.MPC_COMMAND, self.on_mpc_command,
-                                      input_qos(qos.COMMAND))
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
                                       qos.REFERENCE)
         # The MPC's subscriptions exist before the state one: ready when state matches.
         self.node.create_subscription(topics.STATE_TYPES[s.name], topics.STATE, self.on_state, input_qos(qos.STATE))
+        # Also before the first state: rclpy's first log line takes 40 to 90 ms (its logging set-up), which
+        # inside the control loop holds the plant on an old command for several periods.
+        self.node.get_logger().info(f"{s.name}: LQR blended with the MPC by cost (eps {p['eps_low']:g} to "
+                                    f"{p['eps_high']:g}), stale_timeout {self.stale_timeout:.3f} s of state time")
 
     @staticmethod
     def _check_eps(lo, hi):
@@ -145,9 +150,9 @@ class BlenderNode:
         except MessageError as exc:
             self.rejections.reject(topics.MPC_SOLUTION, exc)
             return
-        self.solution = (stamp, u)
+        self.solution = (stamp, u, time.monotonic())
         self.counts["mpc_solutions"] += 1
-        answers_current = self.stamp is not None and abs(stamp - self.stamp) <= MATCH_S
+        answers_current = self.stamp is not None and abs(stamp - self.stamp) <= STAMP_TOLERANCE_S
         if self.waiting_until is not None and answers_current:
             self.output()
         elif answers_current and not self.state_pending and self.node.get_parameter("mpc_wait") == 0 \
@@ -157,15 +162,6 @@ class BlenderNode:
             self.refined = True
             self.counts["refined_outputs"] += 1
             self.output()
-
-    def on_mpc_command(self, msg) -> None:
-        try:
-            u = cv.msg_to_command(msg, self.system.m, self.label)
-        except MessageError as exc:
-            self.rejections.reject(topics.MPC_COMMAND, exc)
-            return
-        self.plain = (u, time.monotonic())
-        self.counts["mpc_commands"] += 1
 
     def on_state(self, msg) -> None:
         try:
@@ -185,7 +181,7 @@ class BlenderNode:
     def on_new_state(self) -> None:
         self.state_pending = False
         wait = self.node.get_parameter("mpc_wait")
-        answered = self.solution is not None and abs(self.solution[0] - self.stamp) <= MATCH_S
+        answered = self.solution is not None and abs(self.solution[0] - self.stamp) <= STAMP_TOLERANCE_S
         if wait > 0 and not answered and self._worth_waiting():
             self.waiting_until = time.monotonic() + wait
         else:
@@ -194,24 +190,21 @@ class BlenderNode:
     # ------------------------------------------------------------ the blend
     def usable_mpc_command(self):
         """The MPC's command for the state in hand, or None when LQR must act alone."""
-        timeout = self.stale_timeout
-        if self.solution is not None:
-            stamp, u = self.solution
+        if self.solution is None:
+            return None
+        stamp, u, arrival = self.solution
+        if self.stamp > 0:
             # Same time base on both sides (the states' stamps); a solution newer than the state in hand
             # answers a state this node has not taken yet: just as fresh.
-            if self.stamp > 0 and abs(self.stamp - stamp) <= timeout:
-                return u
-            if self.stamp > 0 or self.plain is None:
-                return None
-        if self.plain is not None and time.monotonic() - self.plain[1] <= timeout:
-            return self.plain[0]          # no stamps to compare: an MPC that publishes only mpc/command
-        return None
+            return u if abs(self.stamp - stamp) <= self.stale_timeout + STAMP_TOLERANCE_S else None
+        # Unstamped states (stamp 0) give no state time to compare: the solution's age on this node's clock.
+        return u if time.monotonic() - arrival <= self.stale_timeout else None
 
     def _worth_waiting(self) -> bool:
         timeout = self.stale_timeout
         if self.solution is None:   # no solution yet: wait for the first one during the first stale_timeout
-            return self.stamp - self.first_stamp <= timeout
-        return self.stamp - self.solution[0] <= timeout
+            return self.stamp - self.first_stamp <= timeout + STAMP_TOLERANCE_S
+        return self.stamp - self.solution[0] <= timeout + STAMP_TOLERANCE_S
 
     def output(self) -> None:
         self.waiting_until = None

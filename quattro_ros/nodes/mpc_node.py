@@ -73,7 +73,7 @@ PARAMETERS = (
           value_range=(1e-12, 1.0)),
     Param("predictor_budget_ms", _SOLVER.predictor_budget_ms, "discard predictions slower than this (0 = no budget)",
           value_range=(0.0, 1e6)),
-    Param("rate_hz", 0.0, "solve rate on ROS time (0 = solve on each state message)", read_only=True,
+    Param("rate_hz", 0.0, "solve rate on the node clock, simulated time with use_sim_time:=true (0 = solve on each state message)", read_only=True,
           value_range=(0.0, 10000.0)),
     Param("stale_timeout", 0.2, "wall s a state may wait before it is solved; an older one is not solved, "
           "and the warm start is dropped after such a gap", value_range=(1e-4, 3600.0)),

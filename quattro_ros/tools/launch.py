@@ -6,7 +6,7 @@ Each node runs as its own process (``python -m`` of its module, the same
 code as the ``sim_node`` / ``mpc_node`` / ``blender_node`` executables) in
 its own process group, in namespace ``/SYSTEM`` on a random ROS domain id on
 which no DDS participant answers (``ROS_DOMAIN_ID`` when set: used as is),
-with ``config/SYSTEM.yaml`` as params file and ``use_sim_time`` on for the MPC and the blender. ``-p name:=value`` goes
+with ``config/SYSTEM.yaml`` as params file. ``-p name:=value`` goes
 to every node that declares ``name`` (``-p mpc_node:name:=value`` to one);
 an unknown name is an error. ``--mode lockstep`` also sets the blender's
 ``mpc_wait`` so that every command answers the MPC's solve of that state.
@@ -41,7 +41,6 @@ import numpy as np
 NODES = ("sim_node", "mpc_node", "blender_node")
 MODULES = {"sim_node": "sim_bridge.sim_node", "mpc_node": "quattro_ros.nodes.mpc_node",
            "blender_node": "quattro_ros.nodes.blender_node"}
-SIM_TIME_NODES = ("mpc_node", "blender_node")
 LOCKSTEP_MPC_WAIT = 0.5     # wall s the blender waits for the MPC's answer in lockstep mode
 DEFAULT_DURATION = 10.0
 MONITOR_KEEP = 400_000      # samples per topic the monitor keeps (over an hour at 100 Hz)
@@ -232,8 +231,6 @@ class Graph:
         if node == "sim_node":
             extra += [f"sim_mode:={self.mode}", f"duration:={self.duration}",
                       f"wait_for_subscribers:={3 if self.want_monitor else 2}"]
-        if node in SIM_TIME_NODES and self.params_file:
-            extra.append("use_sim_time:=true")
         if node == "blender_node" and self.mode == "lockstep":
             extra.append(f"mpc_wait:={LOCKSTEP_MPC_WAIT}")
         args = [sys.executable, "-m", MODULES[node], "--ros-args", "-r", f"__ns:={self.namespace}"]

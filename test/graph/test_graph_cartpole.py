@@ -173,11 +173,16 @@ def test_malformed_input_is_rejected_and_counted(tf_graph):
     T = node.types
     pubs = {name: node.create_publisher(tk, name, qos.COMMAND) for name, tk in (
         (topics.STATE, topics.JOINT_STATE), (topics.COMMAND, topics.FLOAT64_MULTI_ARRAY),
-        (topics.MPC_COMMAND, topics.FLOAT64_MULTI_ARRAY))}
+        (topics.MPC_SOLUTION, topics.JOINT_STATE))}
 
     def joint_state(names, pos, vel):
         m = T.JointState()
         m.name, m.position, m.velocity = names, pos, vel
+        return m
+
+    def solution(names, effort):
+        m = T.JointState()
+        m.name, m.effort = names, effort
         return m
 
     names = ["cart_slider", "pole_hinge"]
@@ -186,11 +191,12 @@ def test_malformed_input_is_rejected_and_counted(tf_graph):
                        joint_state(names, [0.0, 0.0], [np.inf, 0.0]), joint_state([], [], []),
                        joint_state(["a", "b"], [0.0, 0.0], [0.0, 0.0]), joint_state(names, [], [])],
         topics.COMMAND: [cv.array_to_multiarray(T, v, "force") for v in ([], [1.0, 2.0], [np.nan], [-np.inf])],
-        topics.MPC_COMMAND: [cv.array_to_multiarray(T, v, "force") for v in ([], [0.0, 0.0, 0.0], [np.inf],
-                                                                             [np.nan])],
+        topics.MPC_SOLUTION: [solution(["slider"], [0.0]), solution(["cart_force"], [np.nan]),
+                              solution(["cart_force"], [np.inf]), solution(["cart_force"], []),
+                              solution(["cart_force", "cart_force"], [0.0, 0.0])],
     }
     deadline = time.monotonic() + 30
-    readers = {topics.STATE: 3, topics.COMMAND: 2, topics.MPC_COMMAND: 2}     # nodes + the monitor
+    readers = {topics.STATE: 3, topics.COMMAND: 2, topics.MPC_SOLUTION: 1}    # nodes + the monitor
     while not all(p.get_subscription_count() >= readers[t] for t, p in pubs.items()):
         assert time.monotonic() < deadline, "injector never matched the graph"
         time.sleep(0.05)
@@ -210,7 +216,7 @@ def test_malformed_input_is_rejected_and_counted(tf_graph):
 
     sent = {t: rounds * len(m) for t, m in bad.items()}
     want = {("sim_node", "command"): sent[topics.COMMAND], ("mpc_node", "state"): sent[topics.STATE],
-            ("blender_node", "state"): sent[topics.STATE], ("blender_node", "mpc/command"): sent[topics.MPC_COMMAND]}
+            ("blender_node", "state"): sent[topics.STATE], ("blender_node", "mpc/solution"): sent[topics.MPC_SOLUTION]}
     try:
         try:
             g.wait_for(lambda: all(count(n, tp) == c for (n, tp), c in want.items()), 20, "every rejection counted")

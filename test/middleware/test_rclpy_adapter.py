@@ -43,11 +43,38 @@ class _Parameter:
         self.type_ = self.Type.INTEGER if isinstance(value, int) and not isinstance(value, bool) else self.Type.DOUBLE
 
 
+class _Timeout(Exception):
+    pass
+
+
+class _Handler:
+    """rclpy's Task as the executor's generator yields it: call it, then ask for its exception."""
+
+    def __init__(self, fn): self.fn, self.error = fn, None
+    def exception(self): return self.error
+
+    def __call__(self):
+        try:
+            self.fn()
+        except Exception as exc:      # a Task keeps the callback's exception
+            self.error = exc
+
+
 class _Executor:
-    def __init__(self, context=None): self.nodes = []
+    """Each wait hands out the callbacks queued in ``ready`` before it (one list per wait)."""
+
+    def __init__(self, context=None): self.nodes, self.ready, self.waits = [], [], []
     def add_node(self, node): self.nodes.append(node)
     def remove_node(self, node): self.nodes.remove(node)
     def shutdown(self, timeout_sec=None): pass
+
+    def _wait_for_ready_callbacks(self, timeout_sec=None):
+        self.waits.append(timeout_sec)
+        batch = self.ready.pop(0) if self.ready else []
+        if not batch:
+            raise _Timeout()
+        for fn in batch:
+            yield _Handler(fn), None, None
 
 
 class _Node:
@@ -80,7 +107,7 @@ class _Node:
             self._params[p.name] = p
         return _Msg(True, "")
 
-    def create_publisher(self, cls, topic, qos):
+    def create_publisher(self, cls, topic, qos, event_callbacks=None):
         self.created.append(("pub", cls, topic, qos))
         return object()
 
@@ -106,7 +133,11 @@ def adapter(monkeypatch):
         "rclpy.node": pytypes.SimpleNamespace(Node=_Node),
         "rclpy.parameter": pytypes.SimpleNamespace(Parameter=_Parameter),
         "rclpy.executors": pytypes.SimpleNamespace(ExternalShutdownException=RuntimeError,
-                                                   SingleThreadedExecutor=_Executor),
+                                                   SingleThreadedExecutor=_Executor, TimeoutException=_Timeout,
+                                                   ShutdownException=LookupError,
+                                                   ConditionReachedException=StopAsyncIteration),
+        "rclpy.event_handler": pytypes.SimpleNamespace(PublisherEventCallbacks=lambda **kw: kw,
+                                                       SubscriptionEventCallbacks=lambda **kw: kw),
         "rcl_interfaces.msg": pytypes.SimpleNamespace(ParameterDescriptor=_Descriptor, SetParametersResult=_Msg,
                                                       FloatingPointRange=_Range, IntegerRange=_Range),
         "rcl_interfaces": pytypes.ModuleType("rcl_interfaces"),
@@ -148,3 +179,27 @@ def test_rclpy_adapter(adapter):
     _, cls, topic, profile = node._node.created[-1]
     assert (cls, topic, profile["depth"], profile["reliability"].name) == \
         ("Float64MultiArrayClass", "mpc/command", 1, "BEST_EFFORT")
+
+
+def test_spin_once_takes_every_waiting_callback_in_batches(adapter):
+    """One spin_once runs every callback ready at its first wait, then batches without waiting until one
+    finds nothing (the DDS middleware's semantics); a callback's exception reaches the caller."""
+    node = adapter.create_node("blender_node")
+    ex, ran = node._executor, []
+    node._node.context = pytypes.SimpleNamespace(ok=lambda: True)
+    ex.ready = [[lambda: ran.append(1), lambda: ran.append(2)], [lambda: ran.append(3)], [], [lambda: ran.append(4)]]
+    node.spin_once(0.05)
+    assert ran == [1, 2, 3] and ex.waits == [0.05, 0.0, 0.0]      # the 4th is for the next spin
+    node.spin_once(0.05)
+    assert ran == [1, 2, 3, 4]
+
+    ex.ready = [[lambda: ran.append(0)] for _ in range(node.DRAIN_LIMIT + 10)]
+    ex.waits.clear()
+    node.spin_once(0.05)                                             # a flood: bounded
+    assert len(ex.waits) == node.DRAIN_LIMIT + 1
+
+    def boom():
+        raise ValueError("callback failed")
+    ex.ready = [[boom]]
+    with pytest.raises(ValueError, match="callback failed"):
+        node.spin_once(0.05)
