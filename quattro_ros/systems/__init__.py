@@ -35,8 +35,15 @@ def analytic_model(system: System, integrator: str | None = None) -> AnalyticMod
                          integrator or system.integrator)
 
 
-def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None) -> DynamicsModel:
-    """The dynamics model for ``derivatives`` in ``analytic``, ``fd``, ``mujoco``."""
+def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None,
+               threads: int = 1) -> DynamicsModel:
+    """The dynamics model for ``derivatives`` in ``analytic``, ``fd``, ``mujoco``.
+
+    ``threads``: threads for MuJoCo's batched finite differences (``mujoco`` only; 1 = the
+    calling thread). The other providers are single-threaded and ignore it.
+    """
+    if not isinstance(threads, int) or threads < 1:
+        raise InputError(f"threads must be an integer >= 1, got {threads!r}")
     if derivatives == "analytic":
         return analytic_model(system, integrator)
     if derivatives == "fd":
@@ -46,7 +53,7 @@ def make_model(system: System, derivatives: str = "analytic", integrator: str | 
             from sim_bridge.mujoco_model import MujocoModel
         except ImportError as exc:
             raise InputError(f"derivatives 'mujoco' need MuJoCo and sim_bridge: {exc}") from exc
-        return MujocoModel(system)
+        return MujocoModel(system, nthread=threads if threads > 1 else 0)
     raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)}")
 
 

@@ -44,8 +44,11 @@ def make_predictor(system: System, settings: SolverSettings, backend: str = "tor
 
 
 def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic", horizon=None, prompt_len=None,
-             backend: str = "torch", model_path=None, reference=None, backend_options=None, **settings):
+             backend: str = "torch", model_path=None, reference=None, backend_options=None, threads: int = 1,
+             **settings):
     """An MPC controller; for ``ilqr_tf`` a predictor that fails to load leaves exact iLQR running.
+
+    ``threads``: threads of the derivative provider (MuJoCo's batched finite differences).
 
     Returns (mpc, notes) where notes lists what degraded, for the caller to report.
     """
@@ -59,7 +62,7 @@ def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic"
         except Exception as exc:  # any failure to load leaves the exact solver in charge
             notes.append(f"inference backend '{backend}' unavailable, running exact iLQR: {exc}")
             log.warning(notes[-1])
-    mpc = MPCController(system, make_model(system, derivatives), s, predictor, reference)
+    mpc = MPCController(system, make_model(system, derivatives, threads=threads), s, predictor, reference)
     return mpc, notes
 
 

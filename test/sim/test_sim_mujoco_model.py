@@ -196,3 +196,19 @@ def test_bad_arguments():
         mj.linearize(np.zeros((3, 4)), np.zeros((3, 2)))
     with pytest.raises(InputError, match="X must be"):
         mj.linearize(np.zeros((2, 4)), np.zeros((3, 1)))
+
+
+@pytest.mark.parametrize("name", ["cartpole", "quadrotor"])
+def test_threaded_differences_equal_single_threaded(name):
+    """``make_model(..., threads=2)`` splits the batched differences over two threads; the
+    Jacobians must be the same numbers (each perturbed step is independent of the others)."""
+    system = get_system(name)
+    X, U = sample(system, np.random.default_rng(7), 9)
+    one, two = make_model(system, "mujoco"), make_model(system, "mujoco", threads=2)
+    assert two._nthread == 2 and one._nthread == 0
+    A1, B1 = one.linearize(X, U)
+    A2, B2 = two.linearize(X, U)
+    np.testing.assert_array_equal(A1, A2)
+    np.testing.assert_array_equal(B1, B2)
+    with pytest.raises(InputError, match="threads"):
+        make_model(system, "mujoco", threads=0)

@@ -1,0 +1,192 @@
+"""Exact iLQR against iLQR-TF in closed loop with one derivative provider, side by side.
+
+``python -m quattro_ros.tools.bench_mujoco_tf --system quadrotor --starts 4``: every
+configuration drives the MuJoCo plant from the same starts (the paper's scenario start
+first, then held-out starts of ``bench tf``), the configurations taking turns start by
+start so a shared machine's drifting speed weighs on all of them alike.
+
+Reported per configuration, with every solve counted (fallbacks and periodic exact
+refreshes at their full cost):
+
+- mean ms per iteration = all solve time / all iterations, and its ratio to exact iLQR
+  with the same threads;
+- total solve time, median and p99 of the solve time;
+- fallbacks per iteration, and how often each fallback reason came;
+- closed-loop cost per start against exact iLQR with the same threads (worst ratio).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+
+import numpy as np
+
+from ..systems import get_system
+from .benchmarks_md import load_average
+from .factory import make_mpc, make_reference
+
+
+def parse_value(text: str):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
+
+
+def configurations(threads, refresh, model_path, tf_settings, solvers=("ilqr", "ilqr_tf")):
+    """(label, make_mpc keywords) for exact iLQR and iLQR-TF at each thread count and refresh period."""
+    out = []
+    for th in threads:
+        if "ilqr" in solvers:
+            out.append((f"ilqr t{th}", {"solver": "ilqr", "threads": th}))
+        if "ilqr_tf" in solvers:
+            for r in refresh:
+                out.append((f"ilqr_tf t{th} refresh{r}", {"solver": "ilqr_tf", "threads": th, "model_path": model_path,
+                                                          "tf_refresh_every": r, **tf_settings}))
+    return out
+
+
+def run_one(system, mpc, x0, duration, reference):
+    """One closed-loop run in MuJoCo; per-solve records."""
+    from sim_bridge.closed_loop import run_closed_loop
+    from ..control.metrics import closed_loop_cost
+
+    records = []
+
+    class Recorder:
+        name = "mpc"
+
+        def control(self, x, t):
+            r = mpc.solve(x, t)
+            records.append(r)
+            return r.u, {}
+
+    mpc.reset()
+    run = run_closed_loop(system, Recorder(), x0, duration, reference=reference)
+    tracking = reference is not None
+    metrics = run.evaluate(system.name, tracking=tracking)
+    cost = closed_loop_cost(run.X, run.U, run.Xref, system.u_goal, system.cost.Q, system.cost.R)
+    return records, metrics, float(cost)
+
+
+def compare(system_name: str, configs, starts, duration: float, derivatives: str = "mujoco",
+            reference: str = "hover") -> dict:
+    system = get_system(system_name)
+    mpcs = {}
+    for label, kw in configs:
+        kw = dict(kw)
+        solver = kw.pop("solver")
+        ref = make_reference(system, reference)
+        mpc, notes = make_mpc(system, solver, derivatives, reference=ref, **kw)
+        if notes:
+            raise RuntimeError(f"{label}: {notes[0]}")
+        mpc.warmup()
+        mpcs[label] = mpc
+    ref_obj = None if reference == "hover" else make_reference(system, reference)
+    logs = {label: {"solve_ms": [], "iters": 0, "phase_ms": Counter(), "fallbacks": 0, "reasons": Counter(),
+                    "refreshes": 0, "predicted": 0, "costs": [], "success": 0, "tracking_rms": []}
+            for label, _ in configs}
+    for i, x0 in enumerate(starts):
+        for label, _ in configs:
+            records, metrics, cost = run_one(system, mpcs[label], x0, duration, ref_obj)
+            log = logs[label]
+            for r in records:
+                log["solve_ms"].append(r.solve_ms)
+                log["iters"] += r.iterations
+                log["phase_ms"].update(r.timings_ms)
+                log["fallbacks"] += r.fallbacks
+                log["predicted"] += r.predicted_iterations
+                log["refreshes"] += int(r.refresh)
+                for reason in r.fallback_reasons:
+                    log["reasons"][reason.split(" (")[0][:70]] += 1
+            log["costs"].append(cost)
+            log["success"] += int(metrics.get("success", False))
+            if "tracking_rms_error" in metrics:
+                log["tracking_rms"].append(metrics["tracking_rms_error"])
+        print(f"start {i + 1}/{len(starts)} done, load {load_average()}", file=sys.stderr)
+    out = {}
+    for label, kw in configs:
+        log = logs[label]
+        ms = np.array(log["solve_ms"])
+        out[label] = {
+            "threads": kw["threads"], "solver": kw["solver"], "solves": int(ms.size), "iterations": int(log["iters"]),
+            "iterations_per_solve": log["iters"] / ms.size,
+            "mean_ms_per_iteration": float(sum(log["phase_ms"].values()) / log["iters"]),
+            "phase_ms_per_iteration": {k: v / log["iters"] for k, v in log["phase_ms"].items()},
+            "solve_s_total": float(ms.sum() / 1e3), "solve_ms_median": float(np.median(ms)),
+            "solve_ms_p99": float(np.percentile(ms, 99)), "fallbacks": int(log["fallbacks"]),
+            "fallbacks_per_iteration": log["fallbacks"] / log["iters"], "refreshes": int(log["refreshes"]),
+            "predicted_iterations": int(log["predicted"]), "fallback_reasons": dict(log["reasons"]),
+            "costs": log["costs"], "success": int(log["success"]), "starts": len(starts),
+            "tracking_rms": log["tracking_rms"]}
+    for label, row in out.items():
+        base = out.get(f"ilqr t{row['threads']}")
+        if base is None:
+            continue
+        row["speedup_per_iteration"] = base["mean_ms_per_iteration"] / row["mean_ms_per_iteration"]
+        row["speedup_total"] = base["solve_s_total"] / row["solve_s_total"]
+        ratios = np.array(row["costs"]) / np.array(base["costs"])
+        row["cost_ratio_worst"] = float(ratios.max())
+        row["cost_ratio_total"] = float(np.sum(row["costs"]) / np.sum(base["costs"]))
+        row["iteration_ratio"] = row["iterations_per_solve"] / base["iterations_per_solve"]
+        if row["tracking_rms"]:
+            row["tracking_rms_ratio"] = float(np.mean(row["tracking_rms"]) / np.mean(base["tracking_rms"]))
+    return out
+
+
+def summary_lines(out: dict) -> list:
+    lines = [f"{'config':26s} {'ms/iter':>8s} {'x':>6s} {'total s':>8s} {'x':>6s} {'p50':>7s} {'p99':>7s} "
+             f"{'p99/p50':>7s} {'it/sol':>6s} {'fb/it':>7s} {'refr':>5s} {'cost worst':>10s} {'cost tot':>9s} ok"]
+    for label, r in out.items():
+        lines.append(f"{label:26s} {r['mean_ms_per_iteration']:8.3f} {r.get('speedup_per_iteration', 1):6.2f} "
+                     f"{r['solve_s_total']:8.3f} {r.get('speedup_total', 1):6.2f} {r['solve_ms_median']:7.2f} "
+                     f"{r['solve_ms_p99']:7.2f} {r['solve_ms_p99'] / r['solve_ms_median']:7.2f} "
+                     f"{r['iterations_per_solve']:6.3f} {r['fallbacks_per_iteration']:7.4f} {r['refreshes']:5d} "
+                     f"{r.get('cost_ratio_worst', 1):10.5f} {r.get('cost_ratio_total', 1):9.5f} "
+                     f"{r['success']}/{r['starts']}")
+        if r["fallback_reasons"]:
+            reasons = sorted(r["fallback_reasons"].items(), key=lambda kv: -kv[1])
+            lines.append("    fallbacks: " + "; ".join(f"{n} x {k}" for k, n in reasons))
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--system", default="quadrotor", choices=("cartpole", "quadrotor"))
+    ap.add_argument("--derivatives", default="mujoco")
+    ap.add_argument("--starts", type=int, default=4, help="closed-loop starts: the scenario start, then held-out ones")
+    ap.add_argument("--seed", type=int, default=12345, help="held-out quadrotor starts' seed (bench tf's)")
+    ap.add_argument("--duration", type=float, default=0.0, help="s per run (0: the system's scenario length)")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1])
+    ap.add_argument("--refresh", type=int, nargs="+", default=[5], help="tf_refresh_every values for iLQR-TF")
+    ap.add_argument("--model-path", default=None)
+    ap.add_argument("--reference", default="hover", choices=("hover", "figure8"))
+    ap.add_argument("--solvers", nargs="+", default=["ilqr", "ilqr_tf"])
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="iLQR-TF solver settings")
+    ap.add_argument("--json", default=None, help="write the results here")
+    args = ap.parse_args(argv)
+    from .bench_tf import closed_loop_starts
+    system = get_system(args.system)
+    starts = np.vstack([system.start[None], closed_loop_starts(args.system, args.seed, max(args.starts - 1, 1))])
+    starts = starts[:args.starts]
+    tf_settings = {k: parse_value(v) for k, v in (s.split("=", 1) for s in args.set)}
+    configs = configurations(args.threads, args.refresh, args.model_path, tf_settings, args.solvers)
+    load0, t0 = load_average(), time.time()
+    out = compare(args.system, configs, starts, args.duration or system.scenario_s, args.derivatives,
+                  args.reference)
+    print(f"# {args.system} {args.derivatives} {args.reference}, {len(starts)} starts x "
+          f"{args.duration or system.scenario_s} s; load {load0} -> {load_average()}; {time.time() - t0:.0f} s wall")
+    print("\n".join(summary_lines(out)))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"args": vars(args), "load": [load0, load_average()], "results": out}, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
