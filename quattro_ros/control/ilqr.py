@@ -284,8 +284,11 @@ def tf_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularizatio
 
 
 def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSettings,
-          predictor=None, on_backward=None) -> ILQRResult:
+          predictor=None, on_backward=None, exact_first: int = 0) -> ILQRResult:
     """Run iLQR (``predictor is None`` or ``settings.solver == 'ilqr'``) or iLQR-TF from (x0, U0).
+
+    ``exact_first``: with iLQR-TF, the first ``exact_first`` iterations are exact (a partial
+    refresh, see ``SolverSettings.tf_refresh_iterations``); they count as no fallback.
 
     ``on_backward(X, U, k, K)``, if given, sees every exact full backward pass
     (the nominal trajectory and the gains it produced): the data collector's hook.
@@ -310,7 +313,8 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
             result.fallbacks += 1
             result.fallback_reasons.append(f"not converged after {settings.tf_max_predicted} predicted iterations; "
                                            "finishing with exact iLQR")
-        step = tf_step(problem, jac, X, U, J, reg, k, K, predictor, settings, timer) if use_tf else None
+        predicted_now = use_tf and it >= exact_first
+        step = tf_step(problem, jac, X, U, J, reg, k, K, predictor, settings, timer) if predicted_now else None
         if isinstance(step, Fallback):
             result.fallbacks += 1
             result.fallback_reasons.append(step.reason)

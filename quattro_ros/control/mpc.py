@@ -23,7 +23,8 @@ class SolveReport:
     """What one MPC solve did; ``timings_ms`` has the phases of ``ilqr.PHASES``.
 
     ``solver`` and ``backend`` are what ran: a periodic exact refresh of iLQR-TF
-    (``refresh``) reports ``ilqr`` and no backend.
+    (``refresh``) reports ``ilqr`` and no backend; a partial one (``tf_refresh_iterations`` > 0)
+    reports ``ilqr_tf``.
     """
 
     u: np.ndarray
@@ -107,9 +108,12 @@ class MPCController:
         predictor = self.predictor if s.solver == "ilqr_tf" else None
         self._solves += 1
         refresh = predictor is not None and s.tf_refresh_every > 0 and self._solves % s.tf_refresh_every == 0
-        if refresh:
+        exact_first = 0
+        if refresh and s.tf_refresh_iterations > 0:
+            exact_first = s.tf_refresh_iterations      # a partial refresh: exact first, then predicted
+        elif refresh:
             predictor = None
-        res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward)
+        res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward, exact_first)
         solve_ms = (time.perf_counter() - start) * 1e3
         self._U, self._t = res.U, t
         return SolveReport(

@@ -35,6 +35,10 @@ class SolverSettings:
     predictor can stall short of the optimum and still pass the stopping test;
     an exact solve now and then pulls the warm start back onto the optimum, and
     the predicted steps that follow can only lower its cost.
+    ``tf_refresh_iterations``: how much of a refresh solve is exact: 0 the whole solve, k > 0
+    only its first k iterations (then predicted iterations resume). With expensive
+    derivatives a whole exact solve costs as much as several predicted ones; one exact
+    iteration already moves the warm start to the exact step's cost.
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
     the exact backward pass runs for that iteration (0 disables the budget).
     """
@@ -55,6 +59,7 @@ class SolverSettings:
     tf_min_alpha: float = 0.25
     tf_max_predicted: int = 3
     tf_refresh_every: int = 5
+    tf_refresh_iterations: int = 0
     alphas: tuple = field(init=False, repr=False)
 
     def converged(self, dJ: float, J: float) -> bool:
@@ -95,6 +100,8 @@ class SolverSettings:
             raise InputError(f"tf_max_predicted must be an integer >= 1, got {self.tf_max_predicted!r}")
         if not isinstance(self.tf_refresh_every, int) or self.tf_refresh_every < 0:
             raise InputError(f"tf_refresh_every must be an integer >= 0, got {self.tf_refresh_every!r}")
+        if not isinstance(self.tf_refresh_iterations, int) or self.tf_refresh_iterations < 0:
+            raise InputError(f"tf_refresh_iterations must be an integer >= 0, got {self.tf_refresh_iterations!r}")
         if not 0 < self.tf_min_alpha <= 1:
             raise InputError(f"tf_min_alpha must be in (0, 1], got {self.tf_min_alpha!r}")
         self.alphas = tuple(0.5 ** i for i in range(self.line_search_steps))

@@ -38,16 +38,24 @@ def parse_value(text: str):
     return text
 
 
-def configurations(threads, refresh, model_path, tf_settings, solvers=("ilqr", "ilqr_tf")):
-    """(label, make_mpc keywords) for exact iLQR and iLQR-TF at each thread count and refresh period."""
+def parse_variant(text: str):
+    """``name:key=value,key=value`` -> (name, {key: value}) of iLQR-TF solver settings."""
+    name, _, rest = text.partition(":")
+    return name, {k: parse_value(v) for k, v in (kv.split("=", 1) for kv in rest.split(",") if kv)}
+
+
+def configurations(threads, refresh, model_path, tf_settings, solvers=("ilqr", "ilqr_tf"), variants=()):
+    """(label, make_mpc keywords) for exact iLQR and iLQR-TF at each thread count, and for iLQR-TF
+    each refresh period (or each named variant of its settings)."""
+    variants = list(variants) or [(f"refresh{r}", {"tf_refresh_every": r}) for r in refresh]
     out = []
     for th in threads:
         if "ilqr" in solvers:
             out.append((f"ilqr t{th}", {"solver": "ilqr", "threads": th}))
         if "ilqr_tf" in solvers:
-            for r in refresh:
-                out.append((f"ilqr_tf t{th} refresh{r}", {"solver": "ilqr_tf", "threads": th, "model_path": model_path,
-                                                          "tf_refresh_every": r, **tf_settings}))
+            for name, extra in variants:
+                out.append((f"ilqr_tf t{th} {name}", {"solver": "ilqr_tf", "threads": th, "model_path": model_path,
+                                                      **tf_settings, **extra}))
     return out
 
 
@@ -168,6 +176,8 @@ def main(argv=None) -> int:
     ap.add_argument("--reference", default="hover", choices=("hover", "figure8"))
     ap.add_argument("--solvers", nargs="+", default=["ilqr", "ilqr_tf"])
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="iLQR-TF solver settings")
+    ap.add_argument("--variant", nargs="*", default=[], metavar="NAME:KEY=VALUE,...",
+                    help="iLQR-TF configurations by name (instead of --refresh), e.g. r0:tf_refresh_every=0")
     ap.add_argument("--json", default=None, help="write the results here")
     args = ap.parse_args(argv)
     from .bench_tf import closed_loop_starts
@@ -175,7 +185,8 @@ def main(argv=None) -> int:
     starts = np.vstack([system.start[None], closed_loop_starts(args.system, args.seed, max(args.starts - 1, 1))])
     starts = starts[:args.starts]
     tf_settings = {k: parse_value(v) for k, v in (s.split("=", 1) for s in args.set)}
-    configs = configurations(args.threads, args.refresh, args.model_path, tf_settings, args.solvers)
+    configs = configurations(args.threads, args.refresh, args.model_path, tf_settings, args.solvers,
+                             [parse_variant(v) for v in args.variant])
     load0, t0 = load_average(), time.time()
     out = compare(args.system, configs, starts, args.duration or system.scenario_s, args.derivatives,
                   args.reference)

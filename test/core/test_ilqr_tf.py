@@ -192,3 +192,41 @@ def test_a_periodic_exact_refresh_reports_exact_ilqr():
     assert (first.solver, first.backend, first.refresh) == ("ilqr_tf", "oracle", False)
     assert (second.solver, second.backend, second.refresh) == ("ilqr", "none", True)
     assert second.fallbacks == 0
+
+
+def test_a_partial_refresh_runs_its_first_iterations_exact_then_predicts():
+    """``tf_refresh_iterations=1``: the refresh solve's first iteration is the exact pass (the
+    predictor is not asked for it), later iterations of that solve are predicted again."""
+    system = get_system("cartpole")
+    _, prob = cartpole_problem()
+    asked = []
+
+    class Recording(OraclePredictor):
+        def predict(self, x_err, prompt):
+            asked.append(self.iteration)
+            return np.zeros((25, 5))
+
+    predictor = Recording(prob, 5)
+    settings = SolverSettings(solver="ilqr_tf", tf_refresh_every=1, tf_refresh_iterations=1, tolerance=1e-12,
+                              tolerance_abs=0.0, max_iterations=3)
+    mpc = MPCController(system, make_model(system), settings, predictor=predictor)
+    from quattro_ros.control import ilqr
+    original = ilqr.tf_step
+    iterations = []
+
+    def counting_tf_step(*args, **kwargs):
+        predictor.iteration = len(iterations)
+        iterations.append("tf")
+        return original(*args, **kwargs)
+
+    ilqr.tf_step = counting_tf_step
+    try:
+        report = mpc.solve(np.array([0.1, 0, 0.2, 0]), 0.0)
+    finally:
+        ilqr.tf_step = original
+    assert report.refresh and report.solver == "ilqr_tf"
+    assert report.iterations >= 2
+    # iteration 0 was exact: tf_step ran only from iteration 1 on, once per later iteration
+    assert 1 <= len(iterations) <= report.iterations - 1
+    with pytest.raises(Exception, match="tf_refresh_iterations"):
+        SolverSettings(tf_refresh_iterations=-1)
