@@ -73,6 +73,12 @@ PARAMETERS = (
           value_range=(1e-12, 1.0)),
     Param("predictor_budget_ms", _SOLVER.predictor_budget_ms, "discard predictions slower than this (0 = no budget)",
           value_range=(0.0, 1e6)),
+    Param("tf_refresh_every", _SOLVER.tf_refresh_every, "iLQR-TF: every N-th solve is an exact refresh (0 = never)",
+          value_range=(0, 1000000, 1)),
+    Param("tf_refresh_iterations", _SOLVER.tf_refresh_iterations,
+          "iLQR-TF: exact iterations of a refresh solve (0 = the whole solve)", value_range=(0, 1000, 1)),
+    Param("threads", 1, "threads of the MuJoCo finite differences (derivatives:=mujoco)", read_only=True,
+          value_range=(1, 64, 1)),
     Param("rate_hz", 0.0, "solve rate on the node clock, simulated time with use_sim_time:=true (0 = solve on each state message)", read_only=True,
           value_range=(0.0, 10000.0)),
     Param("stale_timeout", 0.2, "wall s a state may wait before it is solved; an older one is not solved, "
@@ -108,7 +114,9 @@ class MpcNode:
                                    prompt_len=p["prompt_len"] or None, reference=make_reference(
                                        self.system, p["reference"]),
                                    max_iterations=p["max_iterations"], tolerance=p["tolerance"],
-                                   predictor_budget_ms=p["predictor_budget_ms"])
+                                   predictor_budget_ms=p["predictor_budget_ms"], threads=p["threads"],
+                                   tf_refresh_every=p["tf_refresh_every"],
+                                   tf_refresh_iterations=p["tf_refresh_iterations"])
         self.label = topics.COMMAND_LABELS[self.system.name]
         self.rejections = Rejections(log)
         self.stats = {"solves": 0, "stale_states": 0, "solve_errors": 0, "warm_start_resets": 0, "fallbacks": 0,
@@ -218,7 +226,8 @@ class MpcNode:
         backend = changes.get("inference_backend")
         if backend is not None and backend not in list_backends():
             return False, f"unknown inference_backend '{backend}'; available: {', '.join(list_backends())}"
-        settings = {k: changes[k] for k in ("max_iterations", "tolerance", "predictor_budget_ms") if k in changes}
+        settings = {k: changes[k] for k in ("max_iterations", "tolerance", "predictor_budget_ms", "tf_refresh_every",
+                                               "tf_refresh_iterations") if k in changes}
         try:
             new_settings = self.mpc.settings.replace(**settings) if settings else None
             reference = make_reference(self.system, changes["reference"]) if "reference" in changes else None
