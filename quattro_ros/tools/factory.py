@@ -38,6 +38,8 @@ def make_predictor(system: System, settings: SolverSettings, backend: str = "tor
     """A gain predictor for ``system``, or raise ``PredictorError`` saying why not."""
     from ..inference.registry import create_backend
     path = Path(model_path) if model_path else default_model_path(system.name)
+    if not path.is_absolute() and not path.exists() and (models_dir().parent / path).exists():
+        path = models_dir().parent / path      # "models/<name>" as a params file names it, from any cwd
     expect = {"system": system.name, "horizon": settings.horizon, "prompt_len": settings.prompt_len,
               "n": system.n, "m": system.m}
     return create_backend(backend, path, expect=expect, **options)

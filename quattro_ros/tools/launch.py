@@ -226,6 +226,16 @@ class Graph:
         self.t_launch = None
 
     # ------------------------------------------------------------ processes
+    def derivatives_overlay(self):
+        """``config/<system>_<derivatives>.yaml`` where ``-p derivatives:=...`` names a provider that
+        has one (the defaults that serve that provider best, e.g. iLQR-TF with MuJoCo), else None."""
+        from quattro_ros.paths import data_dir
+        chosen = [a.partition(":=")[2] for a in self.routed["mpc_node"] if a.startswith("derivatives:=")]
+        if not chosen:
+            return None
+        path = data_dir("config") / f"{self.system}_{chosen[-1]}.yaml"
+        return path if path.is_file() else None
+
     def argv(self, node: str) -> list[str]:
         extra = [f"system:={self.system}"]
         if node == "sim_node":
@@ -236,6 +246,9 @@ class Graph:
         args = [sys.executable, "-m", MODULES[node], "--ros-args", "-r", f"__ns:={self.namespace}"]
         if self.params_file:
             args += ["--params-file", str(self.config)]
+            overlay = self.derivatives_overlay()
+            if overlay is not None:                # after the base file, before -p: -p still wins
+                args += ["--params-file", str(overlay)]
         for a in extra + self.routed[node]:      # user overrides last: they win
             args += ["-p", a]
         return args
