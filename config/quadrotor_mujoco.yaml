@@ -7,5 +7,5 @@
     derivatives: mujoco
     solver: ilqr_tf
     model_path: models/quadrotor_small       # half the inference time of the paper config
-    tf_refresh_every: 5
-    tf_refresh_iterations: 0
+    tf_refresh_every: 5                      # without it the closed-loop cost is up to 2% worse
+    tf_refresh_iterations: 1                 # a partial refresh: 1 exact iteration, then predicted

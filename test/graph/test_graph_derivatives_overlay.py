@@ -29,3 +29,8 @@ def test_the_overlay_makes_ilqr_tf_the_mujoco_default():
     for _pattern, params in load_params_file(str(data_dir("config") / "quadrotor_mujoco.yaml")):
         values.update(params)
     assert values["solver"] == "ilqr_tf" and values["derivatives"] == "mujoco"
+
+
+def test_the_cartpole_has_its_mujoco_overlay_too():
+    files = params_files(Graph("cartpole", params=["derivatives:=mujoco"], domain_id=0).argv("mpc_node"))
+    assert files[-1].endswith("cartpole_mujoco.yaml")
