@@ -38,14 +38,19 @@ def make_predictor(system: System, settings: SolverSettings, backend: str = "tor
     """A gain predictor for ``system``, or raise ``PredictorError`` saying why not."""
     from ..inference.registry import create_backend
     path = Path(model_path) if model_path else default_model_path(system.name)
+    if not path.is_absolute() and not path.exists() and (models_dir().parent / path).exists():
+        path = models_dir().parent / path      # "models/<name>" as a params file names it, from any cwd
     expect = {"system": system.name, "horizon": settings.horizon, "prompt_len": settings.prompt_len,
               "n": system.n, "m": system.m}
     return create_backend(backend, path, expect=expect, **options)
 
 
 def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic", horizon=None, prompt_len=None,
-             backend: str = "torch", model_path=None, reference=None, backend_options=None, **settings):
+             backend: str = "torch", model_path=None, reference=None, backend_options=None, threads: int = 1,
+             **settings):
     """An MPC controller; for ``ilqr_tf`` a predictor that fails to load leaves exact iLQR running.
+
+    ``threads``: threads of the derivative provider (MuJoCo's batched finite differences).
 
     Returns (mpc, notes) where notes lists what degraded, for the caller to report.
     """
@@ -59,7 +64,7 @@ def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic"
         except Exception as exc:  # any failure to load leaves the exact solver in charge
             notes.append(f"inference backend '{backend}' unavailable, running exact iLQR: {exc}")
             log.warning(notes[-1])
-    mpc = MPCController(system, make_model(system, derivatives), s, predictor, reference)
+    mpc = MPCController(system, make_model(system, derivatives, threads=threads), s, predictor, reference)
     return mpc, notes
 
 
