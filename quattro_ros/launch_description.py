@@ -2,14 +2,16 @@
 
 All three nodes read config/<system>.yaml from the package's share directory; its keys
 (`/**/sim_node`, ...) match the nodes in any namespace. Launch arguments override
-`sim_mode`, `inference_backend` and the blender's `mpc_wait`. Imports ROS 2's launch
+`sim_mode`, `inference_backend`, `derivatives` and the blender's `mpc_wait`; with
+`derivatives:=mujoco` the MPC also reads config/<system>_mujoco.yaml (the solver settings
+that serve that provider best), as `quattro launch -p derivatives:=mujoco` does. Imports ROS 2's launch
 packages, so it is only for `ros2 launch`.
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -17,17 +19,26 @@ from launch_ros.actions import Node
 def graph_launch_description(system: str) -> LaunchDescription:
     config = os.path.join(get_package_share_directory("quattro_ros"), "config", f"{system}.yaml")
 
-    def node(executable, overrides):
+    def node(executable, overrides, extra_files=()):
         return Node(package="quattro_ros", executable=executable, name=executable, namespace=system,
-                    parameters=[config, overrides], output="screen")
+                    parameters=[config, *extra_files, overrides], output="screen")
+
+    def mpc_node(context):
+        derivatives = LaunchConfiguration("derivatives").perform(context)
+        overlay = os.path.join(os.path.dirname(config), f"{system}_{derivatives}.yaml")
+        return [node("mpc_node", {"inference_backend": LaunchConfiguration("inference_backend"),
+                                  "derivatives": derivatives},
+                     [overlay] if os.path.isfile(overlay) else [])]
 
     return LaunchDescription([
         DeclareLaunchArgument("sim_mode", default_value="realtime", description="realtime or lockstep"),
         DeclareLaunchArgument("inference_backend", default_value="torch",
                               description="torch, onnxruntime or fpga"),
+        DeclareLaunchArgument("derivatives", default_value="analytic",
+                              description="MPC derivatives: analytic, fd or mujoco (mujoco: iLQR-TF defaults)"),
         DeclareLaunchArgument("mpc_wait", default_value="0.0",
                               description="blender: wall s to wait for the MPC's answer (0.5 with lockstep)"),
         node("sim_node", {"sim_mode": LaunchConfiguration("sim_mode")}),
-        node("mpc_node", {"inference_backend": LaunchConfiguration("inference_backend")}),
+        OpaqueFunction(function=mpc_node),
         node("blender_node", {"mpc_wait": LaunchConfiguration("mpc_wait")}),
     ])
