@@ -87,7 +87,7 @@ def load_model(label: str, model_path=None, model=None, expect=None, error=Predi
     a model object is checked the same way (except for the system, which it does not
     know). Failures raise ``error`` with the checkpoint's own message.
     """
-    from quattro_ros.learning.checkpoint import CheckpointError, check_expectations, load_checkpoint
+    from quattro_ros.network.checkpoint import CheckpointError, check_expectations, load_checkpoint
     if model is None:
         if model_path is None:
             raise error(f"{label} backend: give model_path or model")

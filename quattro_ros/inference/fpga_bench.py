@@ -23,7 +23,7 @@ DEFAULT_WIDTHS = ((12, 5), (16, 6), (24, 10), (32, 12))
 def _load(model_path):
     if not isinstance(model_path, (str, bytes)) and hasattr(model_path, "layers"):
         return model_path, {}
-    from quattro_ros.learning.checkpoint import load_checkpoint
+    from quattro_ros.network.checkpoint import load_checkpoint
 
     return load_checkpoint(model_path)
 
@@ -136,7 +136,7 @@ if __name__ == "__main__":  # python -m quattro_ros.inference.fpga_bench [CHECKP
     if arg in ("cartpole", "quadrotor"):
         import torch
 
-        from quattro_ros.learning.model import GainTransformer
+        from quattro_ros.network.model import GainTransformer
 
         torch.manual_seed(0)
         arg = GainTransformer.for_system(arg).eval()

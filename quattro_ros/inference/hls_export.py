@@ -141,7 +141,7 @@ def sample_decoder_inputs(model, count: int, seed: int = 0) -> np.ndarray:
 
 
 def run(args) -> int:
-    from quattro_ros.learning.checkpoint import CheckpointError, load_checkpoint
+    from quattro_ros.network.checkpoint import CheckpointError, load_checkpoint
 
     try:
         model, card = load_checkpoint(args.model)

@@ -30,7 +30,7 @@ class OnnxBackend(PredictorBase):
         except ImportError as exc:
             raise PredictorError(f"onnxruntime backend: the onnxruntime package is not installed ({exc})") from exc
         from quattro_ros.inference import onnx_export
-        from quattro_ros.learning.checkpoint import CheckpointError, check_expectations, read_card
+        from quattro_ros.network.checkpoint import CheckpointError, check_expectations, read_card
 
         model_path = Path(model_path)
         if model_path.suffix == ".onnx":

@@ -33,7 +33,7 @@ class ExportError(RuntimeError):
 
 
 def default_onnx_path(model_path) -> Path:
-    from quattro_ros.learning.checkpoint import resolve_paths
+    from quattro_ros.network.checkpoint import resolve_paths
 
     weights, _ = resolve_paths(model_path)
     return weights.with_name(ONNX_NAME)
@@ -113,8 +113,8 @@ def export_onnx(model_path, out=None, tol: float = DEFAULT_TOL, n_checks: int = 
     import onnxruntime as ort
     import torch
 
-    from quattro_ros.learning.checkpoint import load_checkpoint
-    from quattro_ros.learning.model import RawGainModel
+    from quattro_ros.network.checkpoint import load_checkpoint
+    from quattro_ros.network.model import RawGainModel
 
     if model is None:
         model, card = load_checkpoint(model_path)
@@ -177,7 +177,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from quattro_ros.learning.checkpoint import CheckpointError
+    from quattro_ros.network.checkpoint import CheckpointError
 
     torch.set_num_threads(max(1, args.threads))
     try:

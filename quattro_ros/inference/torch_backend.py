@@ -53,7 +53,7 @@ class TorchBackend(PredictorBase):
         else:
             self._xt, self._pt = xt, pt
 
-        from quattro_ros.learning.model import RawGainModel
+        from quattro_ros.network.model import RawGainModel
 
         self._fn = RawGainModel(self.model).eval()
         self.jit, self.jit_error = False, None

@@ -91,9 +91,9 @@ def train(args: argparse.Namespace, log=print) -> dict:
     import torch
     from tqdm import tqdm
 
-    from quattro_ros.learning.checkpoint import save_checkpoint
+    from quattro_ros.network.checkpoint import save_checkpoint
     from quattro_ros.learning.dataset import load_dataset, split_by_start
-    from quattro_ros.learning.model import GainTransformer
+    from quattro_ros.network.model import GainTransformer
 
     defaults = SYSTEM_DEFAULTS[args.system]
     prompt_len = args.prompt_len if args.prompt_len is not None else defaults["prompt_len"]
@@ -208,7 +208,7 @@ def train(args: argparse.Namespace, log=print) -> dict:
     elapsed = time.monotonic() - t0
     _plot(history, out / "loss_curve.png")
     # Final card update: total training time, the history and why training stopped.
-    from quattro_ros.learning.checkpoint import load_checkpoint
+    from quattro_ros.network.checkpoint import load_checkpoint
 
     best_model, _ = load_checkpoint(out)
     save_checkpoint(best_model, out, system=args.system, data=data.meta, metrics=best_metrics,
@@ -224,7 +224,7 @@ def train(args: argparse.Namespace, log=print) -> dict:
 
 def _initialize(model, path, system: str) -> dict:
     """Load ``path``'s weights and normalizer into ``model``; refuse a different architecture."""
-    from quattro_ros.learning.checkpoint import load_checkpoint
+    from quattro_ros.network.checkpoint import load_checkpoint
 
     init, card = load_checkpoint(path, expect={"system": system, "horizon": model.horizon,
                                                "prompt_len": model.prompt_len, "n": model.n, "m": model.m})

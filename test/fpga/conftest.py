@@ -32,11 +32,11 @@ def _model_cases():
 
 
 def load_case(case):
-    from quattro_ros.learning.model import GainTransformer
+    from quattro_ros.network.model import GainTransformer
 
     kind, what = case
     if kind == "checkpoint":
-        from quattro_ros.learning.checkpoint import load_checkpoint
+        from quattro_ros.network.checkpoint import load_checkpoint
 
         return load_checkpoint(what)[0]
     torch.manual_seed({"cartpole": 1, "quadrotor": 2}[what])
@@ -64,7 +64,7 @@ def system_model(request):
 
 @pytest.fixture(scope="session")
 def tiny_model():
-    from quattro_ros.learning.model import GainTransformer
+    from quattro_ros.network.model import GainTransformer
 
     torch.manual_seed(7)
     # horizon 5 -> 11 tokens; n=2, m=1 -> token_dim 3.

@@ -74,7 +74,7 @@ def test_same_library_two_models_reloads_weights(tiny_model):
 
 def test_registry_creates_fpga_backend_from_checkpoint(tmp_path, tiny_model):
     from quattro_ros.inference.registry import create_backend
-    from quattro_ros.learning.checkpoint import save_checkpoint
+    from quattro_ros.network.checkpoint import save_checkpoint
 
     ckpt = save_checkpoint(tiny_model, tmp_path / "ckpt", system="tiny")
     backend = create_backend("fpga", ckpt, expect={"horizon": 5, "prompt_len": 2}, fpga_transport="cosim")

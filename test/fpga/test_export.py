@@ -10,7 +10,7 @@ from fpga_helpers import REPO, ap_types_or_skip, needs_compiler
 
 @pytest.fixture()
 def checkpoint(tmp_path, tiny_model):
-    from quattro_ros.learning.checkpoint import save_checkpoint
+    from quattro_ros.network.checkpoint import save_checkpoint
 
     return save_checkpoint(tiny_model, tmp_path / "ckpt", system="tiny")
 

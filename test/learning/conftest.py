@@ -21,8 +21,8 @@ def synthetic(tmp_path):
 @pytest.fixture(scope="session")
 def tiny_checkpoint(tmp_path_factory):
     """A saved tiny cart-pole-shaped model (T=12, p=3) with a non-trivial normalizer."""
-    from quattro_ros.learning.checkpoint import save_checkpoint
-    from quattro_ros.learning.model import GainTransformer
+    from quattro_ros.network.checkpoint import save_checkpoint
+    from quattro_ros.network.model import GainTransformer
 
     torch.manual_seed(0)
     model = GainTransformer(4, 1, 12, 3, **TINY)

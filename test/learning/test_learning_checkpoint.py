@@ -3,8 +3,8 @@ import json
 import pytest
 import torch
 
-from quattro_ros.learning.checkpoint import CARD_NAME, WEIGHTS_NAME, CheckpointError, load_checkpoint, save_checkpoint
-from quattro_ros.learning.model import GainTransformer
+from quattro_ros.network.checkpoint import CARD_NAME, WEIGHTS_NAME, CheckpointError, load_checkpoint, save_checkpoint
+from quattro_ros.network.model import GainTransformer
 
 from learning_helpers import TINY
 

@@ -5,7 +5,7 @@ import torch
 from quattro_ros.control.predictor import GainPredictor, PredictorError
 from quattro_ros.inference import registry
 from quattro_ros.inference.latency import measure_latency
-from quattro_ros.learning.checkpoint import load_checkpoint
+from quattro_ros.network.checkpoint import load_checkpoint
 
 EXPECT = dict(system="cartpole", horizon=12, prompt_len=3, n=4, m=1)
 
@@ -110,7 +110,7 @@ def test_onnx_agrees_with_torch(tiny_onnx):
 def test_onnx_export_cli_and_stale_detection(tiny_onnx, tmp_path):
     from quattro_ros import cli
     from quattro_ros.inference import onnx_export
-    from quattro_ros.learning.checkpoint import read_card
+    from quattro_ros.network.checkpoint import read_card
 
     ckpt, _ = tiny_onnx
     card = read_card(ckpt)

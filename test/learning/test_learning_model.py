@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from quattro_ros.learning.model import PAPER_CONFIGS, GainTransformer, causal_mask
+from quattro_ros.network.model import PAPER_CONFIGS, GainTransformer, causal_mask
 
 from learning_helpers import TINY
 

@@ -33,7 +33,7 @@ def test_init_continues_from_a_checkpoint_and_refuses_another_architecture(synth
     import pytest
     import torch
 
-    from quattro_ros.learning.checkpoint import load_checkpoint
+    from quattro_ros.network.checkpoint import load_checkpoint
 
     path, _ = synthetic(n_starts=8, per_start=24)
     assert _tiny(path, tmp_path / "a", "--epochs", "6", "--lr", "3e-3") == 0

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-from quattro_ros.learning.model import GainTransformer
+from quattro_ros.network.model import GainTransformer
 
 WEIGHTS_NAME = "model.safetensors"
 CARD_NAME = "model_card.json"
