@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..systems import SYSTEMS, InputError, get_system
+from quattro_ros import __version__
+from quattro_ros.systems import SYSTEMS, InputError, get_system
 
 # The paper's ranges (docs/reference.md, "Data sets").
 CARTPOLE_GRID = {"x": (-0.5, 0.5), "theta": (-0.5, 0.5), "step": 0.05}
@@ -64,8 +64,8 @@ def make_starts(system_name: str, count: int | None, seed: int) -> np.ndarray:
 def _collect_one(job):
     """Worker: one closed-loop episode; returns its samples as a dict of arrays."""
     from sim_bridge.closed_loop import run_closed_loop
-    from ..control.policies import MPCPolicy
-    from ..tools.factory import make_mpc
+    from quattro_ros.control.policies import MPCPolicy
+    from quattro_ros.tools.factory import make_mpc
 
     system_name, start_id, x0, duration, every, settings = job
     system = get_system(system_name)

@@ -37,7 +37,7 @@ node.spin()
 
 def measure(samples: int = 2000, rate_hz: float = 100.0, domain_id: int | None = None) -> dict:
     from quattro_msgs_py import conversions as cv, qos, topics
-    from .dds_node import DdsNode
+    from quattro_ros.middleware.dds_node import DdsNode
 
     domain_id = random.randint(100, 232) if domain_id is None else domain_id
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))

@@ -28,11 +28,11 @@ from quattro_msgs_py import qos as q
 from quattro_msgs_py.dds import message_class, service_classes
 from quattro_msgs_py.type_hash import user_data
 
-from . import params as P
-from .dds_domain import delete_entity as _delete_entity, domain_id_from_env, participant
-from .dds_node import dds_qos
-from .dds_params import PARAMETER_SERVICES, new_endpoint_id, wire_topic_names
-from .ros_args import parse_value
+from quattro_ros.middleware import params as P
+from quattro_ros.middleware.dds_domain import delete_entity as _delete_entity, domain_id_from_env, participant
+from quattro_ros.middleware.dds_node import dds_qos
+from quattro_ros.middleware.dds_params import PARAMETER_SERVICES, new_endpoint_id, wire_topic_names
+from quattro_ros.middleware.ros_args import parse_value
 
 
 class NodeNotFound(RuntimeError):

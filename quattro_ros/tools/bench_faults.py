@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from .launch import Graph
+from quattro_ros.tools.launch import Graph
 
 START = [0.1, 0.0, 0.15, 0.0]
 FAULTS = ("sigstop", "sigkill")
@@ -103,7 +103,7 @@ def run_matrix(runs: int, mws=None, loads=("quiet", "busy"), faults=FAULTS) -> l
 
 
 def run_suite(args) -> dict:
-    from .benchmarks_md import table
+    from quattro_ros.tools.benchmarks_md import table
     runs = getattr(args, "runs", None) or 5
     results = run_matrix(runs, getattr(args, "middlewares", None))
     groups = {}

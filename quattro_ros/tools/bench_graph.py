@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .launch import NODES, Graph
+from quattro_ros.tools.launch import NODES, Graph
 
 OVERHEAD_SAMPLES = 5000   # the p99 of 1,200 samples rests on 12 of them: too few for a steady figure
 DEFAULT_DURATION = 120.0
@@ -145,11 +145,11 @@ def _duration(args) -> float:
 
 
 def run_suite(args) -> dict:
-    from .factory import default_model_path
+    from quattro_ros.tools.factory import default_model_path
     duration = _duration(args)
     model = default_model_path("cartpole")
     shipped = {"path": str(model), "present": (model / "model.safetensors").exists()}
-    from .bench_faults import middlewares
+    from quattro_ros.tools.bench_faults import middlewares
     mws = getattr(args, "middlewares", None) or middlewares()
     overheads, runs = [], []
     for mw in mws:              # the middlewares side by side: each measurement for each, in turn
@@ -162,7 +162,7 @@ def run_suite(args) -> dict:
     rows = [(label, o["middleware"], o["samples"], f"{o['round_trip_ms_p50']:.3f} / {o['round_trip_ms_p99']:.3f}",
              f"{o['solve_ms_p50']:.3f} / {o['solve_ms_p99']:.3f}",
              f"{o['overhead_ms_p50']:.3f} / {o['overhead_ms_p99']:.3f}") for label, o in overheads]
-    from .benchmarks_md import table
+    from quattro_ros.tools.benchmarks_md import table
     body = ("## ROS graph\n\n`quattro bench graph`: the three nodes as processes on each middleware "
             f"({', '.join(mws)}; loopback), one measurement after the other in one run. Overhead = simulator-timed round trip state -> command minus the MPC's solve time of "
             "the same state (lockstep, exact iLQR, one pair per control period). The first row is the graph "

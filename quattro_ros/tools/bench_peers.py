@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.metrics import closed_loop_cost
-from ..control.policies import MPCPolicy
-from ..peers import PEERS, missing
-from ..peers.problem import OCP
-from ..systems import get_system
-from .benchmarks_md import table
-from .factory import make_mpc, make_reference
+from quattro_ros.control.metrics import closed_loop_cost
+from quattro_ros.control.policies import MPCPolicy
+from quattro_ros.peers import PEERS, missing
+from quattro_ros.peers.problem import OCP
+from quattro_ros.systems import get_system
+from quattro_ros.tools.benchmarks_md import table
+from quattro_ros.tools.factory import make_mpc, make_reference
 
 MATCH_STATES = 5
 MATCH_TOLERANCE = 0.01
@@ -38,7 +38,7 @@ OURS = (("ilqr", "ilqr", "analytic"), ("ilqr mujoco", "ilqr", "mujoco"),
 
 def starts(system_name: str, count: int) -> np.ndarray:
     """The first ``count`` starts of the correctness set (bench correctness's sets)."""
-    from ..learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
+    from quattro_ros.learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
     grid = cartpole_grid_starts() if system_name == "cartpole" else quadrotor_lhs_starts(100, seed=1)
     return grid[:count]
 
@@ -46,17 +46,17 @@ def starts(system_name: str, count: int) -> np.ndarray:
 def make_peer(name: str, ocp: OCP, settings, tight: bool = False):
     """Peer ``name`` on ``ocp``; ``tight``: converge fully (for the cost match)."""
     if name in ("osqp", "osqp-rti") or name.startswith("cvxpy-"):
-        from ..peers.qp import CvxpyQP, OSQPDirect, SQPController
+        from quattro_ros.peers.qp import CvxpyQP, OSQPDirect, SQPController
         eps = 1e-7 if tight else 1e-5
         backend = OSQPDirect(ocp, eps=eps) if name.startswith("osqp") else CvxpyQP(ocp, name[6:].upper(), eps=eps)
         max_qp = 50 if tight else (1 if name == "osqp-rti" else settings.max_iterations)
         return SQPController(ocp, backend, settings, max_qp=max_qp)
     if name == "crocoddyl":
-        from ..peers.crocoddyl_ocp import CrocoddylMPC
+        from quattro_ros.peers.crocoddyl_ocp import CrocoddylMPC
         return CrocoddylMPC(ocp, max_iterations=200 if tight else settings.max_iterations,
                             th_stop=1e-12 if tight else settings.tolerance_abs)
     if name.startswith("casadi-"):
-        from ..peers.casadi_nmpc import CasadiNMPC
+        from quattro_ros.peers.casadi_nmpc import CasadiNMPC
         return CasadiNMPC(ocp, name[7:], tol=1e-8 if tight else 1e-6)
     raise ValueError(f"unknown peer {name!r}")
 
@@ -67,7 +67,7 @@ def unavailable(name: str) -> str | None:
     if absent:
         return f"not installed: {', '.join(absent)} (pip install -e '.[peers]')"
     if name == "crocoddyl":
-        from ..peers.crocoddyl_ocp import self_check
+        from quattro_ros.peers.crocoddyl_ocp import self_check
         return self_check()
     return None
 
@@ -281,7 +281,7 @@ def markdown(match, results, skipped, count) -> str:
 def render(path: Path = Path("bench_results/peers.json")) -> str:
     """The BENCHMARKS.md section again from a saved run (no solving); a run cut short leaves
     ``peers_partial.json`` (no machine line of its own: this machine's is used)."""
-    from .benchmarks_md import machine, machine_line, write_section
+    from quattro_ros.tools.benchmarks_md import machine, machine_line, write_section
     out = json.loads(path.read_text())
     count = max(r["runs"] for r in out["results"] if r["case"] != "figure8")
     md = markdown(out["match"], out["results"], out.get("skipped", {}), count)
@@ -322,7 +322,7 @@ def run_suite(args) -> dict:
 
 
 def configure(p):
-    from .bench import configure as bench_configure
+    from quattro_ros.tools.bench import configure as bench_configure
     bench_configure(p)
     p.add_argument("--peers", nargs="+", default=None, choices=list(PEERS) + ["osqp-rti"])
     p.add_argument("--render", action="store_true", help="rewrite the BENCHMARKS.md section from bench_results/peers.json")
@@ -331,7 +331,7 @@ def configure(p):
 def main(argv=None) -> int:
     """``python -m quattro_ros.tools.bench_peers [--starts N] [--peers ...]`` (the suite with a peer choice)."""
     import argparse
-    from .bench import run
+    from quattro_ros.tools.bench import run
     p = argparse.ArgumentParser(prog="bench_peers")
     configure(p)
     args = p.parse_args(["peers"] + (sys.argv[1:] if argv is None else argv))

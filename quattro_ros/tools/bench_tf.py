@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control import Problem, SolverSettings
-from ..control.ilqr import backward, forward_pass, partial_backward_pass, predict_gains
-from ..paths import models_dir
-from ..systems import get_system
-from .bench import record_states, replay
-from .benchmarks_md import table
-from .factory import make_mpc, make_predictor
+from quattro_ros.control import Problem, SolverSettings
+from quattro_ros.control.ilqr import backward, forward_pass, partial_backward_pass, predict_gains
+from quattro_ros.paths import models_dir
+from quattro_ros.systems import get_system
+from quattro_ros.tools.bench import record_states, replay
+from quattro_ros.tools.benchmarks_md import table
+from quattro_ros.tools.factory import make_mpc, make_predictor
 
 
 def shipped_models(system_name: str):
@@ -69,7 +69,7 @@ def control_mse(system_name: str, model_path, xs, ts, backend: str = "torch") ->
 
 
 def latency(system_name: str, model_path, backends, calls: int) -> list:
-    from ..inference.latency import measure_latency
+    from quattro_ros.inference.latency import measure_latency
     system = get_system(system_name)
     card = json.loads((Path(model_path) / "model_card.json").read_text())
     settings = SolverSettings(horizon=int(card["horizon"]), prompt_len=int(card["prompt_len"]))
@@ -92,7 +92,7 @@ CLOSED_LOOP_S = {"cartpole": 5.0, "quadrotor": 6.0}
 
 def closed_loop_starts(system_name: str, seed: int, count: int = 0) -> np.ndarray:
     """The acceptance starts: the cart-pole grid or the held-out quadrotor LHS (seed); ``count`` > 0 draws a subset."""
-    from ..learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
+    from quattro_ros.learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
     starts = cartpole_grid_starts() if system_name == "cartpole" else quadrotor_lhs_starts(100, seed=seed)
     if count:
         starts = starts[np.random.default_rng(0).choice(len(starts), min(count, len(starts)), replace=False)]
@@ -106,8 +106,8 @@ def closed_loop(system_name: str, model_path, backend: str, starts, duration: fl
     ``on_run(solver, index, run, metrics)`` is called after every run (per-start records).
     """
     from sim_bridge.closed_loop import run_closed_loop
-    from ..control.metrics import closed_loop_cost
-    from ..control.policies import MPCPolicy
+    from quattro_ros.control.metrics import closed_loop_cost
+    from quattro_ros.control.policies import MPCPolicy
     system = get_system(system_name)
     out = {}
     for solver in solvers:
@@ -229,7 +229,7 @@ def crossover(system_name: str, model_path, xs, ts, costs_us) -> list:
 
 def provider_cost_us(system_name: str, derivatives: str) -> float:
     """Measured cost of one step's Jacobians for a real derivative provider (us)."""
-    from ..systems import make_model
+    from quattro_ros.systems import make_model
     system = get_system(system_name)
     model = make_model(system, derivatives)
     T = system.default_horizon

@@ -6,11 +6,11 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from ..control import LQRController, MPCController, SolverSettings
-from ..control.policies import BlendPolicy, LQRPolicy, MPCPolicy
-from ..control.reference import ConstantReference, FigureEight
-from ..paths import models_dir
-from ..systems import InputError, System, get_system, make_model
+from quattro_ros.control import LQRController, MPCController, SolverSettings
+from quattro_ros.control.policies import BlendPolicy, LQRPolicy, MPCPolicy
+from quattro_ros.control.reference import ConstantReference, FigureEight
+from quattro_ros.paths import models_dir
+from quattro_ros.systems import InputError, System, get_system, make_model
 
 log = logging.getLogger("quattro")
 
@@ -36,7 +36,7 @@ def make_reference(system: System, name: str = "hover"):
 def make_predictor(system: System, settings: SolverSettings, backend: str = "torch", model_path=None,
                    **options):
     """A gain predictor for ``system``, or raise ``PredictorError`` saying why not."""
-    from ..inference.registry import create_backend
+    from quattro_ros.inference.registry import create_backend
     path = Path(model_path) if model_path else default_model_path(system.name)
     expect = {"system": system.name, "horizon": settings.horizon, "prompt_len": settings.prompt_len,
               "n": system.n, "m": system.m}

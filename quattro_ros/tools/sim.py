@@ -6,9 +6,9 @@ import sys
 
 import numpy as np
 
-from ..control.metrics import closed_loop_cost
-from ..systems import DERIVATIVES, SYSTEMS, InputError, get_system
-from .factory import CONTROLLERS, REFERENCES, make_policy
+from quattro_ros.control.metrics import closed_loop_cost
+from quattro_ros.systems import DERIVATIVES, SYSTEMS, InputError, get_system
+from quattro_ros.tools.factory import CONTROLLERS, REFERENCES, make_policy
 
 VECTOR_OPTIONS = ("--x0", "--fpga-fixed", "--fpga-par")  # values may start with '-'
 
@@ -29,7 +29,7 @@ def parse_vector(text: str, size: int, what: str) -> np.ndarray:
 
 def fpga_options(args) -> dict | None:
     """Backend options for the fpga backend from the --fpga-* flags (None when none is given)."""
-    from ..inference.fpga_params import backend_options
+    from quattro_ros.inference.fpga_params import backend_options
 
     values = {}
     if args.fpga_transport:
