@@ -62,7 +62,7 @@ setup(
     },
     entry_points={
         "console_scripts": [
-            "sim_node = sim_bridge.sim_node:main",
+            "sim_node = quattro_ros.nodes.sim_node:main",
             "mpc_node = quattro_ros.nodes.mpc_node:main",
             "blender_node = quattro_ros.nodes.blender_node:main",
             "quattro = quattro_ros.cli:main",

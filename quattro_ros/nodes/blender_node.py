@@ -67,7 +67,7 @@ class BlenderNode:
         from quattro_ros import middleware
         from quattro_ros.control import LQRController
         from quattro_ros.systems import get_system, make_model
-        from quattro_ros.tools.factory import make_reference
+        from quattro_ros.assembly.factory import make_reference
 
         self.node = middleware.create_node("blender_node", argv=argv)
         p = declare_all(self.node, PARAMETERS)
@@ -115,7 +115,7 @@ class BlenderNode:
 
     # ------------------------------------------------------------ callbacks
     def on_set_parameters(self, changes: dict):
-        from quattro_ros.tools.factory import make_reference
+        from quattro_ros.assembly.factory import make_reference
         if "stale_timeout" in changes:
             self.stale_timeout = changes["stale_timeout"] or STALE_PERIODS * self.system.control_period
         lo = changes.get("eps_low", self.node.get_parameter("eps_low"))

@@ -94,7 +94,7 @@ class MpcNode:
         from quattro_ros import middleware
         from quattro_ros.systems import get_system
         from quattro_ros.inference.swap import BackgroundLoader
-        from quattro_ros.tools.factory import make_mpc, make_reference
+        from quattro_ros.assembly.factory import make_mpc, make_reference
 
         self.node = middleware.create_node("mpc_node", argv=argv)
         log = self.node.get_logger()
@@ -168,7 +168,7 @@ class MpcNode:
 
     def _load(self, config: dict):
         """(predictor or None, solver to run, description, error): never raises."""
-        from quattro_ros.tools.factory import make_predictor
+        from quattro_ros.assembly.factory import make_predictor
 
         desc = self._describe(config)
         if config["solver"] == "ilqr":
@@ -213,7 +213,7 @@ class MpcNode:
     # ------------------------------------------------------------ callbacks
     def on_set_parameters(self, changes: dict):
         from quattro_ros.inference.registry import list_backends
-        from quattro_ros.tools.factory import make_reference
+        from quattro_ros.assembly.factory import make_reference
 
         backend = changes.get("inference_backend")
         if backend is not None and backend not in list_backends():

@@ -8,8 +8,8 @@ else reads the list and the descriptions from here.
 ``get_system(name)`` returns a ``System``; ``make_model(system, derivatives)``
 returns the ``DynamicsModel`` the solver runs on: ``analytic`` (numba, exact
 Jacobians of the discrete step) or ``fd`` (central differences of the same
-step, treated as a black box). The MuJoCo provider lives in
-``sim_bridge.mujoco_model`` because it needs MuJoCo.
+step, treated as a black box). The MuJoCo provider needs MuJoCo, which this
+floor never imports: ``quattro_ros.assembly.make_model`` adds it as ``mujoco``.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from .base import DynamicsModel, InputError, QuadraticCost, System, check_vector
 from .finite_difference import FiniteDifferenceModel
 
 SYSTEMS = ("cartpole", "quadrotor")
-DERIVATIVES = ("analytic", "fd", "mujoco")
+DERIVATIVES = ("analytic", "fd")
 
 
 def get_system(name: str) -> System:
@@ -36,17 +36,11 @@ def analytic_model(system: System, integrator: str | None = None) -> AnalyticMod
 
 
 def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None) -> DynamicsModel:
-    """The dynamics model for ``derivatives`` in ``analytic``, ``fd``, ``mujoco``."""
+    """The dynamics model for ``derivatives`` in ``DERIVATIVES`` (``analytic``, ``fd``)."""
     if derivatives == "analytic":
         return analytic_model(system, integrator)
     if derivatives == "fd":
         return FiniteDifferenceModel(analytic_model(system, integrator).step, system.n, system.m, system.dt)
-    if derivatives == "mujoco":
-        try:
-            from sim_bridge.mujoco_model import MujocoModel
-        except ImportError as exc:
-            raise InputError(f"derivatives 'mujoco' need MuJoCo and sim_bridge: {exc}") from exc
-        return MujocoModel(system)
     raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)}")
 
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from quattro_ros.systems import SYSTEMS, get_system
 from quattro_ros.tools.benchmarks_md import load_average, machine, machine_line, table, write_section
-from quattro_ros.tools.factory import make_mpc
+from quattro_ros.assembly.factory import make_mpc
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "graph", "faults", "soak", "fpga", "peers")
 
@@ -84,7 +84,7 @@ def replay_side_by_side(mpcs, xs, ts, block: int = REPLAY_BLOCK) -> list:
 
 def tf_configs(system_name: str, backends):
     """(label, backend, model_path) for each shipped model of the system and each backend."""
-    from quattro_ros.tools.factory import default_model_path
+    from quattro_ros.assembly.factory import default_model_path
     base = default_model_path(system_name)
     out = []
     for path in sorted(base.parent.glob(f"{system_name}*")):
@@ -142,7 +142,7 @@ def bench_iteration(args) -> dict:
 def bench_correctness(args) -> dict:
     from sim_bridge.closed_loop import run_closed_loop
     from quattro_ros.control.policies import MPCPolicy
-    from quattro_ros.learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
+    from quattro_ros.tools.collect import cartpole_grid_starts, quadrotor_lhs_starts
     out = {}
     for name in args.systems:
         system = get_system(name)

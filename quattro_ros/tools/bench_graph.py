@@ -145,7 +145,7 @@ def _duration(args) -> float:
 
 
 def run_suite(args) -> dict:
-    from quattro_ros.tools.factory import default_model_path
+    from quattro_ros.assembly.factory import default_model_path
     duration = _duration(args)
     model = default_model_path("cartpole")
     shipped = {"path": str(model), "present": (model / "model.safetensors").exists()}

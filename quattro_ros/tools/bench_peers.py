@@ -27,7 +27,7 @@ from quattro_ros.peers import PEERS, missing
 from quattro_ros.peers.problem import OCP
 from quattro_ros.systems import get_system
 from quattro_ros.tools.benchmarks_md import table
-from quattro_ros.tools.factory import make_mpc, make_reference
+from quattro_ros.assembly.factory import make_mpc, make_reference
 
 MATCH_STATES = 5
 MATCH_TOLERANCE = 0.01
@@ -38,7 +38,7 @@ OURS = (("ilqr", "ilqr", "analytic"), ("ilqr mujoco", "ilqr", "mujoco"),
 
 def starts(system_name: str, count: int) -> np.ndarray:
     """The first ``count`` starts of the correctness set (bench correctness's sets)."""
-    from quattro_ros.learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
+    from quattro_ros.tools.collect import cartpole_grid_starts, quadrotor_lhs_starts
     grid = cartpole_grid_starts() if system_name == "cartpole" else quadrotor_lhs_starts(100, seed=1)
     return grid[:count]
 

@@ -26,7 +26,7 @@ from quattro_ros.paths import models_dir
 from quattro_ros.systems import get_system
 from quattro_ros.tools.bench import record_states, replay
 from quattro_ros.tools.benchmarks_md import table
-from quattro_ros.tools.factory import make_mpc, make_predictor
+from quattro_ros.assembly.factory import make_mpc, make_predictor
 
 
 def shipped_models(system_name: str):
@@ -92,7 +92,7 @@ CLOSED_LOOP_S = {"cartpole": 5.0, "quadrotor": 6.0}
 
 def closed_loop_starts(system_name: str, seed: int, count: int = 0) -> np.ndarray:
     """The acceptance starts: the cart-pole grid or the held-out quadrotor LHS (seed); ``count`` > 0 draws a subset."""
-    from quattro_ros.learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
+    from quattro_ros.tools.collect import cartpole_grid_starts, quadrotor_lhs_starts
     starts = cartpole_grid_starts() if system_name == "cartpole" else quadrotor_lhs_starts(100, seed=seed)
     if count:
         starts = starts[np.random.default_rng(0).choice(len(starts), min(count, len(starts)), replace=False)]
@@ -229,7 +229,7 @@ def crossover(system_name: str, model_path, xs, ts, costs_us) -> list:
 
 def provider_cost_us(system_name: str, derivatives: str) -> float:
     """Measured cost of one step's Jacobians for a real derivative provider (us)."""
-    from quattro_ros.systems import make_model
+    from quattro_ros.assembly import make_model
     system = get_system(system_name)
     model = make_model(system, derivatives)
     T = system.default_horizon

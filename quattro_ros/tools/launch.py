@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 NODES = ("sim_node", "mpc_node", "blender_node")
-MODULES = {"sim_node": "sim_bridge.sim_node", "mpc_node": "quattro_ros.nodes.mpc_node",
+MODULES = {"sim_node": "quattro_ros.nodes.sim_node", "mpc_node": "quattro_ros.nodes.mpc_node",
            "blender_node": "quattro_ros.nodes.blender_node"}
 LOCKSTEP_MPC_WAIT = 0.5     # wall s the blender waits for the MPC's answer in lockstep mode
 DEFAULT_DURATION = 10.0
@@ -388,7 +388,7 @@ class Graph:
 
     def reference_states(self, t, reference: str | None = None):
         from quattro_ros.systems import get_system
-        from quattro_ros.tools.factory import make_reference
+        from quattro_ros.assembly.factory import make_reference
         reference = reference or self.parameter_value("mpc_node", "reference", "hover")
         ref = make_reference(get_system(self.system), reference)
         return np.array([ref.sample(float(ti), 0.01, 1)[0] for ti in np.atleast_1d(t)])

@@ -7,8 +7,8 @@ import sys
 import numpy as np
 
 from quattro_ros.control.metrics import closed_loop_cost
-from quattro_ros.systems import DERIVATIVES, SYSTEMS, InputError, get_system
-from quattro_ros.tools.factory import CONTROLLERS, REFERENCES, make_policy
+from quattro_ros.systems import SYSTEMS, InputError, get_system
+from quattro_ros.assembly.factory import CONTROLLERS, DERIVATIVES, REFERENCES, make_policy
 
 VECTOR_OPTIONS = ("--x0", "--fpga-fixed", "--fpga-par")  # values may start with '-'
 

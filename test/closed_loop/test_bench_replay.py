@@ -4,7 +4,7 @@ import numpy as np
 
 from quattro_ros.systems import get_system
 from quattro_ros.tools.bench import record_states, replay, replay_side_by_side
-from quattro_ros.tools.factory import make_mpc
+from quattro_ros.assembly.factory import make_mpc
 
 
 def test_side_by_side_replay_keeps_each_warm_start():

@@ -9,9 +9,9 @@ import pytest
 
 from quattro_ros.control.metrics import closed_loop_cost
 from quattro_ros.control.policies import MPCPolicy
-from quattro_ros.learning.collect import cartpole_grid_starts, quadrotor_lhs_starts
+from quattro_ros.tools.collect import cartpole_grid_starts, quadrotor_lhs_starts
 from quattro_ros.systems import get_system
-from quattro_ros.tools.factory import default_model_path, make_mpc
+from quattro_ros.assembly.factory import default_model_path, make_mpc
 from sim_bridge.closed_loop import run_closed_loop
 
 CASES = {

@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 
-from quattro_ros.learning.collect import cartpole_grid_starts, make_starts, quadrotor_lhs_starts
+from quattro_ros.tools.collect import cartpole_grid_starts, make_starts, quadrotor_lhs_starts
 from quattro_ros.learning.dataset import load_dataset
 
 

@@ -21,7 +21,7 @@ def write_cartpole_data(path: Path, starts=((0.3, 0.4), (-0.3, -0.4), (0.2, -0.3
     """Exact iLQR-in-MPC on the analytic cart-pole model, logging every backward pass (the collector's
     data, without MuJoCo and in a fraction of the time)."""
     from quattro_ros.systems import get_system
-    from quattro_ros.tools.factory import make_mpc
+    from quattro_ros.assembly.factory import make_mpc
 
     s = get_system("cartpole")
     for attempt in range(3):

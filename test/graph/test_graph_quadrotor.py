@@ -42,7 +42,7 @@ def test_quadrotor_yaw_across_pi_matches_quattro_sim(graph_factory, middleware):
     ``quattro sim`` reads from MuJoCo, so both keep turning the short way, to yaw 0 = 2 pi ahead
     (with an unwrapped yaw the MPC would turn back through pi to 0 behind)."""
     from quattro_ros.systems import get_system
-    from quattro_ros.tools.factory import make_policy
+    from quattro_ros.assembly.factory import make_policy
     from sim_bridge.closed_loop import run_closed_loop
 
     g = graph_factory("quadrotor", "lockstep", ["solver:=ilqr", f"sim_node:initial_state:={YAW_SPIN_START}"],

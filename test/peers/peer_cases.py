@@ -3,7 +3,7 @@ import numpy as np
 
 from quattro_ros.peers.problem import OCP
 from quattro_ros.systems import get_system
-from quattro_ros.tools.factory import make_mpc
+from quattro_ros.assembly.factory import make_mpc
 
 STARTS = {"cartpole": np.array([0.2, 0.0, 0.3, 0.0]),
           "quadrotor": np.array([0.1, -0.1, 0.4, 0.0, 0.0, 0.0, 0.1, -0.05, 0.2, 0.0, 0.0, 0.0])}

@@ -23,6 +23,6 @@ def test_shift_stages_repeats_the_last_stage():
 
 
 def test_starts_are_the_correctness_sets_first():
-    from quattro_ros.learning.collect import cartpole_grid_starts
+    from quattro_ros.tools.collect import cartpole_grid_starts
     np.testing.assert_array_equal(bench_peers.starts("cartpole", 3), cartpole_grid_starts()[:3])
     assert bench_peers.starts("quadrotor", 20).shape == (20, 12)

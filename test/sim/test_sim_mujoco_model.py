@@ -46,7 +46,8 @@ def models(request):
 
 
 def test_make_model_builds_it():
-    model = make_model(get_system("cartpole"), "mujoco")
+    from quattro_ros.assembly import make_model as assembled_model   # the floor that may choose MuJoCo
+    model = assembled_model(get_system("cartpole"), "mujoco")
     assert isinstance(model, MujocoModel)
     assert model.dt == 0.01 and model.model.opt.timestep == 0.01
     assert model.integrator == "rk4"

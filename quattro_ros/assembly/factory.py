@@ -10,12 +10,30 @@ from quattro_ros.control import LQRController, MPCController, SolverSettings
 from quattro_ros.control.policies import BlendPolicy, LQRPolicy, MPCPolicy
 from quattro_ros.control.reference import ConstantReference, FigureEight
 from quattro_ros.paths import models_dir
-from quattro_ros.systems import InputError, System, get_system, make_model
+from quattro_ros.systems import DERIVATIVES as CORE_DERIVATIVES, InputError, System, get_system
+from quattro_ros.systems import make_model as core_model
 
 log = logging.getLogger("quattro")
 
 CONTROLLERS = ("lqr", "ilqr", "ilqr_tf", "blend")
 REFERENCES = ("hover", "figure8")
+DERIVATIVES = CORE_DERIVATIVES + ("mujoco",)
+
+
+def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None):
+    """The dynamics model for ``derivatives`` in ``DERIVATIVES``: the systems' own
+    (``analytic``, ``fd``) or ``mujoco``, MuJoCo's derivatives of its own plant
+    (``sim_bridge.mujoco_model``), which only this floor may choose.
+    """
+    if derivatives == "mujoco":
+        try:
+            from sim_bridge.mujoco_model import MujocoModel
+        except ImportError as exc:
+            raise InputError(f"derivatives 'mujoco' need MuJoCo and sim_bridge: {exc}") from exc
+        return MujocoModel(system)
+    if derivatives not in CORE_DERIVATIVES:
+        raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)}")
+    return core_model(system, derivatives, integrator)
 
 
 def default_model_path(system_name: str) -> Path:

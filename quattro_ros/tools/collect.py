@@ -65,7 +65,7 @@ def _collect_one(job):
     """Worker: one closed-loop episode; returns its samples as a dict of arrays."""
     from sim_bridge.closed_loop import run_closed_loop
     from quattro_ros.control.policies import MPCPolicy
-    from quattro_ros.tools.factory import make_mpc
+    from quattro_ros.assembly.factory import make_mpc
 
     system_name, start_id, x0, duration, every, settings = job
     system = get_system(system_name)
