@@ -13,7 +13,7 @@ import sys
 
 COMMANDS = {
     "sim": ("quattro_ros.tools.sim", "closed loop in MuJoCo without the ROS graph"),
-    "bench": ("quattro_ros.tools.bench", "benchmark suites (results to JSON and BENCHMARKS.md)"),
+    "bench": ("quattro_ros.bench.suites", "benchmark suites (results to JSON and BENCHMARKS.md)"),
     "collect": ("quattro_ros.tools.collect", "collect iLQR-in-MPC training data"),
     "train": ("quattro_ros.learning.train", "train a gain transformer from collected data"),
     "export-onnx": ("quattro_ros.inference.onnx_export", "export a checkpoint to ONNX and check it against torch"),

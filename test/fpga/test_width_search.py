@@ -3,8 +3,8 @@ import json
 
 import pytest
 
-from quattro_ros.tools import bench_fpga
-from quattro_ros.tools.bench_fpga import parse_widths, smallest_keeping_quality, smallest_passing, width_passes
+from quattro_ros.bench import fpga as bench_fpga
+from quattro_ros.bench.fpga import parse_widths, smallest_keeping_quality, smallest_passing, width_passes
 
 
 def _r(success, starts, cost=100.0, fallbacks=10):
@@ -81,7 +81,7 @@ def test_width_search_runs_each_width_and_system_and_reports(monkeypatch, tmp_pa
 
 
 def test_closed_loop_starts_are_the_acceptance_sets():
-    from quattro_ros.tools.bench_tf import closed_loop_starts
+    from quattro_ros.bench.tf import closed_loop_starts
 
     assert closed_loop_starts("cartpole", 1).shape == (441, 4)
     quad = closed_loop_starts("quadrotor", 1)

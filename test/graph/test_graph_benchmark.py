@@ -11,7 +11,7 @@ from graph_helpers import MIDDLEWARES, fresh_domain
 @pytest.mark.parametrize("middleware", MIDDLEWARES)
 @pytest.mark.parametrize("monitor", [False, True], ids=["nodes-alone", "with-monitor"])
 def test_graph_overhead_pairs_every_period(tmp_path, monkeypatch, monitor, middleware):
-    from quattro_ros.tools.bench_graph import graph_overhead
+    from quattro_ros.bench.graph import graph_overhead
 
     monkeypatch.setenv("ROS_DOMAIN_ID", str(fresh_domain()))
     r = graph_overhead(samples=80, tmp=tmp_path, monitor=monitor, middleware=middleware)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from graph_helpers import MIDDLEWARES
-from quattro_ros.tools.bench_faults import THETA_LIMIT, fault_run
+from quattro_ros.bench.faults import THETA_LIMIT, fault_run
 
 
 @pytest.mark.parametrize("middleware", MIDDLEWARES)

@@ -35,8 +35,8 @@ def test_logger_and_undeclared(domain_id, capsys):
 
 
 def test_round_trip_latency_is_small():
-    from quattro_ros.middleware.latency import measure
+    from quattro_ros.bench.dds_latency import measure
     result = measure(samples=200, rate_hz=200.0)
     assert result["received"] == 200
-    # loose bound (the shared test machine is noisy); `python -m quattro_ros.middleware.latency` measures properly
+    # loose bound (the shared test machine is noisy); `python -m quattro_ros.bench.dds_latency` measures properly
     assert result["rtt_ms_p50"] < 10.0, result

@@ -3,7 +3,7 @@ import numpy as np
 
 from quattro_ros import peers
 from quattro_ros.peers.problem import shift_stages
-from quattro_ros.tools import bench_peers
+from quattro_ros.bench import peers as bench_peers
 
 
 def test_missing_packages_are_named(monkeypatch):

@@ -103,7 +103,7 @@ def run_matrix(runs: int, mws=None, loads=("quiet", "busy"), faults=FAULTS) -> l
 
 
 def run_suite(args) -> dict:
-    from quattro_ros.tools.benchmarks_md import table
+    from quattro_ros.bench.benchmarks_md import table
     runs = getattr(args, "runs", None) or 5
     results = run_matrix(runs, getattr(args, "middlewares", None))
     groups = {}

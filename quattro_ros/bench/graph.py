@@ -21,7 +21,7 @@
 
 The realtime duration: ``--graph-duration`` where ``quattro bench`` offers it,
 else ``QUATTRO_BENCH_GRAPH_DURATION``, else 120 s; or run this module directly:
-``python -m quattro_ros.tools.bench_graph --duration 20 [--out FILE]``.
+``python -m quattro_ros.bench.graph --duration 20 [--out FILE]``.
 """
 from __future__ import annotations
 
@@ -149,7 +149,7 @@ def run_suite(args) -> dict:
     duration = _duration(args)
     model = default_model_path("cartpole")
     shipped = {"path": str(model), "present": (model / "model.safetensors").exists()}
-    from quattro_ros.tools.bench_faults import middlewares
+    from quattro_ros.bench.faults import middlewares
     mws = getattr(args, "middlewares", None) or middlewares()
     overheads, runs = [], []
     for mw in mws:              # the middlewares side by side: each measurement for each, in turn
@@ -162,7 +162,7 @@ def run_suite(args) -> dict:
     rows = [(label, o["middleware"], o["samples"], f"{o['round_trip_ms_p50']:.3f} / {o['round_trip_ms_p99']:.3f}",
              f"{o['solve_ms_p50']:.3f} / {o['solve_ms_p99']:.3f}",
              f"{o['overhead_ms_p50']:.3f} / {o['overhead_ms_p99']:.3f}") for label, o in overheads]
-    from quattro_ros.tools.benchmarks_md import table
+    from quattro_ros.bench.benchmarks_md import table
     body = ("## ROS graph\n\n`quattro bench graph`: the three nodes as processes on each middleware "
             f"({', '.join(mws)}; loopback), one measurement after the other in one run. Overhead = simulator-timed round trip state -> command minus the MPC's solve time of "
             "the same state (lockstep, exact iLQR, one pair per control period). The first row is the graph "

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from quattro_ros.systems import SYSTEMS, get_system
-from quattro_ros.tools.benchmarks_md import load_average, machine, machine_line, table, write_section
+from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, table, write_section
 from quattro_ros.assembly.factory import make_mpc
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "graph", "faults", "soak", "fpga", "peers")
@@ -235,7 +235,7 @@ def run(args) -> int:
     suites = {"iteration": bench_iteration, "correctness": bench_correctness, "mpc": bench_mpc}
     if args.suite not in suites:
         from importlib import import_module
-        fn = import_module(f"quattro_ros.tools.bench_{args.suite}").run_suite
+        fn = import_module(f"quattro_ros.bench.{args.suite}").run_suite
     else:
         fn = suites[args.suite]
     info = machine()

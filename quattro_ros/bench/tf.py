@@ -24,8 +24,8 @@ from quattro_ros.control import Problem, SolverSettings
 from quattro_ros.control.ilqr import backward, forward_pass, partial_backward_pass, predict_gains
 from quattro_ros.paths import models_dir
 from quattro_ros.systems import get_system
-from quattro_ros.tools.bench import record_states, replay
-from quattro_ros.tools.benchmarks_md import table
+from quattro_ros.bench.suites import record_states, replay
+from quattro_ros.bench.benchmarks_md import table
 from quattro_ros.assembly.factory import make_mpc, make_predictor
 
 
@@ -69,7 +69,7 @@ def control_mse(system_name: str, model_path, xs, ts, backend: str = "torch") ->
 
 
 def latency(system_name: str, model_path, backends, calls: int) -> list:
-    from quattro_ros.inference.latency import measure_latency
+    from quattro_ros.bench.inference_latency import measure_latency
     system = get_system(system_name)
     card = json.loads((Path(model_path) / "model_card.json").read_text())
     settings = SolverSettings(horizon=int(card["horizon"]), prompt_len=int(card["prompt_len"]))

@@ -26,7 +26,7 @@ from quattro_ros.control.policies import MPCPolicy
 from quattro_ros.peers import PEERS, missing
 from quattro_ros.peers.problem import OCP
 from quattro_ros.systems import get_system
-from quattro_ros.tools.benchmarks_md import table
+from quattro_ros.bench.benchmarks_md import table
 from quattro_ros.assembly.factory import make_mpc, make_reference
 
 MATCH_STATES = 5
@@ -281,7 +281,7 @@ def markdown(match, results, skipped, count) -> str:
 def render(path: Path = Path("bench_results/peers.json")) -> str:
     """The BENCHMARKS.md section again from a saved run (no solving); a run cut short leaves
     ``peers_partial.json`` (no machine line of its own: this machine's is used)."""
-    from quattro_ros.tools.benchmarks_md import machine, machine_line, write_section
+    from quattro_ros.bench.benchmarks_md import machine, machine_line, write_section
     out = json.loads(path.read_text())
     count = max(r["runs"] for r in out["results"] if r["case"] != "figure8")
     md = markdown(out["match"], out["results"], out.get("skipped", {}), count)
@@ -322,16 +322,16 @@ def run_suite(args) -> dict:
 
 
 def configure(p):
-    from quattro_ros.tools.bench import configure as bench_configure
+    from quattro_ros.bench.suites import configure as bench_configure
     bench_configure(p)
     p.add_argument("--peers", nargs="+", default=None, choices=list(PEERS) + ["osqp-rti"])
     p.add_argument("--render", action="store_true", help="rewrite the BENCHMARKS.md section from bench_results/peers.json")
 
 
 def main(argv=None) -> int:
-    """``python -m quattro_ros.tools.bench_peers [--starts N] [--peers ...]`` (the suite with a peer choice)."""
+    """``python -m quattro_ros.bench.peers [--starts N] [--peers ...]`` (the suite with a peer choice)."""
     import argparse
-    from quattro_ros.tools.bench import run
+    from quattro_ros.bench.suites import run
     p = argparse.ArgumentParser(prog="bench_peers")
     configure(p)
     args = p.parse_args(["peers"] + (sys.argv[1:] if argv is None else argv))

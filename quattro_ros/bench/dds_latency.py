@@ -1,8 +1,8 @@
 """Round-trip latency of the DDS middleware: state published -> command received, no compute between.
 
-    python -m quattro_ros.middleware.latency [--samples 2000] [--rate 100] [--domain-id D] [--json]
+    python -m quattro_ros.bench.dds_latency [--samples 2000] [--rate 100] [--domain-id D] [--json]
 
-A child process runs an echo node (subscribes ``state``, publishes a
+A child process runs an echo node (``bench.echo_node``: subscribes ``state``, publishes a
 ``command`` for each state, like an MPC node with a zero-time solver); this
 process publishes JointState at ``--rate`` Hz and times each round trip. The
 result is the middleware's share of the control loop's latency.
@@ -19,21 +19,6 @@ import time
 
 import numpy as np
 
-ECHO = """
-import sys
-from quattro_msgs_py import conversions as cv, qos, topics
-from quattro_ros.middleware import dds_node
-node = dds_node.DdsNode("echo", namespace="/latency", argv=[])
-pub = node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, qos.COMMAND)
-def on_state(msg):
-    x = cv.msg_to_state("cartpole", msg)
-    pub.publish(cv.command_to_msg(node.types, [x[0]], "force"))
-node.create_subscription(topics.JOINT_STATE, topics.STATE, on_state, qos.STATE)
-node.create_timer(60.0, dds_node.shutdown)
-print("READY", flush=True)
-node.spin()
-"""
-
 
 def measure(samples: int = 2000, rate_hz: float = 100.0, domain_id: int | None = None) -> dict:
     from quattro_msgs_py import conversions as cv, qos, topics
@@ -41,7 +26,8 @@ def measure(samples: int = 2000, rate_hz: float = 100.0, domain_id: int | None =
 
     domain_id = random.randint(100, 232) if domain_id is None else domain_id
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
-    child = subprocess.Popen([sys.executable, "-c", ECHO], env=env, stdout=subprocess.PIPE, text=True)
+    child = subprocess.Popen([sys.executable, "-m", "quattro_ros.bench.echo_node"], env=env, stdout=subprocess.PIPE,
+                             text=True)
     try:
         child.stdout.readline()
         node = DdsNode("driver", namespace="/latency", argv=[], domain_id=domain_id)

@@ -129,7 +129,7 @@ def run_fpga_bench(model_path, widths=DEFAULT_WIDTHS, n_timing: int = 20, n_fixe
     return result
 
 
-if __name__ == "__main__":  # python -m quattro_ros.inference.fpga_bench [CHECKPOINT | cartpole | quadrotor]
+if __name__ == "__main__":  # python -m quattro_ros.bench.fpga_kernel [CHECKPOINT | cartpole | quadrotor]
     import json
 
     arg = sys.argv[1] if len(sys.argv) > 1 else "cartpole"

@@ -14,8 +14,8 @@ from __future__ import annotations
 import sys
 import time
 
-from quattro_ros.tools.bench_faults import middlewares
-from quattro_ros.tools.benchmarks_md import load_average
+from quattro_ros.bench.faults import middlewares
+from quattro_ros.bench.benchmarks_md import load_average
 from quattro_ros.tools.launch import NODES, Graph
 
 GROWTH_TARGET_PCT = 5.0
@@ -77,7 +77,7 @@ def saved_results(out_dir) -> list[dict]:
 
 
 def run_suite(args) -> dict:
-    from quattro_ros.tools.benchmarks_md import table
+    from quattro_ros.bench.benchmarks_md import table
     minutes = getattr(args, "minutes", None) or 30.0
     new = [soak(mw, minutes) for mw in (getattr(args, "middlewares", None) or middlewares())]
     ran = {r["middleware"] for r in new}

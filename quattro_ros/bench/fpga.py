@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quattro_ros.inference.fpga_bench import DEFAULT_WIDTHS, run_fpga_bench
-from quattro_ros.tools.bench_tf import CLOSED_LOOP_S, closed_loop, closed_loop_starts, shipped_models
-from quattro_ros.tools.benchmarks_md import load_average, machine, machine_line, table
+from quattro_ros.bench.fpga_kernel import DEFAULT_WIDTHS, run_fpga_bench
+from quattro_ros.bench.tf import CLOSED_LOOP_S, closed_loop, closed_loop_starts, shipped_models
+from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, table
 
 
 SAFETY_NET_NOTE = ("Success includes the work of the safety net: an iteration whose predicted gains do not lower "
