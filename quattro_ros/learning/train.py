@@ -1,16 +1,18 @@
-"""``quattro train``: fit a gain transformer to collected iLQR-in-MPC data.
+"""Training (``quattro train``): fit a gain transformer to collected iLQR-in-MPC data.
 
 Adam on the MSE of normalized gain tokens, early stopping on the validation
 loss (split by initial state), a progress bar, one log line per epoch, a
-loss-curve PNG, and the best checkpoint with its model card in ``--out``.
+loss-curve PNG, and the best checkpoint with its model card in ``out``. The
+command line is ``quattro_ros.cli.train``; ``train(TrainConfig(...))`` or
+``train(system=..., data=..., out=...)`` runs it from Python.
 """
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import math
-import shlex
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,33 +24,37 @@ SYSTEM_DEFAULTS = {
 }
 
 
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--system", required=True, choices=sorted(SYSTEM_DEFAULTS))
-    parser.add_argument("--data", required=True, help="collector output (.npz with a .json sidecar)")
-    parser.add_argument("--out", required=True, help="output directory for the checkpoint and model card")
-    parser.add_argument("--prompt-len", type=int, default=None, help="default: cartpole 5, quadrotor 1")
-    parser.add_argument("--d-model", type=int, default=128)
-    parser.add_argument("--nhead", type=int, default=4)
-    parser.add_argument("--ff", type=int, default=None, help="feed-forward width; default: cartpole 256, quadrotor 512")
-    parser.add_argument("--layers", type=int, default=3)
-    parser.add_argument("--dropout", type=float, default=0.1)
-    parser.add_argument("--epochs", type=int, default=100)
-    parser.add_argument("--batch-size", type=int, default=256)
-    parser.add_argument("--lr", type=float, default=1e-3)
-    parser.add_argument("--weight-decay", type=float, default=0.0)
-    parser.add_argument("--warmup-steps", type=int, default=200, help="linear learning-rate warm-up steps")
-    parser.add_argument("--clip-grad", type=float, default=1.0, help="gradient-norm clip (0: off)")
-    parser.add_argument("--device", default="cpu", help="cpu or cuda[:i]")
-    parser.add_argument("--patience", type=int, default=10, help="epochs without validation improvement before stopping")
-    parser.add_argument("--val-fraction", type=float, default=0.1, help="fraction of initial states held out")
-    parser.add_argument("--max-samples", type=int, default=None, help="use a random subset of this many samples")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=2, help="torch intra-op threads")
-    parser.add_argument("--time-limit-min", type=float, default=None, help="stop after this many minutes of training")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--init", default=None,
-                        help="continue from this checkpoint: its weights and normalizer; the architecture "
-                             "options must match it")
+@dataclass
+class TrainConfig:
+    """One training run. ``data`` is the collector's ``.npz`` (with its ``.json``
+    sidecar), ``out`` the checkpoint directory; ``prompt_len`` and ``ff`` of
+    ``None`` take ``SYSTEM_DEFAULTS``; ``command_line`` is recorded in the model card.
+    """
+    system: str
+    data: str | Path
+    out: str | Path
+    prompt_len: int | None = None
+    d_model: int = 128
+    nhead: int = 4
+    ff: int | None = None
+    layers: int = 3
+    dropout: float = 0.1
+    epochs: int = 100
+    batch_size: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    warmup_steps: int = 200          # linear learning-rate warm-up steps
+    clip_grad: float = 1.0           # gradient-norm clip (0: off)
+    device: str = "cpu"              # cpu or cuda[:i]
+    patience: int = 10               # epochs without validation improvement before stopping
+    val_fraction: float = 0.1        # fraction of initial states held out
+    max_samples: int | None = None   # a random subset of this many samples
+    seed: int = 0
+    threads: int = 2                 # torch intra-op threads
+    time_limit_min: float | None = None
+    no_progress: bool = False
+    init: str | Path | None = None   # continue from this checkpoint (same architecture)
+    command_line: str | None = None
 
 
 def _evaluate(model, x, p, y, batch_size: int) -> tuple[float, float]:
@@ -86,8 +92,11 @@ def _plot(history: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def train(args: argparse.Namespace, log=print) -> dict:
-    """Run training as configured by ``args`` (the CLI namespace). Returns a summary dict."""
+def train(config: TrainConfig | None = None, log=print, **options) -> dict:
+    """Run training as configured by ``config``, with ``options`` (``TrainConfig``'s
+    fields, by keyword) replacing its values. Returns a summary dict.
+    """
+    cfg = dataclasses.replace(config, **options) if config is not None else TrainConfig(**options)
     import torch
     from tqdm import tqdm
 
@@ -95,38 +104,38 @@ def train(args: argparse.Namespace, log=print) -> dict:
     from quattro_ros.learning.dataset import load_dataset, split_by_start
     from quattro_ros.network.model import GainTransformer
 
-    defaults = SYSTEM_DEFAULTS[args.system]
-    prompt_len = args.prompt_len if args.prompt_len is not None else defaults["prompt_len"]
-    ff = args.ff if args.ff is not None else defaults["ff"]
-    torch.set_num_threads(max(1, args.threads))
-    device = torch.device(args.device)
+    defaults = SYSTEM_DEFAULTS[cfg.system]
+    prompt_len = cfg.prompt_len if cfg.prompt_len is not None else defaults["prompt_len"]
+    ff = cfg.ff if cfg.ff is not None else defaults["ff"]
+    torch.set_num_threads(max(1, cfg.threads))
+    device = torch.device(cfg.device)
     if device.type == "cuda" and not torch.cuda.is_available():
-        raise SystemExit(f"quattro train: --device {args.device} requested but CUDA is not available")
-    torch.manual_seed(args.seed)
-    rng = np.random.default_rng(args.seed)
-    out = Path(args.out)
+        raise SystemExit(f"quattro train: --device {cfg.device} requested but CUDA is not available")
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    data = load_dataset(args.data, prompt_len, system=args.system, max_samples=args.max_samples, seed=args.seed)
-    tr_idx, va_idx = split_by_start(data.start_id, args.val_fraction, seed=args.seed)
+    data = load_dataset(cfg.data, prompt_len, system=cfg.system, max_samples=cfg.max_samples, seed=cfg.seed)
+    tr_idx, va_idx = split_by_start(data.start_id, cfg.val_fraction, seed=cfg.seed)
     if len(tr_idx) == 0:
         raise SystemExit("quattro train: no training samples")
     train_set, val_set = data.subset(tr_idx), data.subset(va_idx)
     stats = train_set.normalizer_stats()
-    log(f"data {args.data}: {len(data)} samples from {len(np.unique(data.start_id))} starts "
+    log(f"data {cfg.data}: {len(data)} samples from {len(np.unique(data.start_id))} starts "
         f"(T={data.horizon}, n={data.n}, m={data.m}, p={prompt_len}); train {len(train_set)}, val {len(val_set)}")
 
-    model = GainTransformer(data.n, data.m, data.horizon, prompt_len, d_model=args.d_model, nhead=args.nhead,
-                            dim_feedforward=ff, num_layers=args.layers, dropout=args.dropout)
+    model = GainTransformer(data.n, data.m, data.horizon, prompt_len, d_model=cfg.d_model, nhead=cfg.nhead,
+                            dim_feedforward=ff, num_layers=cfg.layers, dropout=cfg.dropout)
     model.set_normalizer(**stats)
     init = None
-    if args.init:
-        card = _initialize(model, args.init, args.system)
+    if cfg.init:
+        card = _initialize(model, cfg.init, cfg.system)
         # The card keeps what the run started from: the init file may be replaced later.
-        init = dict(path=str(args.init), weights_sha256=card.get("weights_sha256"), metrics=card.get("metrics"),
+        init = dict(path=str(cfg.init), weights_sha256=card.get("weights_sha256"), metrics=card.get("metrics"),
                     command=card.get("command"))
-        log(f"initialized from {args.init} (val MSE {card.get('metrics', {}).get('val_mse_normalized')})")
-    log(f"model: d_model {args.d_model}, {args.nhead} heads, ff {ff}, {args.layers} layers, "
+        log(f"initialized from {cfg.init} (val MSE {card.get('metrics', {}).get('val_mse_normalized')})")
+    log(f"model: d_model {cfg.d_model}, {cfg.nhead} heads, ff {ff}, {cfg.layers} layers, "
         f"{model.num_parameters():,} parameters")
 
     def tensors(ds):
@@ -143,31 +152,31 @@ def train(args: argparse.Namespace, log=print) -> dict:
     if xv is not None:
         xv, pv, yv = xv.to(device), pv.to(device), yv.to(device)
 
-    opt = torch.optim.Adam(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
-    warmup = max(0, args.warmup_steps)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    warmup = max(0, cfg.warmup_steps)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda step: min(1.0, (step + 1) / warmup) if warmup else 1.0)
-    bs = max(1, args.batch_size)
+    bs = max(1, cfg.batch_size)
     steps_per_epoch = math.ceil(len(train_set) / bs)
-    deadline = time.monotonic() + args.time_limit_min * 60 if args.time_limit_min else None
+    deadline = time.monotonic() + cfg.time_limit_min * 60 if cfg.time_limit_min else None
     t0 = time.monotonic()
     history, best, best_epoch, stale = [], math.inf, -1, 0
     best_metrics: dict = {}
     stop_reason = "epochs"
 
-    for epoch in range(1, args.epochs + 1):
+    for epoch in range(1, cfg.epochs + 1):
         model.train()
         perm = torch.from_numpy(rng.permutation(len(train_set))).to(device)
         total, seen = 0.0, 0
-        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch}/{args.epochs}", leave=False,
-                   disable=args.no_progress, file=sys.stderr)
+        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch}/{cfg.epochs}", leave=False,
+                   disable=cfg.no_progress, file=sys.stderr)
         out_of_time = False
         for s in bar:
             b = perm[s * bs:(s + 1) * bs]
             loss = torch.nn.functional.mse_loss(model(xt[b], pt[b]), yt[b])
             opt.zero_grad(set_to_none=True)
             loss.backward()
-            if args.clip_grad > 0:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip_grad)
+            if cfg.clip_grad > 0:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip_grad)
             opt.step()
             sched.step()
             total += loss.item() * len(b)
@@ -191,9 +200,9 @@ def train(args: argparse.Namespace, log=print) -> dict:
             best_metrics = dict(val_mse_normalized=val_n, val_mse_raw=val_raw, train_mse_normalized=train_loss,
                                 best_epoch=epoch, validation="held-out starts" if xv is not None else "training set")
             elapsed = time.monotonic() - t0
-            save_checkpoint(model, out, system=args.system, data=data.meta, metrics=best_metrics,
-                            command=getattr(args, "command_line", None), seed=args.seed, training_time_s=elapsed,
-                            extra=dict(training=_train_config(args, prompt_len, ff, len(train_set), len(val_set), init)))
+            save_checkpoint(model, out, system=cfg.system, data=data.meta, metrics=best_metrics,
+                            command=cfg.command_line, seed=cfg.seed, training_time_s=elapsed,
+                            extra=dict(training=_train_config(cfg, prompt_len, ff, len(train_set), len(val_set), init)))
         else:
             stale += 1
         log(f"epoch {epoch:3d}  train {train_loss:.5g}  val {val_n:.5g}  val raw {val_raw:.5g}  "
@@ -201,8 +210,8 @@ def train(args: argparse.Namespace, log=print) -> dict:
         if out_of_time:
             stop_reason = "time limit"
             break
-        if stale >= args.patience:
-            stop_reason = f"early stop (no improvement for {args.patience} epochs)"
+        if stale >= cfg.patience:
+            stop_reason = f"early stop (no improvement for {cfg.patience} epochs)"
             break
 
     elapsed = time.monotonic() - t0
@@ -211,9 +220,9 @@ def train(args: argparse.Namespace, log=print) -> dict:
     from quattro_ros.network.checkpoint import load_checkpoint
 
     best_model, _ = load_checkpoint(out)
-    save_checkpoint(best_model, out, system=args.system, data=data.meta, metrics=best_metrics,
-                    command=getattr(args, "command_line", None), seed=args.seed, training_time_s=elapsed,
-                    extra=dict(argv=list(sys.argv), training={**_train_config(args, prompt_len, ff, len(train_set), len(val_set), init),
+    save_checkpoint(best_model, out, system=cfg.system, data=data.meta, metrics=best_metrics,
+                    command=cfg.command_line, seed=cfg.seed, training_time_s=elapsed,
+                    extra=dict(argv=list(sys.argv), training={**_train_config(cfg, prompt_len, ff, len(train_set), len(val_set), init),
                                          "stop_reason": stop_reason, "epochs_run": len(history),
                                          "history": history}))
     log(f"best epoch {best_epoch}: val MSE {best:.5g} (normalized), {best_metrics.get('val_mse_raw', float('nan')):.5g} "
@@ -237,39 +246,10 @@ def _initialize(model, path, system: str) -> dict:
     return card
 
 
-def _train_config(args, prompt_len, ff, n_train, n_val, init=None) -> dict:
-    return dict(optimizer="Adam", lr=args.lr, warmup_steps=args.warmup_steps, clip_grad=args.clip_grad,
-                device=args.device, weight_decay=args.weight_decay, batch_size=args.batch_size,
-                epochs=args.epochs, patience=args.patience, val_fraction=args.val_fraction,
-                max_samples=args.max_samples, threads=args.threads, time_limit_min=args.time_limit_min,
+def _train_config(cfg, prompt_len, ff, n_train, n_val, init=None) -> dict:
+    return dict(optimizer="Adam", lr=cfg.lr, warmup_steps=cfg.warmup_steps, clip_grad=cfg.clip_grad,
+                device=cfg.device, weight_decay=cfg.weight_decay, batch_size=cfg.batch_size,
+                epochs=cfg.epochs, patience=cfg.patience, val_fraction=cfg.val_fraction,
+                max_samples=cfg.max_samples, threads=cfg.threads, time_limit_min=cfg.time_limit_min,
                 prompt_len=prompt_len, ff=ff, n_train=n_train, n_val=n_val, loss="MSE on normalized gain tokens",
                 init=init)
-
-
-def command_line(args: argparse.Namespace) -> str:
-    """The equivalent ``quattro train`` command with every option spelled out (reproducible)."""
-    parts = ["quattro", "train"]
-    for key, value in vars(args).items():
-        if key in ("command_line", "argv") or value is None or value is False:
-            continue
-        flag = "--" + key.replace("_", "-")
-        parts += [flag] if value is True else [flag, str(value)]
-    return shlex.join(parts)
-
-
-def run(args: argparse.Namespace) -> int:
-    defaults = SYSTEM_DEFAULTS[args.system]
-    if args.prompt_len is None:
-        args.prompt_len = defaults["prompt_len"]
-    if args.ff is None:
-        args.ff = defaults["ff"]
-    if not getattr(args, "command_line", None):
-        args.command_line = command_line(args)
-    from quattro_ros.learning.dataset import DatasetError
-
-    try:
-        train(args)
-    except DatasetError as exc:
-        print(f"quattro train: {exc}", file=sys.stderr)
-        return 2
-    return 0

@@ -62,19 +62,20 @@ def write_cartpole_data(path: Path, starts=((0.3, 0.4), (-0.3, -0.4), (0.2, -0.3
 
 
 def train_tiny_cartpole(out_dir: Path) -> Path:
-    from quattro_ros.learning import train
+    from quattro_ros.cli import train as train_cli
+    from quattro_ros.learning.train import TrainConfig, train
 
     out_dir.mkdir(parents=True, exist_ok=True)
     data = out_dir / "synthetic.npz"
     write_cartpole_data(data)
     parser = argparse.ArgumentParser()
-    train.configure(parser)
+    train_cli.configure(parser)
     args = parser.parse_args(["--system", "cartpole", "--data", str(data), "--out", str(out_dir / "model"),
                               "--prompt-len", str(PROMPT), "--d-model", "32", "--nhead", "4", "--ff", "64",
                               "--layers", "2", "--dropout", "0", "--epochs", "60", "--batch-size", "64",
                               "--lr", "3e-3", "--warmup-steps", "5", "--threads", "1", "--no-progress",
                               "--val-fraction", "0.2"])
-    train.train(args, log=lambda *a, **k: None)
+    train(TrainConfig(**vars(args)), log=lambda *a, **k: None)
     return out_dir / "model"
 
 

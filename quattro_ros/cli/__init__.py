@@ -15,11 +15,11 @@ COMMANDS = {
     "sim": ("quattro_ros.tools.sim", "closed loop in MuJoCo without the ROS graph"),
     "bench": ("quattro_ros.bench.suites", "benchmark suites (results to JSON and BENCHMARKS.md)"),
     "collect": ("quattro_ros.tools.collect", "collect iLQR-in-MPC training data"),
-    "train": ("quattro_ros.learning.train", "train a gain transformer from collected data"),
-    "export-onnx": ("quattro_ros.inference.onnx_export", "export a checkpoint to ONNX and check it against torch"),
-    "export-hls": ("quattro_ros.inference.hls_export", "export a checkpoint to the HLS kernel's weights and config"),
+    "train": ("quattro_ros.cli.train", "train a gain transformer from collected data"),
+    "export-onnx": ("quattro_ros.cli.export_onnx", "export a checkpoint to ONNX and check it against torch"),
+    "export-hls": ("quattro_ros.cli.export_hls", "export a checkpoint to the HLS kernel's weights and config"),
     "launch": ("quattro_ros.tools.launch", "start the sim/MPC/blender graph as processes (no ROS needed)"),
-    "param": ("quattro_ros.middleware.param_client", "get, set or list a node's parameters over DDS"),
+    "param": ("quattro_ros.cli.param", "get, set or list a node's parameters over DDS"),
 }
 
 
