@@ -317,6 +317,23 @@ def diagnostic_status(types, name: str, values: dict | None = None, level: int =
     return status
 
 
+def diagnostic_values(status) -> dict:
+    """The inverse of :func:`diagnostic_status`'s stringifying: ``{key: value}`` with every value
+    that reads as an int or a float as that number, the rest as the string on the wire."""
+    out = {}
+    for kv in status.values:
+        text = kv.value
+        for kind in (int, float):
+            try:
+                out[kv.key] = kind(text)
+                break
+            except ValueError:
+                continue
+        else:
+            out[kv.key] = text
+    return out
+
+
 def diagnostic_array(types, name: str, values: dict | None = None, level: int = OK, message: str = "",
                      hardware_id: str = "", stamp: float | None = None):
     """``diagnostic_msgs/DiagnosticArray`` with one status built by :func:`diagnostic_status`."""

@@ -1,0 +1,83 @@
+"""The monitor node: records what the graph says (state, command, cost, diagnostics) in this process."""
+from __future__ import annotations
+
+import threading
+import time
+
+MONITOR_KEEP = 400_000      # samples per topic the monitor keeps (over an hour at 100 Hz)
+
+
+class Monitor:
+    """A node in this process recording what the graph says (state, command, cost, diagnostics)."""
+
+    def __init__(self, system: str, namespace: str, domain_id: int):
+        from quattro_msgs_py import qos, topics
+        from quattro_msgs_py.qos import QoS
+        from quattro_ros import middleware
+
+        self.system = system
+        # On the DDS middleware whatever the nodes run on (the wire is the same): an observer should cost the
+        # graph it watches as little as it can, and rclpy's executor costs about twice the CPU per message.
+        self.node = middleware.create_node("quattro_launch", namespace=namespace, argv=[], domain_id=domain_id,
+                                           implementation="dds")
+        deep = QoS(depth=1000)       # a slow test thread must not lose samples to keep-last
+        # Bounded: a launch may run for days; past 2 x MONITOR_KEEP samples a topic's older half is dropped
+        # (the summary covers what is kept). Plain lists: readers in other threads iterate them.
+        self.states, self.commands, self.costs, self.mpc_commands = [], [], [], []
+        self.diagnostics: dict[str, dict] = {}          # {status name: {key: the string on the wire}}
+        self.diagnostic_values: dict[str, dict] = {}    # the same, numbers as numbers (parsed once, here)
+        self.diag_levels: dict[str, tuple[int, str]] = {}
+        self.state_rejects = 0
+        self.node.create_subscription(topics.STATE_TYPES[system], topics.STATE, self._on_state, deep)
+        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, self._on_command, deep)
+        self.node.create_subscription(topics.FLOAT64, topics.MPC_COST, self._on_cost, deep)
+        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.MPC_COMMAND, self._on_mpc_command, deep)
+        self.node.create_subscription(topics.DIAGNOSTIC_ARRAY, topics.DIAGNOSTICS, self._on_diag, QoS(depth=100))
+        self.reset_pub = self.node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.RESET, qos.RESET)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name="monitor", daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set():
+            self.node.spin_once(0.02)
+            for records in (self.states, self.commands, self.costs, self.mpc_commands):
+                if len(records) > 2 * MONITOR_KEEP:
+                    del records[:MONITOR_KEEP]
+
+    def _on_state(self, msg):
+        from quattro_msgs_py import MessageError, conversions as cv
+        try:
+            x = cv.msg_to_state(self.system, msg)
+        except MessageError:
+            self.state_rejects += 1            # e.g. a test injecting malformed states
+            return
+        self.states.append((cv.stamp_seconds(msg.header.stamp), x, time.monotonic()))
+
+    def _on_command(self, msg):
+        self.commands.append((list(msg.data), time.monotonic()))
+
+    def _on_mpc_command(self, msg):
+        self.mpc_commands.append((list(msg.data), time.monotonic()))
+
+    def _on_cost(self, msg):
+        self.costs.append(float(msg.data))
+
+    def _on_diag(self, msg):
+        from quattro_msgs_py import conversions as cv
+        for status in msg.status:
+            self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+            self.diagnostic_values[status.name] = cv.diagnostic_values(status)
+            self.diag_levels[status.name] = (cv.status_level(status), status.message)
+
+    def publish_reset(self, x=()):
+        from quattro_msgs_py import conversions as cv
+        self.reset_pub.publish(cv.array_to_multiarray(self.node.types, list(x), "state"))
+
+    closed = False
+
+    def close(self):
+        self.closed = True
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.node.destroy()

@@ -1,0 +1,43 @@
+"""Parameter routing: which node declares which parameter, and ``-p`` assignments to the nodes."""
+from __future__ import annotations
+
+NODES = ("sim_node", "mpc_node", "blender_node")
+MODULES = {"sim_node": "quattro_ros.nodes.sim_node", "mpc_node": "quattro_ros.nodes.mpc_node",
+           "blender_node": "quattro_ros.nodes.blender_node"}
+
+
+class LaunchError(ValueError):
+    """A bad launch request (unknown parameter, system, mode...)."""
+
+
+def node_parameters() -> dict[str, set[str]]:
+    """``{node: names of the parameters it declares}`` from the nodes' PARAMETERS tables."""
+    from importlib import import_module
+    out = {}
+    for node, module in MODULES.items():
+        out[node] = {p.name for p in import_module(module).PARAMETERS} | {"use_sim_time"}
+    return out
+
+
+def route_overrides(assignments, nodes=NODES) -> dict[str, list[str]]:
+    """``["name:=value", "mpc_node:name:=value"]`` -> ``{node: ["name:=value", ...]}``."""
+    declared = node_parameters()
+    routed = {n: [] for n in nodes}
+    for text in assignments:
+        if ":=" not in text:
+            raise LaunchError(f"-p expects name:=value (or node:name:=value), got {text!r}")
+        name, _, value = text.partition(":=")
+        target = None
+        if ":" in name:
+            target, _, name = name.partition(":")
+            if target not in routed:
+                raise LaunchError(f"-p {text}: unknown node {target!r}; nodes: {', '.join(nodes)}")
+        if name == "system":
+            raise LaunchError("the system is the launch argument (quattro launch cartpole|quadrotor), not a -p")
+        takers = [target] if target else [n for n in nodes if name in declared[n]]
+        if not takers or (target and name not in declared[target]):
+            known = ", ".join(f"{n}: {' '.join(sorted(declared[n]))}" for n in nodes)
+            raise LaunchError(f"no node declares parameter {name!r} (-p {text}); declared: {known}")
+        for n in takers:
+            routed[n].append(f"{name}:={value}")
+    return routed
