@@ -13,7 +13,8 @@ from quattro_ros.tools.launch.routing import LaunchError
 
 
 def configure(p) -> None:
-    p.add_argument("system", choices=("cartpole", "quadrotor"))
+    from quattro_ros.systems import SYSTEMS
+    p.add_argument("system", choices=SYSTEMS)
     p.add_argument("--duration", type=float, default=DEFAULT_DURATION,
                    help=f"simulated seconds (default {DEFAULT_DURATION:g}; 0 = until Ctrl-C)")
     p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
