@@ -123,3 +123,17 @@ def test_the_floors_are_what_the_readme_draws():
     missing = [p for floor in FLOORS for p in floor if p not in ("quattro_ros", "launch", "hls")
                and p.replace('.', '/') not in section]
     assert not missing, f"README's Architecture section does not name {missing}"
+
+
+def test_only_the_middleware_touches_ros_or_dds():
+    """rclpy and Cyclone DDS only in ``quattro_ros.middleware``; the one exception is the contract's
+    IDL declarations of the wire types (``quattro_msgs_py.dds``: ``cyclonedds.idl``, no entity)."""
+    bad = []
+    for name, path in ALL.items():
+        if within(name, "quattro_ros.middleware"):
+            continue
+        for line, target in imports(name, path):
+            if target.split(".")[0] in ("rclpy", "rcl_interfaces", "cyclonedds") and not (
+                    name == "quattro_msgs_py.dds" and within(target, "cyclonedds.idl")):
+                bad.append(f"{path.relative_to(ROOT)}:{line} imports {target}")
+    assert not bad, "ROS or DDS outside the middleware:\n  " + "\n  ".join(bad)
