@@ -33,9 +33,11 @@ from quattro_ros.tools.launch.command import configure, run
 from quattro_ros.tools.launch.graph import DEFAULT_DURATION, LOCKSTEP_MPC_WAIT, Graph
 from quattro_ros.tools.launch.monitor import MONITOR_KEEP, Monitor
 from quattro_ros.tools.launch.processes import DOMAIN_PROBE_S, NodeProcesses, domain_participants, pick_free_domain
-from quattro_ros.tools.launch.routing import MODULES, NODES, LaunchError, node_parameters, route_overrides
+from quattro_ros.tools.launch.routing import (MODULES, NODES, LaunchError, derivatives_overlay, node_parameters,
+                                              route_overrides)
 from quattro_ros.tools.launch.summary import run_summary
 
 __all__ = ["DEFAULT_DURATION", "DOMAIN_PROBE_S", "LOCKSTEP_MPC_WAIT", "MODULES", "MONITOR_KEEP", "NODES", "Graph",
-           "LaunchError", "Monitor", "NodeProcesses", "configure", "domain_participants", "node_parameters",
+           "LaunchError", "Monitor", "NodeProcesses", "configure", "derivatives_overlay", "domain_participants",
+           "node_parameters",
            "pick_free_domain", "route_overrides", "run", "run_summary"]

@@ -17,7 +17,7 @@ import numpy as np
 
 from quattro_ros.tools.launch.monitor import Monitor
 from quattro_ros.tools.launch.processes import NodeProcesses, pick_free_domain
-from quattro_ros.tools.launch.routing import MODULES, NODES, LaunchError, route_overrides
+from quattro_ros.tools.launch.routing import MODULES, NODES, LaunchError, derivatives_overlay, route_overrides
 from quattro_ros.tools.launch.summary import run_summary
 
 LOCKSTEP_MPC_WAIT = 0.5     # wall s the blender waits for the MPC's answer in lockstep mode
@@ -62,6 +62,10 @@ class Graph:
         self.t_launch = None
 
     # ------------------------------------------------------------ processes
+    def derivatives_overlay(self):
+        """The params file that ``-p derivatives:=...`` brings (``routing.derivatives_overlay``), or None."""
+        return derivatives_overlay(self.system, self.routed["mpc_node"])
+
     def argv(self, node: str) -> list[str]:
         extra = [f"system:={self.system}"]
         if node == "sim_node":
@@ -72,6 +76,9 @@ class Graph:
         args = [sys.executable, "-m", MODULES[node], "--ros-args", "-r", f"__ns:={self.namespace}"]
         if self.params_file:
             args += ["--params-file", str(self.config)]
+            overlay = self.derivatives_overlay()
+            if overlay is not None:                # after the base file, before -p: -p still wins
+                args += ["--params-file", str(overlay)]
         for a in extra + self.routed[node]:      # user overrides last: they win
             args += ["-p", a]
         return args

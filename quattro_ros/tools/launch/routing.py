@@ -41,3 +41,15 @@ def route_overrides(assignments, nodes=NODES) -> dict[str, list[str]]:
         for n in takers:
             routed[n].append(f"{name}:={value}")
     return routed
+
+
+def derivatives_overlay(system: str, mpc_overrides):
+    """``config/<system>_<derivatives>.yaml`` where ``-p derivatives:=...`` (among ``mpc_overrides``, the
+    MPC's routed ``name:=value``) names a provider that has one (the defaults that serve that provider
+    best, e.g. iLQR-TF with MuJoCo), else None."""
+    from quattro_ros.paths import data_dir
+    chosen = [a.partition(":=")[2] for a in mpc_overrides if a.startswith("derivatives:=")]
+    if not chosen:
+        return None
+    path = data_dir("config") / f"{system}_{chosen[-1]}.yaml"
+    return path if path.is_file() else None
