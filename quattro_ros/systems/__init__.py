@@ -41,7 +41,8 @@ def make_model(system: System, derivatives: str = "analytic", integrator: str | 
         return analytic_model(system, integrator)
     if derivatives == "fd":
         return FiniteDifferenceModel(analytic_model(system, integrator).step, system.n, system.m, system.dt)
-    raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)}")
+    raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)} "
+                     "(MuJoCo's derivatives: quattro_ros.assembly.make_model(system, 'mujoco'))")
 
 
 __all__ = ["AnalyticModel", "DynamicsModel", "FiniteDifferenceModel", "InputError", "QuadraticCost", "System",
