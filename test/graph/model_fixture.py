@@ -21,7 +21,7 @@ def write_cartpole_data(path: Path, starts=((0.3, 0.4), (-0.3, -0.4), (0.2, -0.3
     """Exact iLQR-in-MPC on the analytic cart-pole model, logging every backward pass (the collector's
     data, without MuJoCo and in a fraction of the time)."""
     from quattro_ros.systems import get_system
-    from quattro_ros.tools.factory import make_mpc
+    from quattro_ros.assembly.factory import make_mpc
 
     s = get_system("cartpole")
     for attempt in range(3):
@@ -62,19 +62,20 @@ def write_cartpole_data(path: Path, starts=((0.3, 0.4), (-0.3, -0.4), (0.2, -0.3
 
 
 def train_tiny_cartpole(out_dir: Path) -> Path:
-    from quattro_ros.learning import train
+    from quattro_ros.cli import train as train_cli
+    from quattro_ros.learning.train import TrainConfig, train
 
     out_dir.mkdir(parents=True, exist_ok=True)
     data = out_dir / "synthetic.npz"
     write_cartpole_data(data)
     parser = argparse.ArgumentParser()
-    train.configure(parser)
+    train_cli.configure(parser)
     args = parser.parse_args(["--system", "cartpole", "--data", str(data), "--out", str(out_dir / "model"),
                               "--prompt-len", str(PROMPT), "--d-model", "32", "--nhead", "4", "--ff", "64",
                               "--layers", "2", "--dropout", "0", "--epochs", "60", "--batch-size", "64",
                               "--lr", "3e-3", "--warmup-steps", "5", "--threads", "1", "--no-progress",
                               "--val-fraction", "0.2"])
-    train.train(args, log=lambda *a, **k: None)
+    train(TrainConfig(**vars(args)), log=lambda *a, **k: None)
     return out_dir / "model"
 
 

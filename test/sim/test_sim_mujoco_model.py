@@ -21,7 +21,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from quattro_ros.systems import get_system, make_model
+from quattro_ros.assembly import make_model   # the floor that may choose MuJoCo
+from quattro_ros.systems import get_system
 from quattro_ros.systems.base import InputError
 from sim_bridge.mujoco_model import MujocoModel
 

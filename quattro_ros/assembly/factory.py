@@ -6,16 +6,39 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from ..control import LQRController, MPCController, SolverSettings
-from ..control.policies import BlendPolicy, LQRPolicy, MPCPolicy
-from ..control.reference import ConstantReference, FigureEight
-from ..paths import models_dir
-from ..systems import InputError, System, get_system, make_model
+from quattro_ros.control import LQRController, MPCController, SolverSettings
+from quattro_ros.control.policies import BlendPolicy, LQRPolicy, MPCPolicy
+from quattro_ros.control.reference import ConstantReference, FigureEight
+from quattro_ros.paths import models_dir
+from quattro_ros.systems import DERIVATIVES as CORE_DERIVATIVES, InputError, System, get_system
+from quattro_ros.systems import make_model as core_model
 
 log = logging.getLogger("quattro")
 
 CONTROLLERS = ("lqr", "ilqr", "ilqr_tf", "blend")
 REFERENCES = ("hover", "figure8")
+DERIVATIVES = CORE_DERIVATIVES + ("mujoco",)
+
+
+def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None, threads: int = 1):
+    """The dynamics model for ``derivatives`` in ``DERIVATIVES``: the systems' own
+    (``analytic``, ``fd``) or ``mujoco``, MuJoCo's derivatives of its own plant
+    (``sim_bridge.mujoco_model``), which only this floor may choose.
+
+    ``threads``: threads for MuJoCo's batched finite differences (``mujoco`` only; 1 = the
+    calling thread). The other providers are single-threaded and ignore it.
+    """
+    if not isinstance(threads, int) or threads < 1:
+        raise InputError(f"threads must be an integer >= 1, got {threads!r}")
+    if derivatives == "mujoco":
+        try:
+            from sim_bridge.mujoco_model import MujocoModel
+        except ImportError as exc:
+            raise InputError(f"derivatives 'mujoco' need MuJoCo and sim_bridge: {exc}") from exc
+        return MujocoModel(system, nthread=threads if threads > 1 else 0)
+    if derivatives not in CORE_DERIVATIVES:
+        raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)}")
+    return core_model(system, derivatives, integrator)
 
 
 def default_model_path(system_name: str) -> Path:
@@ -36,7 +59,7 @@ def make_reference(system: System, name: str = "hover"):
 def make_predictor(system: System, settings: SolverSettings, backend: str = "torch", model_path=None,
                    **options):
     """A gain predictor for ``system``, or raise ``PredictorError`` saying why not."""
-    from ..inference.registry import create_backend
+    from quattro_ros.inference.registry import create_backend
     path = Path(model_path) if model_path else default_model_path(system.name)
     if not path.is_absolute() and not path.exists() and (models_dir().parent / path).exists():
         path = models_dir().parent / path      # "models/<name>" as a params file names it, from any cwd

@@ -23,7 +23,7 @@ DEFAULT_WIDTHS = ((12, 5), (16, 6), (24, 10), (32, 12))
 def _load(model_path):
     if not isinstance(model_path, (str, bytes)) and hasattr(model_path, "layers"):
         return model_path, {}
-    from quattro_ros.learning.checkpoint import load_checkpoint
+    from quattro_ros.network.checkpoint import load_checkpoint
 
     return load_checkpoint(model_path)
 
@@ -129,14 +129,14 @@ def run_fpga_bench(model_path, widths=DEFAULT_WIDTHS, n_timing: int = 20, n_fixe
     return result
 
 
-if __name__ == "__main__":  # python -m quattro_ros.inference.fpga_bench [CHECKPOINT | cartpole | quadrotor]
+if __name__ == "__main__":  # python -m quattro_ros.bench.fpga_kernel [CHECKPOINT | cartpole | quadrotor]
     import json
 
     arg = sys.argv[1] if len(sys.argv) > 1 else "cartpole"
     if arg in ("cartpole", "quadrotor"):
         import torch
 
-        from quattro_ros.learning.model import GainTransformer
+        from quattro_ros.network.model import GainTransformer
 
         torch.manual_seed(0)
         arg = GainTransformer.for_system(arg).eval()

@@ -1,6 +1,6 @@
 """Exact iLQR against iLQR-TF in closed loop with one derivative provider, side by side.
 
-``python -m quattro_ros.tools.bench_mujoco_tf --system quadrotor --starts 4``: every
+``python -m quattro_ros.bench.mujoco_tf --system quadrotor --starts 4``: every
 configuration drives the MuJoCo plant from the same starts (the paper's scenario start
 first, then held-out starts of ``bench tf``), the configurations taking turns start by
 start so a shared machine's drifting speed weighs on all of them alike.
@@ -24,9 +24,9 @@ from collections import Counter
 
 import numpy as np
 
-from ..systems import get_system
-from .benchmarks_md import load_average
-from .factory import make_mpc, make_reference
+from quattro_ros.systems import get_system
+from quattro_ros.bench.benchmarks_md import load_average
+from quattro_ros.assembly.factory import make_mpc, make_reference
 
 
 def parse_value(text: str):
@@ -62,7 +62,7 @@ def configurations(threads, refresh, model_path, tf_settings, solvers=("ilqr", "
 def run_one(system, mpc, x0, duration, reference):
     """One closed-loop run in MuJoCo; per-solve records."""
     from sim_bridge.closed_loop import run_closed_loop
-    from ..control.metrics import closed_loop_cost
+    from quattro_ros.control.metrics import closed_loop_cost
 
     records = []
 
@@ -180,7 +180,7 @@ def main(argv=None) -> int:
                     help="iLQR-TF configurations by name (instead of --refresh), e.g. r0:tf_refresh_every=0")
     ap.add_argument("--json", default=None, help="write the results here")
     args = ap.parse_args(argv)
-    from .bench_tf import closed_loop_starts
+    from quattro_ros.bench.tf import closed_loop_starts
     system = get_system(args.system)
     starts = np.vstack([system.start[None], closed_loop_starts(args.system, args.seed, max(args.starts - 1, 1))])
     starts = starts[:args.starts]
