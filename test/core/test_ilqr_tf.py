@@ -150,14 +150,19 @@ def test_predictor_error_type_is_a_runtime_error():
     assert issubclass(PredictorError, RuntimeError)
 
 
-def test_phase_time_lands_in_its_phase():
-    """The solver's phase timer: a 20 ms prediction is charged to ``predict``, not elsewhere."""
+def test_phase_time_lands_in_its_phase(monkeypatch):
+    """The solver's phase timer: a 20 ms prediction is charged to ``predict``, not elsewhere. On a clock
+    that only the predictor's sleep moves, so that the machine's load cannot change the answer."""
+    import quattro_ros.control.ilqr as ilqr_module
+    now = [0.0]
+    monkeypatch.setattr(ilqr_module.time, "perf_counter", lambda: now[0])
+    monkeypatch.setattr(time, "sleep", lambda s: now.__setitem__(0, now[0] + s))
     system, prob = cartpole_problem()
     settings = SolverSettings(max_iterations=1, solver="ilqr_tf", prompt_len=5)
     res = solve(prob, np.array([0.2, 0.0, 0.3, 0.0]), np.zeros((30, 1)), settings,
                 BrokenPredictor("slow", 30, 5, 5))
-    assert res.timings_ms["predict"] >= 20.0
-    assert res.timings_ms["predict"] > 2 * max(res.timings_ms[p] for p in ("linearize", "backward", "forward"))
+    assert res.timings_ms["predict"] == pytest.approx(20.0)
+    assert all(res.timings_ms[p] == 0.0 for p in ("linearize", "backward", "forward"))
 
 
 def test_a_prompt_that_is_not_positive_definite_falls_back_without_asking_the_predictor():
