@@ -209,6 +209,12 @@ def multiarray_to_array(msg, size: int | None = None, label: str | None = None,
     return _checked(f"{what}.data", data, size)
 
 
+def msg_to_reset(msg, n: int):
+    """``reset`` (Float64MultiArray, label ``state``) -> the n-state to reset to, or None for an empty
+    message (the simulator's own ``initial_state``)."""
+    return multiarray_to_array(msg, n, "state", what="reset") if len(msg.data) else None
+
+
 def command_to_msg(types, u, label: str):
     """Command ``u`` (m,) -> ``Float64MultiArray`` (label ``force`` or ``thrust``)."""
     return array_to_multiarray(types, u, label)

@@ -40,6 +40,7 @@ import time
 import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
+from quattro_ros.assembly import DERIVATIVES
 from quattro_ros.inference import fpga_params
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
 from quattro_ros.control.settings import SolverSettings
@@ -84,7 +85,7 @@ PARAMETERS = (
     Param("stale_timeout", 0.2, "wall s a state may wait before it is solved; an older one is not solved, "
           "and the warm start is dropped after such a gap", value_range=(1e-4, 3600.0)),
     Param("derivatives", "analytic", "Jacobians: analytic, fd or mujoco", read_only=True,
-          choices=("analytic", "fd", "mujoco")),
+          choices=DERIVATIVES),
     Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
     Param("record_path", "", "write per-solve timings to this .npz at exit ('' = off; the newest "
           "RECORD_LIMIT solves are kept)", read_only=True),
@@ -255,6 +256,11 @@ class MpcNode:
         self.stats["reference_updates"] += 1
 
     def on_reset(self, msg) -> None:
+        try:
+            cv.msg_to_reset(msg, self.system.n)       # what the simulator rejects does not reset the plan
+        except MessageError as exc:
+            self.rejections.reject(topics.RESET, exc)
+            return
         self.reset_pending = True
 
     def on_state(self, msg, sent: float) -> None:

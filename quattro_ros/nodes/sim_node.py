@@ -131,12 +131,11 @@ class SimNode:
 
     def on_reset(self, msg) -> None:
         try:
-            data = list(msg.data)
-            x = self.x0 if not data else cv.multiarray_to_array(msg, self.n, "state", what="reset")
+            x = cv.msg_to_reset(msg, self.n)
         except MessageError as exc:
             self.rejections.reject(topics.RESET, exc)
             return
-        self.pending_reset = np.array(x, dtype=float)
+        self.pending_reset = np.array(self.x0 if x is None else x, dtype=float)
 
     # ------------------------------------------------------------ loop
     @property

@@ -173,7 +173,8 @@ def test_malformed_input_is_rejected_and_counted(tf_graph):
     T = node.types
     pubs = {name: node.create_publisher(tk, name, qos.COMMAND) for name, tk in (
         (topics.STATE, topics.JOINT_STATE), (topics.COMMAND, topics.FLOAT64_MULTI_ARRAY),
-        (topics.MPC_SOLUTION, topics.JOINT_STATE))}
+        (topics.MPC_SOLUTION, topics.JOINT_STATE), (topics.REFERENCE, topics.FLOAT64_MULTI_ARRAY),
+        (topics.RESET, topics.FLOAT64_MULTI_ARRAY))}
 
     def joint_state(names, pos, vel):
         m = T.JointState()
@@ -194,9 +195,14 @@ def test_malformed_input_is_rejected_and_counted(tf_graph):
         topics.MPC_SOLUTION: [solution(["slider"], [0.0]), solution(["cart_force"], [np.nan]),
                               solution(["cart_force"], [np.inf]), solution(["cart_force"], []),
                               solution(["cart_force", "cart_force"], [0.0, 0.0])],
+        topics.REFERENCE: [cv.array_to_multiarray(T, v, "reference") for v in ([0.0], [np.nan, 0.0, 0.0, 0.0],
+                                                                             [0.0, 0.0, np.inf, 0.0])],
+        topics.RESET: [cv.array_to_multiarray(T, v, "state") for v in ([0.0, 0.0, 0.0], [np.nan, 0.0, 0.0, 0.0],
+                                                                     [0.0, -np.inf, 0.0, 0.0, 0.0])],
     }
     deadline = time.monotonic() + 30
-    readers = {topics.STATE: 3, topics.COMMAND: 2, topics.MPC_SOLUTION: 1}    # nodes + the monitor
+    readers = {topics.STATE: 3, topics.COMMAND: 2, topics.MPC_SOLUTION: 1,      # nodes + the monitor
+               topics.REFERENCE: 2, topics.RESET: 2}
     while not all(p.get_subscription_count() >= readers[t] for t, p in pubs.items()):
         assert time.monotonic() < deadline, "injector never matched the graph"
         time.sleep(0.05)
@@ -204,19 +210,30 @@ def test_malformed_input_is_rejected_and_counted(tf_graph):
     before = {n: {k: v for k, v in g.diag(n).items() if k.startswith("rejected")} for n in
               ("sim_node", "mpc_node", "blender_node")}
     steps_before, t_start = diag_int(g, "sim_node", "steps"), g.sim_time()
-    rounds, longest = 40, max(len(m) for m in bad.values())
-    for i in range(rounds * longest):        # one message per topic every 4 ms: 750 bad messages a second
+    # reference and reset keep one sample (QoS depth 1, as user commands): sent 50 ms apart so that none is
+    # overwritten unread; the streaming topics are flooded, one message per topic every 4 ms.
+    slow = {topics.REFERENCE, topics.RESET}
+    rounds, longest = 40, max(len(m) for t, m in bad.items() if t not in slow)
+    for i in range(rounds * longest):
         for topic, msgs in bad.items():
-            if i // longest < rounds and i % longest < len(msgs):
+            if topic not in slow and i % longest < len(msgs):
                 pubs[topic].publish(msgs[i % longest])
         time.sleep(0.004)
+    slow_rounds = 5
+    for _ in range(slow_rounds):
+        for topic in slow:
+            for msg in bad[topic]:
+                pubs[topic].publish(msg)
+                time.sleep(0.05)
 
     def count(node, topic):
         return int(g.diag(node).get(f"rejected[{topic}]", 0)) - int(before[node].get(f"rejected[{topic}]", 0))
 
-    sent = {t: rounds * len(m) for t, m in bad.items()}
+    sent = {t: (slow_rounds if t in slow else rounds) * len(m) for t, m in bad.items()}
     want = {("sim_node", "command"): sent[topics.COMMAND], ("mpc_node", "state"): sent[topics.STATE],
-            ("blender_node", "state"): sent[topics.STATE], ("blender_node", "mpc/solution"): sent[topics.MPC_SOLUTION]}
+            ("blender_node", "state"): sent[topics.STATE], ("blender_node", "mpc/solution"): sent[topics.MPC_SOLUTION],
+            ("mpc_node", "reference"): sent[topics.REFERENCE], ("blender_node", "reference"): sent[topics.REFERENCE],
+            ("sim_node", "reset"): sent[topics.RESET], ("mpc_node", "reset"): sent[topics.RESET]}
     try:
         try:
             g.wait_for(lambda: all(count(n, tp) == c for (n, tp), c in want.items()), 20, "every rejection counted")
