@@ -9,7 +9,7 @@
     lockstep_timeout: 1.0                   # wall s
     duration: 0.0                           # sim s, 0 = forever
     control_every: 1                        # 1 MuJoCo step of 10 ms per control period (100 Hz)
-    wait_for_subscribers: 2                 # mpc_node + blender_node
+    wait_for_nodes: [mpc_node, blender_node]   # the controllers; other state readers do not start it
 /**/mpc_node:
   ros__parameters:
     system: cartpole

@@ -8,7 +8,7 @@
     lockstep_timeout: 1.0
     duration: 0.0
     control_every: 20                       # 20 MuJoCo steps of 1 ms per control period (50 Hz)
-    wait_for_subscribers: 2
+    wait_for_nodes: [mpc_node, blender_node]
 /**/mpc_node:
   ros__parameters:
     system: quadrotor

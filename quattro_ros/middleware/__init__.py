@@ -18,7 +18,8 @@ API (both implementations)::
     Node.get_parameter(name) -> value;  Node.has_parameter(name) -> bool
     Node.set_parameters({name: value}) -> (ok, reason)
     Node.add_on_set_parameters_callback(cb)            # cb({name: new value}) -> (ok, reason); rejected = unchanged
-    Node.create_publisher(type_key, topic, qos=None) -> pub   # pub.publish(msg), pub.get_subscription_count()
+    Node.create_publisher(type_key, topic, qos=None) -> pub   # pub.publish(msg), pub.get_subscription_count(),
+                                                       # pub.subscriber_nodes() -> {"/ns/node", ...}
     Node.create_subscription(type_key, topic, callback, qos=None, with_source_time=False) -> sub
                                                        # with_source_time: callback(msg, t) with t the writer's
                                                        # wall clock (s since the epoch) when it published msg

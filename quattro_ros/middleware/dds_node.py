@@ -32,7 +32,7 @@ from quattro_msgs_py import conversions, qos as q, topics
 from quattro_msgs_py.dds import message_class, types as dds_types
 from quattro_msgs_py.type_hash import user_data
 
-from . import ros_args
+from . import dds_graph, ros_args
 from .dds_domain import delete_entity as _delete_entity, participant
 from .logs import node_logger
 from .params import ParameterStore, to_parameter_value
@@ -79,6 +79,12 @@ class Publisher:
 
     def get_subscription_count(self) -> int:
         return len(self._writer.get_matched_subscriptions())
+
+    def subscriber_nodes(self) -> set[str]:
+        """Fully qualified names of the ROS nodes whose readers match this writer."""
+        gids = [self._writer.get_matched_subscription_data(h).key.bytes
+                for h in self._writer.get_matched_subscriptions()]
+        return self._node.graph().reader_nodes(gids)
 
 
 class Subscription:
@@ -158,7 +164,9 @@ class DdsNode:
         self._destroyed = False
 
         info_type = message_class("rmw_dds_common/ParticipantEntitiesInfo")
-        self._info_writer = DataWriter(self._dp, Topic(self._dp, "ros_discovery_info", info_type),
+        self._info_topic = Topic(self._dp, dds_graph.TOPIC, info_type)
+        self._graph: dds_graph.GraphView | None = None
+        self._info_writer = DataWriter(self._dp, self._info_topic,
                                        qos=dds_qos(q.DISCOVERY_INFO, user_data("rmw_dds_common/ParticipantEntitiesInfo")))
         self._announce_held = True   # one announcement at the end of construction, not one per service endpoint
         self._param_events = self.create_publisher("rcl_interfaces/ParameterEvent", topics.PARAMETER_EVENTS,
@@ -175,6 +183,12 @@ class DdsNode:
     # ------------------------------------------------------------ graph
     def resolve_topic_name(self, topic: str) -> str:
         return ros_args.resolve_name(topic, self.namespace, self.name, self._remaps)
+
+    def graph(self) -> "dds_graph.GraphView":
+        """The graph as ``ros_discovery_info`` tells it (made on first use: most nodes never ask)."""
+        if self._graph is None:
+            self._graph = dds_graph.GraphView(self._dp, self._info_topic)
+        return self._graph
 
     def _topic(self, dds_name: str, type_key: str) -> Topic:
         if dds_name not in self._topics:

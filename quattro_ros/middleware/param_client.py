@@ -27,6 +27,7 @@ from quattro_msgs_py.dds import message_class, service_classes
 from quattro_msgs_py.type_hash import user_data
 
 from quattro_ros.middleware import params as P
+from quattro_ros.middleware.dds_graph import GraphView
 from quattro_ros.middleware.dds_domain import delete_entity as _delete_entity, domain_id_from_env, participant
 from quattro_ros.middleware.dds_node import dds_qos
 from quattro_ros.middleware.dds_params import PARAMETER_SERVICES, new_endpoint_id, wire_topic_names
@@ -109,13 +110,8 @@ def visible_nodes(domain_id: int | None = None, wait_s: float = 0.3) -> list[str
     """Fully qualified names announced on ``ros_discovery_info`` (transient-local, so this sees everyone)."""
     dp = participant(domain_id)
     try:
-        Info = message_class("rmw_dds_common/ParticipantEntitiesInfo")
-        reader = DataReader(dp, Topic(dp, "ros_discovery_info", Info), qos=dds_qos(q.DISCOVERY_INFO))
+        graph = GraphView(dp)
         time.sleep(wait_s)
-        names = set()
-        for info in reader.read(N=1024):
-            for n in getattr(info, "node_entities_info_seq", []):
-                names.add(n.node_namespace.rstrip("/") + "/" + n.node_name)
-        return sorted(names)
+        return graph.node_names()
     finally:
         _delete_entity(dp)

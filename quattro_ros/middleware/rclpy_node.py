@@ -27,6 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from quattro_msgs_py import qos as q
 from quattro_msgs_py.definitions import MESSAGES, canonical_name
 
+from . import ros_args
 from .loopback import ensure_cyclonedds_uri
 from .params import Parameter, type_of, BOOL_ARRAY, DOUBLE, DOUBLE_ARRAY, INTEGER, INTEGER_ARRAY, STRING_ARRAY
 
@@ -133,8 +134,8 @@ class _Publisher:
     """An rclpy publisher whose publish() is a no-op once its context is shut down: SIGINT/SIGTERM shut it
     down asynchronously, so a node's loop may publish once more before it sees ok() turn False."""
 
-    def __init__(self, publisher, context):
-        self._publisher, self._context = publisher, context
+    def __init__(self, publisher, node):
+        self._publisher, self._node, self._context = publisher, node, node.context
 
     def publish(self, msg) -> None:
         try:
@@ -142,6 +143,11 @@ class _Publisher:
         except Exception:   # rclpy's RCLError "publisher's context is invalid"
             if self._context.ok():
                 raise
+
+    def subscriber_nodes(self) -> set[str]:
+        """Fully qualified names of the ROS nodes subscribed to this topic (the graph as rmw sees it)."""
+        return {ros_args.fully_qualified_name(info.node_namespace, info.node_name)
+                for info in self._node.get_subscriptions_info_by_topic(self._publisher.topic_name)}
 
     def __getattr__(self, name):
         return getattr(self._publisher, name)
@@ -272,7 +278,7 @@ class RclpyNode:
     def create_publisher(self, type_key, topic, qos=None):
         publisher = self._node.create_publisher(types[type_key], topic, rclpy_qos(qos),
                                                 event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
-        return _Publisher(publisher, self._node.context)
+        return _Publisher(publisher, self._node)
 
     def create_subscription(self, type_key, topic, callback, qos=None, with_source_time=False):
         take = callback

@@ -222,6 +222,11 @@ def topic_remaps(args: RosArgs, node_name: str) -> dict[str, str]:
 _TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
+def fully_qualified_name(namespace: str, node_name: str) -> str:
+    """``("/cartpole", "mpc_node")`` -> ``"/cartpole/mpc_node"``; ``("/", "x")`` -> ``"/x"``."""
+    return namespace.rstrip("/") + "/" + node_name
+
+
 def resolve_name(name: str, namespace: str, node_name: str, remaps: dict[str, str] | None = None) -> str:
     """A topic or service name -> fully qualified (``~`` = the node's own name), remaps applied."""
     namespace = "/" + namespace.strip("/") if namespace.strip("/") else "/"

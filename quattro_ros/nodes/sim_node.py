@@ -16,9 +16,10 @@ Modes (``sim_mode``):
   advances holding the last command and counts a timeout. Deterministic: the
   plant sees exactly one command per state.
 
-Both modes first wait (up to ``start_timeout`` wall s) until ``state`` has
-``wait_for_subscribers`` matched subscribers (the MPC and blender subscribe
-only once they are warmed up), so the run starts when the graph is ready.
+Both modes first wait (up to ``start_timeout`` wall s) until every node named
+in ``wait_for_nodes`` subscribes to ``state`` (the MPC subscribes only once it
+has warmed up), so the run starts when the controllers are ready. Other
+readers of ``state`` (``ros2 topic echo``, a monitor) do not start it.
 ``/clock`` stays monotonic across resets (time keeps counting).
 
 ``duration`` > 0 sim seconds: publish the final state, diagnostics, exit 0.
@@ -33,6 +34,7 @@ import time
 import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
+from quattro_ros.middleware import ros_args
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main
 from quattro_ros.nodes.records import Ring
 from quattro_ros.systems import SYSTEMS, get_system
@@ -47,10 +49,10 @@ PARAMETERS = (
           read_only=True, choices=MODES),
     Param("lockstep_timeout", 1.0, "lockstep: wall seconds to wait for a command before holding the last one",
           value_range=(0.001, 3600.0)),
-    Param("start_timeout", 120.0, "wall seconds to wait for the state subscribers before starting anyway",
+    Param("start_timeout", 120.0, "wall seconds to wait for wait_for_nodes before starting anyway",
           value_range=(0.0, 3600.0)),
-    Param("wait_for_subscribers", 2, "start once the state topic has this many subscribers (mpc, blender)",
-          value_range=(0, 64, 1)),
+    Param("wait_for_nodes", ["mpc_node", "blender_node"],
+          "start once these nodes subscribe to state (relative names are in this node's namespace)"),
     Param("duration", 0.0, "simulated seconds to run, then exit (0 = forever)", value_range=(0.0, 1e9)),
     Param("control_every", 0, "MuJoCo steps per control period (0 = the system's default)",
           read_only=True, value_range=(0, 100000, 1)),
@@ -60,6 +62,7 @@ PARAMETERS = (
 )
 
 RECORD_LIMIT = 1_000_000      # periods kept for record_path (about 3 h at 100 Hz): a node must not grow
+WAIT_LOG_S = 5.0              # while waiting for the controllers, say so this often
 LATENCY_WINDOW = 2000         # round trips the diagnostics' percentiles are over
 
 DEFAULT_START = {name: get_system(name).start.tolist() for name in SYSTEMS}
@@ -166,14 +169,26 @@ class SimNode:
         self.counts["steps"] += 1
 
     def wait_for_graph(self, ok) -> None:
-        want = self.node.get_parameter("wait_for_subscribers")
-        deadline = time.monotonic() + self.node.get_parameter("start_timeout")
-        while ok() and self.state_pub.get_subscription_count() < want:
-            if time.monotonic() > deadline:
-                self.node.get_logger().warning(
-                    f"only {self.state_pub.get_subscription_count()} of {want} state subscribers after "
-                    f"{self.node.get_parameter('start_timeout')} s; starting anyway")
+        want = {ros_args.resolve_name(n, self.node.namespace, self.node.name)
+                for n in self.node.get_parameter("wait_for_nodes") if n}
+        topic, log = self.state_pub.topic_name, self.node.get_logger()
+        timeout = self.node.get_parameter("start_timeout")
+        start = time.monotonic()
+        next_log = start + 1.0                # quiet when the controllers are there at once
+        while ok():
+            missing = want - self.state_pub.subscriber_nodes()
+            if not missing:
                 break
+            waited = time.monotonic() - start
+            if waited > timeout:
+                log.warning(f"{', '.join(sorted(missing))} did not subscribe to {topic} within {timeout} s; "
+                            f"starting anyway (wait_for_nodes names the nodes to wait for)")
+                break
+            if time.monotonic() >= next_log:
+                seen = sorted(self.state_pub.subscriber_nodes()) or ["none"]
+                log.info(f"waiting {waited:.0f} s for {', '.join(sorted(missing))} to subscribe to {topic} "
+                         f"(subscribed: {', '.join(seen)})")
+                next_log += WAIT_LOG_S
             self.node.spin_once(0.05)
         # Let the subscribers' own discovery of our writers settle before the first sample.
         end = time.monotonic() + 0.3

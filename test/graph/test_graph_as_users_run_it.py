@@ -34,6 +34,35 @@ def test_nodes_by_hand_without_params_file(graph_factory, middleware, mode):
     assert diag_int(g, "blender_node", "to_blend") >= 1, g.diag("blender_node")
 
 
+@pytest.mark.parametrize("middleware", MIDDLEWARES)
+def test_the_sim_waits_for_its_controllers_not_for_any_state_reader(graph_factory, middleware):
+    """Readers that join early (``ros2 topic echo``, a monitor) must not start the plant while the MPC
+    is still warming up: until it subscribes, only the blender's LQR would act."""
+    from quattro_msgs_py import qos, topics
+    from quattro_ros import middleware as mw
+
+    g = graph_factory("cartpole", "realtime", params=[TILTED], middleware=middleware, start=False)
+    g.start(nodes=("sim_node", "blender_node"))
+    early = mw.create_node("early_reader", namespace=g.namespace, argv=[], domain_id=g.domain_id,
+                           implementation="dds")
+    seen = []
+    early.create_subscription(topics.JOINT_STATE, topics.STATE, seen.append, qos.STATE)
+    try:
+        g.wait_for(lambda: "mpc_node to subscribe" in g.log_tail("sim_node"), 60,
+                   "the simulator to say it waits for the MPC")
+        early.spin_once(0.5)
+        assert not seen and not g.monitor.states, "the plant started without its MPC"
+        assert "/cartpole/early_reader" in g.log_tail("sim_node")        # it sees the reader, and waits on
+        g.start_node("mpc_node")
+        g.wait_sim_time(5.0, START_S)
+        s = g.summary()
+    finally:
+        early.destroy()
+        g.stop()
+    assert s["success"] and s["pole_up_within_5s"], s
+    assert diag_int(g, "mpc_node", "stale_states") == 0, g.diag("mpc_node")
+
+
 def _cli_env(graph) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(graph.domain_id))
     ensure_cyclonedds_uri(env)                 # the graph's own loopback configuration, nothing off-host

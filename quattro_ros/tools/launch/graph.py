@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quattro_ros.tools.launch.monitor import Monitor
+from quattro_ros.tools.launch.monitor import MONITOR_NAME, Monitor
 from quattro_ros.tools.launch.processes import NodeProcesses, pick_free_domain
 from quattro_ros.tools.launch.routing import MODULES, NODES, LaunchError, derivatives_overlay, route_overrides
 from quattro_ros.tools.launch.summary import run_summary
@@ -66,11 +66,17 @@ class Graph:
         """The params file that ``-p derivatives:=...`` brings (``routing.derivatives_overlay``), or None."""
         return derivatives_overlay(self.system, self.routed["mpc_node"])
 
+    @property
+    def waited_for(self) -> list[str]:
+        """The nodes the simulator waits for before its first period: the controllers, and the monitor
+        so that it records from the start."""
+        return ["mpc_node", "blender_node"] + ([MONITOR_NAME] if self.want_monitor else [])
+
     def argv(self, node: str) -> list[str]:
         extra = [f"system:={self.system}"]
         if node == "sim_node":
             extra += [f"sim_mode:={self.mode}", f"duration:={self.duration}",
-                      f"wait_for_subscribers:={3 if self.want_monitor else 2}"]
+                      f"wait_for_nodes:=[{', '.join(self.waited_for)}]"]
         if node == "blender_node" and self.mode == "lockstep":
             extra.append(f"mpc_wait:={LOCKSTEP_MPC_WAIT}")
         args = [sys.executable, "-m", MODULES[node], "--ros-args", "-r", f"__ns:={self.namespace}"]
@@ -86,11 +92,12 @@ class Graph:
     def start_node(self, node: str):
         return self.processes.start(node, self.argv(node))
 
-    def start(self) -> "Graph":
+    def start(self, nodes=NODES) -> "Graph":
+        """Start the monitor and ``nodes`` (the others can follow with :meth:`start_node`)."""
         self.t_launch = time.monotonic()
         if self.want_monitor:
             self.monitor = Monitor(self.system, self.namespace, self.domain_id)
-        for node in NODES:
+        for node in nodes:
             self.start_node(node)
         return self
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 import threading
 import time
 
+MONITOR_NAME = "quattro_launch"
 MONITOR_KEEP = 400_000      # samples per topic the monitor keeps (over an hour at 100 Hz)
 
 
@@ -18,7 +19,7 @@ class Monitor:
         self.system = system
         # On the DDS middleware whatever the nodes run on (the wire is the same): an observer should cost the
         # graph it watches as little as it can, and rclpy's executor costs about twice the CPU per message.
-        self.node = middleware.create_node("quattro_launch", namespace=namespace, argv=[], domain_id=domain_id,
+        self.node = middleware.create_node(MONITOR_NAME, namespace=namespace, argv=[], domain_id=domain_id,
                                            implementation="dds")
         deep = QoS(depth=1000)       # a slow test thread must not lose samples to keep-last
         # Bounded: a launch may run for days; past 2 x MONITOR_KEEP samples a topic's older half is dropped
