@@ -24,7 +24,9 @@ readers of ``state`` (``ros2 topic echo``, a monitor) do not start it.
 
 ``duration`` > 0 sim seconds: publish the final state, diagnostics, exit 0.
 ``record_path`` (npz): t, X, U per period and, per step, the wall latency
-from the state's publication to the first valid command (the graph's round trip).
+from the state's publication to the first valid command (the graph's round trip);
+per period also that latency (NaN: no command, a missed period) and, in
+realtime, how late this node's own loop woke for the period's end.
 """
 from __future__ import annotations
 
@@ -99,8 +101,10 @@ class SimNode:
         self.fresh = False           # a valid command arrived since the last state
         self.pending_reset = None
         self.latency_ms, self._published_at = Ring(LATENCY_WINDOW), None
-        # t, x, u per period and every round trip: only kept when a record is asked for
-        self.record = (Ring(RECORD_LIMIT, (1 + self.n + self.m,)), Ring(RECORD_LIMIT)) if p["record_path"] else None
+        # t, x, u, round trip (NaN: none), wake lateness per period, and every round trip: only kept when
+        # a record is asked for
+        self.record = (Ring(RECORD_LIMIT, (3 + self.n + self.m,)), Ring(RECORD_LIMIT)) if p["record_path"] else None
+        self._period_ms = (math.nan, 0.0)     # this period's round trip and wake lateness, for the record
         self.x = np.empty(self.n)
         self.physics.reset(self.x0)
         self.physics.state(self.x)
@@ -128,6 +132,7 @@ class SimNode:
             self.latency_ms.append(latency_ms)
             if self.record is not None:
                 self.record[1].append(latency_ms)
+                self._period_ms = (latency_ms, 0.0)
         self.u = u
         self.fresh = True
         self.counts["commands"] += 1
@@ -158,13 +163,14 @@ class SimNode:
         self.clock_pub.publish(cv.clock_msg(self.node.types, t))
         self.state_pub.publish(cv.state_to_msg(self.system, self.node.types, self.x, stamp=t))
         self._published_at = time.perf_counter()
+        self._period_ms = (math.nan, 0.0)
         self.fresh = False
 
-    def advance(self) -> None:
+    def advance(self, late_ms: float = 0.0) -> None:
         if self.physics.apply(self.u):
             self.counts["clipped"] += 1
         if self.record is not None:
-            self.record[0].append(np.concatenate(([self.t], self.x, self.u)))
+            self.record[0].append(np.concatenate(([self.t], self.x, self.u, (self._period_ms[0], late_ms))))
         self.physics.step(self.every)
         self.counts["steps"] += 1
 
@@ -209,6 +215,7 @@ class SimNode:
         wall0, k = time.monotonic(), 0
         while ok() and not self.done():
             self.publish_state()
+            late_ms = 0.0
             if self.mode == "lockstep":
                 deadline = time.monotonic() + self.node.get_parameter("lockstep_timeout")
                 while ok() and not self.fresh and time.monotonic() < deadline:
@@ -223,12 +230,13 @@ class SimNode:
                     if rest <= 0:
                         break
                     self.node.spin_once(rest)
-                if time.monotonic() - due > self.period:
+                late_ms = (time.monotonic() - due) * 1e3
+                if late_ms > self.period * 1e3:
                     self.counts["overruns"] += 1
                     wall0 += time.monotonic() - due      # re-anchor: never burst to catch up
                 if not self.fresh:
                     self.counts["missed_periods"] += 1
-            self.advance()
+            self.advance(late_ms)
             self.diag.maybe_publish(self.diagnostic_values)
         if self.done():
             self.publish_state()                          # the final state, for observers
@@ -260,7 +268,9 @@ class SimNode:
         if not path or self.record is None:
             return
         rows = self.record[0].values()
-        np.savez(path, t=rows[:, 0], X=rows[:, 1:1 + self.n], U=rows[:, 1 + self.n:],
+        n, m = self.n, self.m
+        np.savez(path, t=rows[:, 0], X=rows[:, 1:1 + n], U=rows[:, 1 + n:1 + n + m],
+                 period_latency_ms=rows[:, 1 + n + m], wake_late_ms=rows[:, 2 + n + m],
                  latency_ms=self.record[1].values(), dropped=self.record[0].dropped)
 
     def destroy(self) -> None:

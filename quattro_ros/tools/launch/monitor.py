@@ -1,10 +1,16 @@
 """The monitor node: records what the graph says (state, command, cost, diagnostics) in this process."""
 from __future__ import annotations
 
+import os
+import sys
 import threading
 import time
 
 MONITOR_NAME = "quattro_launch"
+# An observer must not delay the graph it watches: on 2 cores the monitor at the nodes' priority made the
+# cart-pole miss about 1 % of its 10 ms periods (state -> blender -> command), at niceness 10 about 0.03 %.
+# At 19 it lost states while both cores were busy; at 10 it kept every one.
+MONITOR_NICE = 10
 MONITOR_KEEP = 400_000      # samples per topic the monitor keeps (over an hour at 100 Hz)
 
 
@@ -40,6 +46,8 @@ class Monitor:
         self._thread.start()
 
     def _spin(self):
+        if sys.platform == "linux":           # niceness is per thread on Linux: this lowers only the monitor's
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), MONITOR_NICE)
         while not self._stop.is_set():
             self.node.spin_once(0.02)
             for records in (self.states, self.commands, self.costs, self.mpc_commands):
