@@ -11,7 +11,8 @@ refreshes at their full cost):
 - mean ms per iteration = all solve time / all iterations, and its ratio to exact iLQR
   with the same threads;
 - total solve time, median and p99 of the solve time;
-- fallbacks per iteration, and how often each fallback reason came;
+- fallbacks (rejected predictions) per iteration, how many of them the recycled derivatives
+  answered and how many paid for an exact iteration, and how often each fallback reason came;
 - closed-loop cost per start against exact iLQR with the same threads (worst ratio).
 """
 from __future__ import annotations
@@ -30,6 +31,8 @@ from quattro_ros.assembly.factory import make_mpc, make_reference
 
 
 def parse_value(text: str):
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
     for cast in (int, float):
         try:
             return cast(text)
@@ -96,7 +99,7 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
         mpc.warmup()
         mpcs[label] = mpc
     ref_obj = None if reference == "hover" else make_reference(system, reference)
-    logs = {label: {"solve_ms": [], "iters": 0, "phase_ms": Counter(), "fallbacks": 0, "reasons": Counter(),
+    logs = {label: {"solve_ms": [], "iters": 0, "phase_ms": Counter(), "fallbacks": 0, "recycled": 0, "reasons": Counter(),
                     "refreshes": 0, "predicted": 0, "costs": [], "success": 0, "tracking_rms": []}
             for label, _ in configs}
     for i, x0 in enumerate(starts):
@@ -108,6 +111,7 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
                 log["iters"] += r.iterations
                 log["phase_ms"].update(r.timings_ms)
                 log["fallbacks"] += r.fallbacks
+                log["recycled"] += r.recycled_steps
                 log["predicted"] += r.predicted_iterations
                 log["refreshes"] += int(r.refresh)
                 for reason in r.fallback_reasons:
@@ -128,7 +132,8 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
             "phase_ms_per_iteration": {k: v / log["iters"] for k, v in log["phase_ms"].items()},
             "solve_s_total": float(ms.sum() / 1e3), "solve_ms_median": float(np.median(ms)),
             "solve_ms_p99": float(np.percentile(ms, 99)), "fallbacks": int(log["fallbacks"]),
-            "fallbacks_per_iteration": log["fallbacks"] / log["iters"], "refreshes": int(log["refreshes"]),
+            "fallbacks_per_iteration": log["fallbacks"] / log["iters"], "recycled_steps": int(log["recycled"]),
+            "exact_fallbacks_per_iteration": (log["fallbacks"] - log["recycled"]) / log["iters"], "refreshes": int(log["refreshes"]),
             "predicted_iterations": int(log["predicted"]), "fallback_reasons": dict(log["reasons"]),
             "costs": log["costs"], "success": int(log["success"]), "starts": len(starts),
             "tracking_rms": log["tracking_rms"]}
@@ -149,12 +154,13 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
 
 def summary_lines(out: dict) -> list:
     lines = [f"{'config':26s} {'ms/iter':>8s} {'x':>6s} {'total s':>8s} {'x':>6s} {'p50':>7s} {'p99':>7s} "
-             f"{'p99/p50':>7s} {'it/sol':>6s} {'fb/it':>7s} {'refr':>5s} {'cost worst':>10s} {'cost tot':>9s} ok"]
+             f"{'p99/p50':>7s} {'it/sol':>6s} {'fb/it':>7s} {'exfb/it':>7s} {'refr':>5s} {'cost worst':>10s} {'cost tot':>9s} ok"]
     for label, r in out.items():
         lines.append(f"{label:26s} {r['mean_ms_per_iteration']:8.3f} {r.get('speedup_per_iteration', 1):6.2f} "
                      f"{r['solve_s_total']:8.3f} {r.get('speedup_total', 1):6.2f} {r['solve_ms_median']:7.2f} "
                      f"{r['solve_ms_p99']:7.2f} {r['solve_ms_p99'] / r['solve_ms_median']:7.2f} "
-                     f"{r['iterations_per_solve']:6.3f} {r['fallbacks_per_iteration']:7.4f} {r['refreshes']:5d} "
+                     f"{r['iterations_per_solve']:6.3f} {r['fallbacks_per_iteration']:7.4f} "
+                     f"{r['exact_fallbacks_per_iteration']:7.4f} {r['refreshes']:5d} "
                      f"{r.get('cost_ratio_worst', 1):10.5f} {r.get('cost_ratio_total', 1):9.5f} "
                      f"{r['success']}/{r['starts']}")
         if r["fallback_reasons"]:

@@ -18,8 +18,12 @@ last ``p`` steps, run the ``partial_backward_pass`` there (the exact "prompt"
 gains), let the predictor fill in the gains of steps 0..T-p-1, then the same
 forward pass. When it yields no step (the prompt's pass is not positive
 definite, the prediction fails - raises, is non-finite, has the wrong shape, is
-over its time budget - or no step size lowers the cost) ``solve`` runs
-``exact_step`` for that iteration and counts a fallback.
+over its time budget - or no step size lowers the cost) ``solve`` counts a
+fallback and tries ``recycled_step`` first: the full backward pass on the
+newest derivatives it has for each step (this iteration's prompt, earlier
+iterations of the solve, earlier solves passed in as ``prior``), no new
+linearization. Only when that step is not accepted with a step size of at least
+``tf_min_alpha`` does it pay for ``exact_step``.
 
 ``solve`` stops when the cost change passes ``SolverSettings.converged``
 (after an iLQR-TF step, only if the exact prompt's expected decrease passes
@@ -72,9 +76,11 @@ class ILQRResult:
     converged: bool
     reason: str
     fallbacks: int = 0
+    recycled_steps: int = 0       # fallbacks answered by recycled derivatives (no exact iteration)
     predicted_iterations: int = 0
     fallback_reasons: list = field(default_factory=list)
     timings_ms: dict = field(default_factory=lambda: {p: 0.0 for p in PHASES})
+    jacobians: "Jacobians | None" = None   # the newest derivatives of every step, for the next solve's prior
 
     @property
     def total_ms(self) -> float:
@@ -109,13 +115,20 @@ class Jacobians:
 
     An iLQR-TF step needs the last ``p`` steps only, the exact pass all T; after a
     failed prediction the exact pass linearizes just the steps still missing.
+    Steps that are not valid keep the newest derivatives they had (an earlier
+    iteration's, or ``prior``'s: an earlier solve's, shifted to this horizon), which
+    ``recycled_step`` uses when ``known`` covers every step.
     """
 
-    def __init__(self, model: DynamicsModel, T: int):
+    def __init__(self, model: DynamicsModel, T: int, prior: "tuple[np.ndarray, np.ndarray] | None" = None):
         self.model, self.T = model, T
         self.A = np.empty((T, model.n, model.n))
         self.B = np.empty((T, model.n, model.m))
+        self.known = prior is not None
+        if prior is not None:
+            self.A[:], self.B[:] = prior
         self.valid = 0  # steps T - valid .. T-1 hold the derivatives along the current (X, U)
+        self._linearized = 0   # steps T - _linearized .. T-1 were linearized at least once in this solve
 
     def cover(self, X, U, steps: int) -> None:
         """Make the last ``steps`` steps valid along (X, U)."""
@@ -123,10 +136,18 @@ class Jacobians:
             lo, hi = self.T - steps, self.T - self.valid
             self.A[lo:hi], self.B[lo:hi] = self.model.linearize(X[lo:hi], U[lo:hi])
             self.valid = steps
+            self._linearized = max(self._linearized, steps)
+            self.known = self.known or self._linearized == self.T
 
     def invalidate(self) -> None:
         """The nominal trajectory moved: every derivative is stale."""
         self.valid = 0
+
+    def shifted(self, shift: int) -> "tuple[np.ndarray, np.ndarray] | None":
+        """The derivatives for a horizon ``shift`` steps later (the last step repeated), or None."""
+        if not self.known or not 0 <= shift < self.T:
+            return None
+        return tuple(np.concatenate([M[shift:], np.repeat(M[-1:], shift, axis=0)]) for M in (self.A, self.B))
 
 
 class Regularization:
@@ -253,6 +274,22 @@ def exact_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regulariza
     return Step(Xn, Un, Jn) if accepted else None
 
 
+def recycled_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K,
+                  settings: SolverSettings, timer: PhaseTimer) -> Step | None:
+    """The full backward pass on the newest derivatives of each step (``Jacobians.known``), no new
+    linearization; None when there are none, the pass is not positive definite, or no step size of
+    at least ``tf_min_alpha`` lowers the cost (a tiny step of a stale model must not end a solve)."""
+    if not jac.known:
+        return None
+    with timer.phase("backward"):
+        ok = backward(problem, jac.A, jac.B, X, U, reg.mu, 0, k, K)[0]
+    if not ok:
+        return None
+    with timer.phase("forward"):
+        accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
+    return Step(Xn, Un, Jn) if accepted else None
+
+
 def tf_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K, predictor,
             settings: SolverSettings, timer: PhaseTimer) -> Step | Fallback:
     """One iteration of iLQR-TF: the exact prompt, the predicted rest, the forward pass."""
@@ -284,7 +321,7 @@ def tf_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularizatio
 
 
 def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSettings,
-          predictor=None, on_backward=None, exact_first: int = 0) -> ILQRResult:
+          predictor=None, on_backward=None, exact_first: int = 0, prior=None) -> ILQRResult:
     """Run iLQR (``predictor is None`` or ``settings.solver == 'ilqr'``) or iLQR-TF from (x0, U0).
 
     ``exact_first``: with iLQR-TF, the first ``exact_first`` iterations are exact (a partial
@@ -292,6 +329,9 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
 
     ``on_backward(X, U, k, K)``, if given, sees every exact full backward pass
     (the nominal trajectory and the gains it produced): the data collector's hook.
+
+    ``prior``: (A, B) of an earlier solve for this horizon (``ILQRResult.jacobians.shifted``), which
+    ``recycled_step`` may use after a rejected prediction. Exact iLQR never uses it.
     """
     T, m = U0.shape
     n = x0.shape[0]
@@ -300,11 +340,11 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
         U = np.ascontiguousarray(U0, dtype=np.float64).copy()
         X = problem.model.rollout(x0, U)
         J = evaluate(problem, X, U)
-    jac = Jacobians(problem.model, T)
+    use_tf = predictor is not None and settings.solver == "ilqr_tf"
+    jac = Jacobians(problem.model, T, prior if use_tf else None)
     k, K = np.zeros((T, m)), np.zeros((T, m, n))
     reg = Regularization(settings)
-    use_tf = predictor is not None and settings.solver == "ilqr_tf"
-    result = ILQRResult(X, U, k, K, J, J, 0, False, "max_iterations", timings_ms=timer.ms)
+    result = ILQRResult(X, U, k, K, J, J, 0, False, "max_iterations", timings_ms=timer.ms, jacobians=jac)
 
     for it in range(settings.max_iterations):
         result.iterations = it + 1
@@ -318,7 +358,11 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
         if isinstance(step, Fallback):
             result.fallbacks += 1
             result.fallback_reasons.append(step.reason)
-            step = None
+            if settings.tf_recycle:
+                step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer)
+                result.recycled_steps += step is not None
+            else:
+                step = None
         elif step is not None:
             result.predicted_iterations += 1
             if step.at_optimum:

@@ -37,6 +37,7 @@ class SolveReport:
     reason: str
     solver: str
     fallbacks: int
+    recycled_steps: int
     predicted_iterations: int
     fallback_reasons: list
     timings_ms: dict
@@ -82,17 +83,23 @@ class MPCController:
         """Forget the warm start (call after the plant was reset)."""
         self._U = None
         self._t = None
+        self._jacobians = None     # the last solve's derivatives: recycled after a rejected prediction
         self._solves = 0
 
     # -- solving ---------------------------------------------------------------------------------
-    def warm_start(self, t: float) -> np.ndarray:
-        """The initial guess a solve at time t starts from: the last plan shifted by the elapsed steps."""
+    def _shift(self, t: float) -> int | None:
+        """Model steps since the last solve, or None when its plan does not reach time t."""
         T = self.settings.horizon
         if self._U is None or self._U.shape[0] != T:
-            return np.tile(self.system.u_goal, (T, 1))
+            return None
         shift = int(round((t - self._t) / self.system.dt))
-        if shift < 0 or shift >= T:
-            return np.tile(self.system.u_goal, (T, 1))
+        return shift if 0 <= shift < T else None
+
+    def warm_start(self, t: float) -> np.ndarray:
+        """The initial guess a solve at time t starts from: the last plan shifted by the elapsed steps."""
+        shift = self._shift(t)
+        if shift is None:
+            return np.tile(self.system.u_goal, (self.settings.horizon, 1))
         if shift == 0:
             return self._U.copy()
         return np.concatenate([self._U[shift:], np.repeat(self._U[-1:], shift, axis=0)])
@@ -113,20 +120,22 @@ class MPCController:
             exact_first = s.tf_refresh_iterations      # a partial refresh: exact first, then predicted
         elif refresh:
             predictor = None
-        res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward, exact_first)
+        shift = self._shift(t)
+        prior = self._jacobians.shifted(shift) if self._jacobians is not None and shift is not None else None
+        res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward, exact_first, prior)
         solve_ms = (time.perf_counter() - start) * 1e3
-        self._U, self._t = res.U, t
+        self._U, self._t, self._jacobians = res.U, t, res.jacobians
         return SolveReport(
             u=res.U[0].copy(), X=res.X, U=res.U, Xref=Xref, cost=float(res.cost), iterations=res.iterations,
             converged=res.converged, reason=res.reason, solver="ilqr_tf" if predictor is not None else "ilqr",
-            fallbacks=res.fallbacks, predicted_iterations=res.predicted_iterations,
+            fallbacks=res.fallbacks, recycled_steps=res.recycled_steps, predicted_iterations=res.predicted_iterations,
             fallback_reasons=res.fallback_reasons, timings_ms=dict(res.timings_ms), solve_ms=solve_ms,
             backend=getattr(predictor, "name", "none") if predictor is not None else "none", refresh=refresh)
 
     def warmup(self) -> float:
         """Run one throw-away solve so numba compilation never lands on a real control step."""
         start = time.perf_counter()
-        saved = (self._U, self._t, self._solves)
+        saved = (self._U, self._t, self._jacobians, self._solves)
         self.solve(self.system.x_goal + 1e-3, 0.0)
-        self._U, self._t, self._solves = saved
+        self._U, self._t, self._jacobians, self._solves = saved
         return time.perf_counter() - start

@@ -39,6 +39,9 @@ class SolverSettings:
     only its first k iterations (then predicted iterations resume). With expensive
     derivatives a whole exact solve costs as much as several predicted ones; one exact
     iteration already moves the warm start to the exact step's cost.
+    ``tf_recycle``: after a rejected prediction, first try the full backward pass on the
+    newest derivatives already at hand (earlier iterations' and solves', shifted), and
+    linearize the whole horizon only if that step fails too (``ilqr.recycled_step``).
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
     the exact backward pass runs for that iteration (0 disables the budget).
     """
@@ -60,6 +63,7 @@ class SolverSettings:
     tf_max_predicted: int = 3
     tf_refresh_every: int = 5
     tf_refresh_iterations: int = 0
+    tf_recycle: bool = True
     alphas: tuple = field(init=False, repr=False)
 
     def converged(self, dJ: float, J: float) -> bool:
@@ -102,6 +106,8 @@ class SolverSettings:
             raise InputError(f"tf_refresh_every must be an integer >= 0, got {self.tf_refresh_every!r}")
         if not isinstance(self.tf_refresh_iterations, int) or self.tf_refresh_iterations < 0:
             raise InputError(f"tf_refresh_iterations must be an integer >= 0, got {self.tf_refresh_iterations!r}")
+        if not isinstance(self.tf_recycle, bool):
+            raise InputError(f"tf_recycle must be true or false, got {self.tf_recycle!r}")
         if not 0 < self.tf_min_alpha <= 1:
             raise InputError(f"tf_min_alpha must be in (0, 1], got {self.tf_min_alpha!r}")
         self.alphas = tuple(0.5 ** i for i in range(self.line_search_steps))

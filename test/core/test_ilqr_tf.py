@@ -77,10 +77,11 @@ def test_ilqr_tf_with_an_exact_predictor_reproduces_ilqr():
 def test_failing_predictions_fall_back_to_the_exact_pass(mode):
     system, prob = cartpole_problem()
     x0 = np.array([0.2, 0.0, 0.3, 0.0])
-    settings = SolverSettings(max_iterations=5, solver="ilqr_tf", prompt_len=5, predictor_budget_ms=5.0)
+    settings = SolverSettings(max_iterations=5, solver="ilqr_tf", prompt_len=5, predictor_budget_ms=5.0,
+                              tf_recycle=False)
     exact = solve(prob, x0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
     res = solve(prob, x0, np.zeros((30, 1)), settings, BrokenPredictor(mode, 30, 5, 5))
-    assert res.fallbacks == res.iterations and res.predicted_iterations == 0
+    assert res.fallbacks == res.iterations and res.predicted_iterations == 0 and res.recycled_steps == 0
     assert len(res.fallback_reasons) == res.fallbacks
     # With every iteration on the exact pass, the result is exact iLQR's.
     np.testing.assert_allclose(res.U, exact.U, rtol=1e-9, atol=1e-12)
@@ -235,3 +236,95 @@ def test_a_partial_refresh_runs_its_first_iterations_exact_then_predicts():
     assert 1 <= len(iterations) <= report.iterations - 1
     with pytest.raises(Exception, match="tf_refresh_iterations"):
         SolverSettings(tf_refresh_iterations=-1)
+
+
+class CountingModel:
+    """A model that counts the steps it linearizes (the cost recycling saves)."""
+
+    def __init__(self, model):
+        self.model, self.linearized = model, 0
+
+    def linearize(self, X, U):
+        self.linearized += len(U)
+        return self.model.linearize(X, U)
+
+    def __getattr__(self, name):
+        return getattr(self.model, name)
+
+
+def _counting_problem():
+    system, prob = cartpole_problem()
+    counted = Problem(CountingModel(prob.model), prob.cost, prob.Xref, prob.Uref, prob.u_min, prob.u_max)
+    return system, prob, counted
+
+
+X0 = np.array([0.2, 0.0, 0.3, 0.0])
+
+
+def test_a_rejected_prediction_is_answered_by_recycled_derivatives_without_linearizing_the_horizon():
+    """Recycled derivatives of this very trajectory make the recycled step the exact step, at the
+    price of the prompt's linearization only."""
+    system, prob, counted = _counting_problem()
+    settings = SolverSettings(max_iterations=1, solver="ilqr_tf", prompt_len=5)
+    first_exact = solve(prob, X0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
+    prior = first_exact.jacobians.shifted(0)               # linearized along the same initial rollout
+    res = solve(counted, X0, np.zeros((30, 1)), settings, BrokenPredictor("raise", 30, 5, 5), prior=prior)
+    assert (res.fallbacks, res.recycled_steps, res.predicted_iterations) == (1, 1, 0)
+    assert counted.model.linearized == 5
+    np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("case", ["no prior", "recycling off", "misleading prior"])
+def test_the_exact_pass_answers_when_recycling_cannot(case):
+    system, prob, counted = _counting_problem()
+    settings = SolverSettings(max_iterations=1, solver="ilqr_tf", prompt_len=5)
+    first_exact = solve(prob, X0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
+    A, B = first_exact.jacobians.shifted(0)
+    prior = {"no prior": None, "recycling off": (A, B), "misleading prior": (A, -B)}[case]
+    if case == "recycling off":
+        settings = settings.replace(tf_recycle=False)
+    res = solve(counted, X0, np.zeros((30, 1)), settings, BrokenPredictor("raise", 30, 5, 5), prior=prior)
+    assert (res.fallbacks, res.recycled_steps) == (1, 0)
+    assert counted.model.linearized == 30                  # the prompt, then the 25 steps still missing
+    np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)
+
+
+def test_exact_ilqr_never_uses_a_prior():
+    system, prob, counted = _counting_problem()
+    settings = SolverSettings(max_iterations=1, solver="ilqr")
+    first_exact = solve(prob, X0, np.zeros((30, 1)), settings)
+    A, B = first_exact.jacobians.shifted(0)
+    res = solve(counted, X0, np.zeros((30, 1)), settings, prior=(A, -B))
+    assert counted.model.linearized == 30 and res.recycled_steps == 0
+    np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)
+
+
+def test_the_mpc_recycles_the_last_solves_derivatives_shifted_and_forgets_them_on_reset():
+    system = get_system("cartpole")
+    model = CountingModel(make_model(system))
+    mpc = MPCController(system, model, SolverSettings(solver="ilqr_tf", tf_refresh_every=0),
+                        predictor=BrokenPredictor("raise", 30, 5, 5))
+    first = mpc.solve(X0, 0.0)
+    # Every prediction fails. The first iteration has nothing to recycle: the whole horizon is linearized.
+    assert first.fallbacks == first.iterations and first.recycled_steps < first.fallbacks
+    model.linearized = 0
+    second = mpc.solve(first.X[1], system.dt)
+    # The last solve's derivatives, shifted by one step, answer the first rejected prediction.
+    assert second.recycled_steps >= 1 and model.linearized < 30 * second.iterations
+    mpc.reset()                                                # the plant jumped: nothing to recycle
+    third = mpc.solve(X0, 0.0)
+    assert third.recycled_steps == first.recycled_steps
+    np.testing.assert_allclose(third.U, first.U, rtol=1e-12, atol=1e-12)
+
+
+def test_shifted_derivatives_move_one_step_per_elapsed_step_and_repeat_the_last():
+    system = get_system("cartpole")
+    A = np.random.default_rng(0).normal(size=(30, 4, 4))
+    B = np.random.default_rng(1).normal(size=(30, 4, 1))
+    jac = Jacobians(make_model(system), 30, (A, B))
+    A1, B1 = jac.shifted(1)
+    np.testing.assert_array_equal(A1[:-1], A[1:])
+    np.testing.assert_array_equal(A1[-1], A[-1])
+    np.testing.assert_array_equal(B1[:-1], B[1:])
+    assert jac.shifted(30) is None and jac.shifted(-1) is None
+    assert Jacobians(make_model(system), 30).shifted(0) is None     # nothing linearized yet
