@@ -38,6 +38,7 @@ import time
 import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
+from quattro_ros.nodes import scheduling
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
 from quattro_ros.systems import SYSTEMS
 
@@ -54,6 +55,7 @@ PARAMETERS = (
     Param("mpc_wait", 0.0, "wall s to wait for the MPC's answer to each state (lockstep; 0 = do not wait)",
           value_range=(0.0, 60.0)),
     Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
+    scheduling.PARAM,
 )
 
 # Stamps arrive as float seconds: 0.28 - 0.26 is 0.020000000000000018, and a wall-clock stamp near 1.8e9 s
@@ -107,6 +109,7 @@ class BlenderNode:
         # inside the control loop holds the plant on an old command for several periods.
         self.node.get_logger().info(f"{s.name}: LQR blended with the MPC by cost (eps {p['eps_low']:g} to "
                                     f"{p['eps_high']:g}), stale_timeout {self.stale_timeout:.3f} s of state time")
+        self.realtime_priority = scheduling.apply_realtime_priority(p["realtime_priority"], self.node.get_logger())
 
     @staticmethod
     def _check_eps(lo, hi):
@@ -254,7 +257,8 @@ class BlenderNode:
 
     def diagnostic_values(self):
         n = max(self.counts["outputs"], 1)
-        values = {"system": self.system.name, "mode": self.mode, **self.counts,
+        values = {"system": self.system.name, "mode": self.mode, "realtime_priority": self.realtime_priority,
+                  **self.counts,
                   "blend_weight_last": f"{self.w_last:.4f}", "blend_weight_mean": f"{self.w_sum / n:.4f}",
                   "mpc_cost_last": f"{self.J:.6g}",
                   "mpc_solution_age_s": "none" if self.solution is None or self.stamp is None

@@ -37,6 +37,7 @@ import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.middleware import ros_args
+from quattro_ros.nodes import scheduling
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main
 from quattro_ros.nodes.records import Ring
 from quattro_ros.systems import SYSTEMS, get_system
@@ -61,6 +62,7 @@ PARAMETERS = (
     Param("realtime_factor", 1.0, "realtime mode: simulated seconds per wall second", value_range=(0.01, 100.0)),
     Param("record_path", "", "write t, X, U and round-trip latencies to this .npz at exit ('' = off; the "
           "newest RECORD_LIMIT periods are kept)", read_only=True),
+    scheduling.PARAM,
 )
 
 RECORD_LIMIT = 1_000_000      # periods kept for record_path (about 3 h at 100 Hz): a node must not grow
@@ -115,6 +117,7 @@ class SimNode:
                                       input_qos(qos.COMMAND))
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, qos.RESET)
         self.diag = Diagnostics(self.node)
+        self.realtime_priority = scheduling.apply_realtime_priority(p["realtime_priority"], self.node.get_logger())
 
     def _hold_command(self):
         from quattro_ros.systems import get_system
@@ -249,7 +252,8 @@ class SimNode:
 
     def diagnostic_values(self):
         lat = self.latency_ms.values() if len(self.latency_ms) else None
-        values = {"system": self.system, "sim_mode": self.mode, "sim_time": f"{self.t:.4f}",
+        values = {"system": self.system, "sim_mode": self.mode, "realtime_priority": self.realtime_priority,
+                  "sim_time": f"{self.t:.4f}",
                   "control_period_ms": f"{self.period * 1e3:.3f}", **self.counts, **self.rejections.values()}
         if lat is not None:
             values.update(round_trip_ms_p50=f"{np.percentile(lat, 50):.3f}",
