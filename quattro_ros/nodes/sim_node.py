@@ -16,7 +16,7 @@ Modes (``sim_mode``):
   advances holding the last command and counts a timeout. Deterministic: the
   plant sees exactly one command per state.
 
-Both modes first wait (up to ``start_timeout`` wall s) until every node named
+Both modes first wait (``start_timeout`` wall s, default as long as it takes) until every node named
 in ``wait_for_nodes`` subscribes to ``state`` (the MPC subscribes only once it
 has warmed up), so the run starts when the controllers are ready. Other
 readers of ``state`` (``ros2 topic echo``, a monitor) do not start it.
@@ -52,8 +52,8 @@ PARAMETERS = (
           read_only=True, choices=MODES),
     Param("lockstep_timeout", 1.0, "lockstep: wall seconds to wait for a command before holding the last one",
           value_range=(0.001, 3600.0)),
-    Param("start_timeout", 120.0, "wall seconds to wait for wait_for_nodes before starting anyway",
-          value_range=(0.0, 3600.0)),
+    Param("start_timeout", 0.0, "wall seconds to wait for wait_for_nodes before starting anyway (0 = as long as "
+          "it takes)", value_range=(0.0, 1e6)),
     Param("wait_for_nodes", ["mpc_node", "blender_node"],
           "start once these nodes subscribe to state (relative names are in this node's namespace)"),
     Param("duration", 0.0, "simulated seconds to run, then exit (0 = forever)", value_range=(0.0, 1e9)),
@@ -189,7 +189,7 @@ class SimNode:
             if not missing:
                 break
             waited = time.monotonic() - start
-            if waited > timeout:
+            if 0 < timeout < waited:
                 log.warning(f"{', '.join(sorted(missing))} did not subscribe to {topic} within {timeout} s; "
                             f"starting anyway (wait_for_nodes names the nodes to wait for)")
                 break
@@ -213,6 +213,8 @@ class SimNode:
 
         ok = middleware.ok
         self.wait_for_graph(ok)
+        if not ok():
+            return
         self.node.get_logger().info(f"{self.system} {self.mode}: control period {self.period * 1e3:.1f} ms "
                                     f"({self.every} MuJoCo steps), start {self.x0.tolist()}")
         wall0, k = time.monotonic(), 0
