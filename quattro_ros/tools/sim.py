@@ -78,7 +78,9 @@ def configure(p):
     p.add_argument("--eps-low", type=float, default=None)
     p.add_argument("--eps-high", type=float, default=None)
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--plot", default=None, metavar="FILE", help="write a PNG of states and commands")
+    p.add_argument("--plot", default=None, metavar="FILE",
+                   help="write a PNG of states and commands over time; with a tracking reference (figure8) "
+                        "also the x-y path against the reference")
 
 
 def summarize(system, run, infos, controller: str, args, notes) -> dict:
@@ -112,11 +114,21 @@ def summarize(system, run, infos, controller: str, args, notes) -> dict:
     return out
 
 
-def plot_run(system, run, path: str) -> None:
+def run_figure(system, run, tracking: bool = False, label: str = "flown"):
+    """The figure of ``--plot``: states and commands over time; a tracking run also gets its x-y path
+    against the reference, on the left."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    from quattro_ros.tools.tracking_plot import draw_xy
+    if tracking:
+        fig = plt.figure(figsize=(14, 7))
+        grid = fig.add_gridspec(2, 2, width_ratios=(1.0, 1.4))
+        draw_xy(fig.add_subplot(grid[:, 0]), {label: run})
+        ax_x = fig.add_subplot(grid[0, 1])
+        axes = (ax_x, fig.add_subplot(grid[1, 1], sharex=ax_x))
+    else:
+        fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
     for i, name in enumerate(system.state_names):
         axes[0].plot(run.t, run.X[:, i], label=name)
     axes[0].set_ylabel("state")
@@ -128,6 +140,12 @@ def plot_run(system, run, path: str) -> None:
     axes[1].legend(fontsize=7)
     fig.suptitle(f"{system.name} closed loop")
     fig.tight_layout()
+    return fig
+
+
+def plot_run(system, run, path: str, tracking: bool = False, label: str = "flown") -> None:
+    import matplotlib.pyplot as plt
+    fig = run_figure(system, run, tracking, label)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -152,7 +170,7 @@ def run(args) -> int:
         return 2
     summary = summarize(system, run_, run_.infos, args.controller, args, notes)
     if args.plot:
-        plot_run(system, run_, args.plot)
+        plot_run(system, run_, args.plot, tracking=args.reference != "hover", label=args.controller)
         summary["plot"] = args.plot
     if args.json:
         print(json.dumps(summary))

@@ -45,3 +45,15 @@ def test_unknown_system_and_command():
     assert r.returncode == 2 and "invalid choice: 'boat'" in r.stderr
     r = quattro("fly")
     assert r.returncode == 2 and "unknown command 'fly'" in r.stderr
+
+
+def test_sim_figure8_plot_and_tracking_error(tmp_path):
+    png = tmp_path / "fig8.png"
+    x0 = ",".join(["0", "0", "0.5"] + ["0"] * 9)     # hover at the figure's centre
+    r = quattro("sim", "--system", "quadrotor", "--controller", "ilqr", "--reference", "figure8", "--duration", "3",
+                "--x0", x0, "--json", "--plot", str(png))
+    out = json.loads(r.stdout)
+    assert out["reference"] == "figure8" and out["plot"] == str(png)
+    assert 0 < out["tracking_rms_error"] < 0.05, out["tracking_rms_error"]
+    assert r.returncode == 0, r.stderr
+    assert png.stat().st_size > 10_000
