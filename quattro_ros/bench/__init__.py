@@ -2,7 +2,7 @@
 
 ``suites`` holds the command line and the replay suites (``iteration``,
 ``correctness``, ``mpc``); each other suite is the module of its name with a
-``run_suite(args)``: ``tf``, ``graph``, ``faults``, ``soak``, ``fpga``,
+``run_suite(args)``: ``tf``, ``tracking``, ``graph``, ``faults``, ``soak``, ``fpga``,
 ``peers``. ``mujoco_tf`` (exact iLQR against iLQR-TF with one derivative
 provider) runs as ``python -m quattro_ros.bench.mujoco_tf``. The measurements
 they share: ``inference_latency`` (a predictor's call time), ``fpga_kernel``

@@ -24,7 +24,7 @@ from quattro_ros.systems import SYSTEMS, get_system
 from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, table, write_section
 from quattro_ros.assembly.factory import make_mpc
 
-SUITES = ("iteration", "correctness", "mpc", "tf", "graph", "faults", "soak", "fpga", "peers")
+SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers")
 
 
 def record_states(system_name: str, count: int):
@@ -225,7 +225,8 @@ def configure(p):
     p.add_argument("--graph-duration", type=float, default=None, help="graph suite: seconds of sustained realtime")
     p.add_argument("--middlewares", nargs="+", choices=("dds", "rclpy"), default=None,
                    help="graph, faults, soak suites: middlewares to run (default: dds, and rclpy where importable)")
-    p.add_argument("--runs", type=int, default=5, help="faults suite: runs per fault, middleware and load")
+    p.add_argument("--runs", type=int, default=5,
+                   help="faults suite: runs per fault, middleware and load; tracking suite: laps per configuration")
     p.add_argument("--minutes", type=float, default=30.0, help="soak suite: minutes per middleware")
     p.add_argument("--out-dir", default="bench_results")
     p.add_argument("--no-markdown", action="store_true", help="do not touch BENCHMARKS.md")
