@@ -4,9 +4,14 @@ Notation as in the paper (Section III.B): the cost-to-go at step t is
 ``V_t(x) ~ s_t^T dx + 1/2 dx^T S_t dx``; the action-value expansion has
 ``Qx, Qu, Qxx, Quu, Qux``; gains are ``k = -Quu^-1 Qu``, ``K = -Quu^-1 Qux``.
 
-Control limits use the clamped-direction rule of box-DDP (Tassa et al.,
-2014): an input already at a bound whose step would push it further out is
-held (its rows of k and K are zero), and the free inputs are re-solved.
+Control limits as in box-DDP (Tassa et al., 2014): the feedforward step k_t
+solves the box QP  min 1/2 k^T (Quu + mu I) k + Qu^T k  s.t.  u_min <= u_t + k <= u_max
+(``box_qp``); an input that ends on a bound with the QP's gradient pointing
+outward is held (its row of K is zero), and the free inputs get
+``K_f = -(Quu + mu I)_ff^-1 Qux_f``. Deciding the held set from the sign of the
+unconstrained step instead is not enough with coupled inputs: two rotors on
+their limit can both look pushed outward while one of them would lower the cost
+by leaving it, and iLQR then stops on that non-optimal point.
 Levenberg-Marquardt regularization adds ``mu I`` to ``Quu`` for the gains.
 """
 from __future__ import annotations
@@ -14,13 +19,19 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+# An input within this of a bound counts as on it (inputs are O(1..10) in SI units).
+BOUND_TOL = 1e-9
+# Projected Newton on a handful of inputs settles in a few iterations; the caps only guard degenerate cases.
+QP_MAX_ITERATIONS = 50
+QP_MAX_HALVINGS = 40
+
 
 @nb.njit(cache=True)
-def _cholesky_solve(H, G, out, L, y):
-    """out = H^-1 G for a small SPD H [m, m], G [m, c]; False if H is not positive definite.
+def _cholesky(H, L):
+    """L = the Cholesky factor of a small SPD H [m, m]; False if H is not positive definite.
 
-    Scratch (no allocation per step): L [m, m], y [m]. The diagonal of L holds the
-    reciprocals of the factor's pivots, so the solves multiply instead of divide.
+    The diagonal of L holds the reciprocals of the factor's pivots, so the solves multiply
+    instead of divide.
     """
     m = H.shape[0]
     for i in range(m):
@@ -34,8 +45,17 @@ def _cholesky_solve(H, G, out, L, y):
                 L[i, i] = 1.0 / np.sqrt(acc)
             else:
                 L[i, j] = acc * L[j, j]
-    c = G.shape[1]
-    for col in range(c):
+    return True
+
+
+@nb.njit(cache=True)
+def _cholesky_solve(L, G, out, y):
+    """out = H^-1 G for G [m, c], with L from ``_cholesky(H, L)``; scratch y [m].
+
+    ``out`` may be ``G`` itself: each column is read whole before it is written.
+    """
+    m = L.shape[0]
+    for col in range(G.shape[1]):
         for i in range(m):
             acc = G[i, col]
             for q in range(i):
@@ -46,6 +66,105 @@ def _cholesky_solve(H, G, out, L, y):
             for q in range(i + 1, m):
                 acc -= L[q, i] * out[q, col]
             out[i, col] = acc * L[i, i]
+
+
+@nb.njit(cache=True)
+def _masked(H, free, Hm):
+    """Hm = H on the free rows and columns, the identity elsewhere (held inputs solve to 0)."""
+    m = H.shape[0]
+    for i in range(m):
+        for j in range(m):
+            if free[i] and free[j]:
+                Hm[i, j] = H[i, j]
+            else:
+                Hm[i, j] = 1.0 if i == j else 0.0
+
+
+@nb.njit(cache=True)
+def _qp_value(H, g, x):
+    """1/2 x^T H x + g^T x for a symmetric H."""
+    v = 0.0
+    for i in range(x.shape[0]):
+        acc = 0.5 * H[i, i] * x[i] + g[i]
+        for j in range(i):
+            acc += H[i, j] * x[j]
+        v += acc * x[i]
+    return v
+
+
+@nb.njit(cache=True)
+def box_qp(H, g, lo, hi, x, free, L, Hm, d, grad, xn, y):
+    """x = argmin 1/2 x^T H x + g^T x  s.t.  lo <= x <= hi (lo <= hi), for a small SPD H [m, m].
+
+    Projected Newton (Bertsekas, 1982) from the feasible point nearest 0: hold the inputs on
+    a bound whose gradient points outward, take the Newton step of the others, project it
+    onto the box and halve it until the value drops enough (Armijo). The answer is exact once
+    a full, unprojected Newton step leaves the held set as it was: the free gradient is then
+    zero and every held input's gradient points outward (the QP's KKT conditions).
+
+    On return ``free[i]`` is False for the inputs held on a bound at x, and L is the Cholesky
+    factor of ``_masked(H, free)`` (for the feedback gains). Scratch: Hm [m, m], d [m, 1],
+    grad, xn, y [m]. Returns False if H is not positive definite on the free inputs.
+    """
+    m = H.shape[0]
+    for i in range(m):
+        x[i] = min(max(0.0, lo[i]), hi[i])
+        free[i] = True
+    exact = False     # the last step was a full, unprojected Newton step
+    factored = False  # L factors H on the current free set
+    for _ in range(QP_MAX_ITERATIONS):
+        changed = False
+        any_free = False
+        for i in range(m):
+            gi = g[i]
+            for j in range(m):
+                gi += H[i, j] * x[j]
+            grad[i] = gi
+            held = (x[i] <= lo[i] + BOUND_TOL and gi > 0.0) or (x[i] >= hi[i] - BOUND_TOL and gi < 0.0)
+            changed = changed or held == free[i]
+            free[i] = not held
+            any_free = any_free or not held
+        if changed:
+            factored = False
+        if (exact and not changed) or not any_free:
+            break
+        if not factored:
+            _masked(H, free, Hm)
+            if not _cholesky(Hm, L):
+                return False
+            factored = True
+        for i in range(m):
+            d[i, 0] = -grad[i] if free[i] else 0.0
+        _cholesky_solve(L, d, d, y)
+        f0 = _qp_value(H, g, x)
+        step = 1.0
+        accepted = False
+        for _ in range(QP_MAX_HALVINGS):
+            projected = False
+            slope = 0.0
+            for i in range(m):
+                v = x[i] + step * d[i, 0]
+                if v < lo[i]:
+                    v, projected = lo[i], True
+                elif v > hi[i]:
+                    v, projected = hi[i], True
+                xn[i] = v
+                slope += grad[i] * (v - x[i])
+            if _qp_value(H, g, xn) - f0 <= 0.1 * slope:
+                accepted = True
+                break
+            step *= 0.5
+        moved = False
+        for i in range(m):
+            moved = moved or xn[i] != x[i]
+            x[i] = xn[i] if accepted else x[i]
+        if not (accepted and moved):
+            break  # no step lowers the value at rounding precision: x is the optimum
+        exact = step == 1.0 and not projected
+    if not factored:
+        _masked(H, free, Hm)
+        if not _cholesky(Hm, L):
+            return False
     return True
 
 
@@ -140,10 +259,16 @@ def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k,
     Qux = np.empty((m, n))
     M = np.empty((m, n))
     H = np.empty((m, m))
-    G = np.empty((m, 1 + n))
-    sol = np.empty((m, 1 + n))
+    G = np.empty((m, n))
+    sol = np.empty((m, n))
+    lo = np.empty(m)
+    hi = np.empty(m)
     free = np.empty(m, dtype=np.bool_)
     L = np.empty((m, m))
+    Hm = np.empty((m, m))
+    d = np.empty((m, 1))
+    grad = np.empty(m)
+    xn = np.empty(m)
     y = np.empty(m)
     dV1 = 0.0
     dV2 = 0.0
@@ -157,35 +282,18 @@ def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k,
             for j in range(m):
                 H[i, j] = Quu[i, j]
             H[i, i] += mu
-            G[i, 0] = Qu[i]
-            for j in range(n):
-                G[i, 1 + j] = Qux[i, j]
-        if not _cholesky_solve(H, G, sol, L, y):
-            return False, 0.0, 0.0
-        # Hold inputs that sit on a bound and would be pushed past it.
-        any_clamped = False
-        for i in range(m):
-            ki = -sol[i, 0]
-            clamped = (U[t, i] <= u_min[i] + 1e-9 and ki < 0.0) or (U[t, i] >= u_max[i] - 1e-9 and ki > 0.0)
-            free[i] = not clamped
-            any_clamped = any_clamped or clamped
-        if any_clamped:
-            for i in range(m):
-                for j in range(m):
-                    if free[i] and free[j]:
-                        H[i, j] = Quu[i, j] + (mu if i == j else 0.0)
-                    else:
-                        H[i, j] = 1.0 if i == j else 0.0
-                if not free[i]:
-                    for j in range(1 + n):
-                        G[i, j] = 0.0
-            if not _cholesky_solve(H, G, sol, L, y):
-                return False, 0.0, 0.0
+            lo[i] = u_min[i] - U[t, i]
+            hi[i] = u_max[i] - U[t, i]
         kt, Kt = k[t], K[t]
+        if not box_qp(H, Qu, lo, hi, kt, free, L, Hm, d, grad, xn, y):
+            return False, 0.0, 0.0
         for i in range(m):
-            kt[i] = -sol[i, 0]
             for j in range(n):
-                Kt[i, j] = -sol[i, 1 + j]
+                G[i, j] = Qux[i, j] if free[i] else 0.0
+        _cholesky_solve(L, G, sol, y)
+        for i in range(m):
+            for j in range(n):
+                Kt[i, j] = -sol[i, j]
         # Value update (paper eq. 14), written for any k, K (clamped or not):
         # S = Qxx + K^T (Quu K + Qux) + Qux^T K,  s = Qx + K^T (Quu k + Qu) + Qux^T k.
         for i in range(m):
