@@ -97,10 +97,11 @@ def box_qp(H, g, lo, hi, x, free, L, Hm, d, grad, xn, y):
     """x = argmin 1/2 x^T H x + g^T x  s.t.  lo <= x <= hi (lo <= hi), for a small SPD H [m, m].
 
     Projected Newton (Bertsekas, 1982) from the feasible point nearest 0: hold the inputs on
-    a bound whose gradient points outward, take the Newton step of the others, project it
-    onto the box and halve it until the value drops enough (Armijo). The answer is exact once
-    a full, unprojected Newton step leaves the held set as it was: the free gradient is then
-    zero and every held input's gradient points outward (the QP's KKT conditions).
+    a bound whose gradient points outward, take the Newton step of the others; if it leaves
+    the box, project it onto the box and halve it until the value drops enough (Armijo). The
+    answer is exact once a Newton step inside the box leaves the held set as it was: the free
+    gradient is then zero and every held input's gradient points outward (the QP's KKT
+    conditions).
 
     On return ``free[i]`` is False for the inputs held on a bound at x, and L is the Cholesky
     factor of ``_masked(H, free)`` (for the feedback gains). Scratch: Hm [m, m], d [m, 1],
@@ -110,11 +111,12 @@ def box_qp(H, g, lo, hi, x, free, L, Hm, d, grad, xn, y):
     for i in range(m):
         x[i] = min(max(0.0, lo[i]), hi[i])
         free[i] = True
-    exact = False     # the last step was a full, unprojected Newton step
+    exact = False     # the last step was a full Newton step inside the box
     factored = False  # L factors H on the current free set
     for _ in range(QP_MAX_ITERATIONS):
         changed = False
         any_free = False
+        all_free = True
         for i in range(m):
             gi = g[i]
             for j in range(m):
@@ -124,6 +126,7 @@ def box_qp(H, g, lo, hi, x, free, L, Hm, d, grad, xn, y):
             changed = changed or held == free[i]
             free[i] = not held
             any_free = any_free or not held
+            all_free = all_free and not held
         if changed:
             factored = False
         if (exact and not changed) or not any_free:
@@ -136,20 +139,27 @@ def box_qp(H, g, lo, hi, x, free, L, Hm, d, grad, xn, y):
         for i in range(m):
             d[i, 0] = -grad[i] if free[i] else 0.0
         _cholesky_solve(L, d, d, y)
+        inside = True
+        for i in range(m):
+            v = x[i] + d[i, 0]
+            inside = inside and lo[i] <= v <= hi[i]
+        if inside:
+            # The Newton step of a quadratic is exact on the free inputs: no line search. With
+            # nothing held (the usual case, no bound in reach) that is the answer.
+            for i in range(m):
+                x[i] += d[i, 0]
+            if all_free:
+                break
+            exact = True
+            continue
         f0 = _qp_value(H, g, x)
         step = 1.0
         accepted = False
         for _ in range(QP_MAX_HALVINGS):
-            projected = False
             slope = 0.0
             for i in range(m):
-                v = x[i] + step * d[i, 0]
-                if v < lo[i]:
-                    v, projected = lo[i], True
-                elif v > hi[i]:
-                    v, projected = hi[i], True
-                xn[i] = v
-                slope += grad[i] * (v - x[i])
+                xn[i] = min(max(x[i] + step * d[i, 0], lo[i]), hi[i])
+                slope += grad[i] * (xn[i] - x[i])
             if _qp_value(H, g, xn) - f0 <= 0.1 * slope:
                 accepted = True
                 break
@@ -160,7 +170,7 @@ def box_qp(H, g, lo, hi, x, free, L, Hm, d, grad, xn, y):
             x[i] = xn[i] if accepted else x[i]
         if not (accepted and moved):
             break  # no step lowers the value at rounding precision: x is the optimum
-        exact = step == 1.0 and not projected
+        exact = False
     if not factored:
         _masked(H, free, Hm)
         if not _cholesky(Hm, L):
