@@ -269,8 +269,8 @@ def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k,
     Qux = np.empty((m, n))
     M = np.empty((m, n))
     H = np.empty((m, m))
-    G = np.empty((m, n))
-    sol = np.empty((m, n))
+    G = np.empty((m, 1 + n))
+    sol = np.empty((m, 1 + n))
     lo = np.empty(m)
     hi = np.empty(m)
     free = np.empty(m, dtype=np.bool_)
@@ -294,16 +294,29 @@ def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k,
             H[i, i] += mu
             lo[i] = u_min[i] - U[t, i]
             hi[i] = u_max[i] - U[t, i]
-        kt, Kt = k[t], K[t]
-        if not box_qp(H, Qu, lo, hi, kt, free, L, Hm, d, grad, xn, y):
+            G[i, 0] = Qu[i]
+            for j in range(n):
+                G[i, 1 + j] = Qux[i, j]
+        if not _cholesky(H, L):
             return False, 0.0, 0.0
-        for i in range(m):
-            for j in range(n):
-                G[i, j] = Qux[i, j] if free[i] else 0.0
         _cholesky_solve(L, G, sol, y)
+        kt, Kt = k[t], K[t]
+        inside = True
         for i in range(m):
+            inside = inside and lo[i] <= -sol[i, 0] <= hi[i]
+        if not inside:
+            # The unconstrained step leaves the box (an inside one is the box QP's answer too).
+            if not box_qp(H, Qu, lo, hi, kt, free, L, Hm, d, grad, xn, y):
+                return False, 0.0, 0.0
+            for i in range(m):
+                for j in range(1 + n):
+                    G[i, j] = G[i, j] if free[i] else 0.0
+            _cholesky_solve(L, G, sol, y)
+        for i in range(m):
+            if inside:
+                kt[i] = -sol[i, 0]
             for j in range(n):
-                Kt[i, j] = -sol[i, j]
+                Kt[i, j] = -sol[i, 1 + j]
         # Value update (paper eq. 14), written for any k, K (clamped or not):
         # S = Qxx + K^T (Quu K + Qux) + Qux^T K,  s = Qx + K^T (Quu k + Qu) + Qux^T k.
         for i in range(m):
