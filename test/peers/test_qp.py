@@ -85,3 +85,16 @@ def test_warm_start_shifts_the_previous_solution():
     first = sqp.solve(x0, 0.0)
     again = sqp.solve(ocp.model.step(x0, first.u), ocp.dt)
     assert again.iterations < first.iterations
+
+
+def test_ilqr_reaches_the_sqp_optimum_with_rotors_on_their_limits():
+    """Issue 12: the first quadrotor start of the bench's cost match, full horizon, where rotors sit on
+    both limits at the optimum; exact iLQR stopped 1.98 % above every peer there."""
+    from quattro_ros.bench.peers import starts
+    mpc, ocp = tiny("quadrotor", horizon=50)
+    x0 = starts("quadrotor", 1)[0]
+    ref = mpc.solve(x0, 0.0)
+    assert np.any(ref.U <= ocp.system.u_min + 1e-9) and np.any(ref.U >= ocp.system.u_max - 1e-9)
+    r = SQPController(ocp, OSQPDirect(ocp, eps=1e-9), mpc.settings, max_qp=50).solve(x0, 0.0)
+    assert r.converged
+    assert abs(ocp.cost_of(x0, r.U, ocp.Xref(0.0)) - ref.cost) <= 1e-6 * ref.cost
