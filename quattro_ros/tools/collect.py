@@ -4,7 +4,9 @@ For each start, MPC with exact iLQR runs against the MuJoCo plant; every full
 backward pass of every kept MPC step logs the nominal trajectory and the gains
 it produced, ``(X, k, K, U)``, with the reference along the horizon. Starts:
 the paper's grid for the cart-pole, a Latin hypercube for the quadrotor. Runs
-in parallel over starts (``--workers``) and is reproducible from ``--seed``.
+in parallel over starts, one job each, on a local process pool or on Ray
+(``--executor``, ``--workers``, ``--address``: ``tools.executors``), and gives
+the same file on either, reproducible from ``--seed``.
 Writes a compressed ``.npz`` and a JSON sidecar (the contract in ``learning.dataset``).
 """
 from __future__ import annotations
@@ -20,6 +22,8 @@ import numpy as np
 
 from quattro_ros import __version__
 from quattro_ros.systems import SYSTEMS, InputError, get_system
+from quattro_ros.tools.executors import ExecutorError, make_executor
+from quattro_ros.tools.executors import add_arguments as add_executor_arguments
 
 # The paper's ranges (docs/reference.md, "Data sets").
 CARTPOLE_GRID = {"x": (-0.5, 0.5), "theta": (-0.5, 0.5), "step": 0.05}
@@ -122,35 +126,53 @@ def configure(p):
                    help="seconds per episode (default: the system's scenario_s, the paper's 15 / 10)")
     p.add_argument("--every", type=int, default=1, help="log every N-th MPC step (subsampling)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=max(1, (mp.cpu_count() or 1)))
+    add_executor_arguments(p, default_workers=max(1, (mp.cpu_count() or 1)))
     p.add_argument("--max-iterations", type=int, default=10)
 
 
-def run(args) -> int:
+def collect_jobs(system_name: str, starts: np.ndarray, duration: float, every: int, max_iterations: int) -> list:
+    """One job per start. An episode has no randomness of its own: the seed acts through the starts."""
+    settings = {"max_iterations": max_iterations}
+    return [(system_name, i, starts[i], duration, every, settings) for i in range(len(starts))]
+
+
+def run_jobs(jobs: list, executor, desc: str = "collect") -> dict:
+    """The jobs' samples concatenated in job order (InputError if no episode logged any)."""
     from tqdm import tqdm
-    system = get_system(args.system)
-    duration = args.duration or system.scenario_s
-    if args.every < 1 or duration <= 0 or args.workers < 1:
-        raise InputError("--every and --workers must be >= 1 and --duration > 0")
-    starts = make_starts(system.name, args.starts, args.seed)
-    settings = {"max_iterations": args.max_iterations}
-    jobs = [(system.name, i, starts[i], duration, args.every, settings) for i in range(len(starts))]
-    t0 = time.time()
-    parts = []
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(args.workers) as pool:
-        for part in tqdm(pool.imap(_collect_one, jobs), total=len(jobs), desc=f"collect {system.name}",
-                         file=sys.stderr, mininterval=2.0):
-            parts.append(part)
+    parts = list(tqdm(executor.imap(_collect_one, jobs), total=len(jobs), desc=desc, file=sys.stderr,
+                      mininterval=2.0))
     parts = [p for p in parts if p["X"] is not None]
     if not parts:
         raise InputError("no samples were logged")
+    finals = np.array([p["final_error"] for p in parts])
     arrays = {k: np.concatenate([p[k] for p in parts]) for k in
               ("X", "ref", "k", "K", "U", "start_id", "mpc_step", "iteration")}
+    return {"arrays": arrays, "final_error": finals}
+
+
+def run(args) -> int:
+    try:
+        return _run(args)
+    except (InputError, ExecutorError) as exc:
+        print(f"quattro collect: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
+    system = get_system(args.system)
+    duration = args.duration or system.scenario_s
+    if args.every < 1 or duration <= 0:
+        raise InputError("--every must be >= 1 and --duration > 0")
+    starts = make_starts(system.name, args.starts, args.seed)
+    jobs = collect_jobs(system.name, starts, duration, args.every, args.max_iterations)
+    t0 = time.time()
+    with make_executor(args.executor, args.workers, args.address) as executor:
+        where = executor.describe()
+        result = run_jobs(jobs, executor, desc=f"collect {system.name}")
+    arrays, finals = result["arrays"], result["final_error"]
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out, **arrays)
-    finals = np.array([p["final_error"] for p in parts])
     sidecar = {
         "system": system.name, "horizon": system.default_horizon, "dt": system.dt, "n": system.n, "m": system.m,
         "samples": int(arrays["X"].shape[0]), "starts": int(len(starts)), "duration_s": duration,
@@ -158,7 +180,7 @@ def run(args) -> int:
         "start_distribution": "grid" if system.name == "cartpole" else "latin_hypercube",
         "ranges": CARTPOLE_GRID if system.name == "cartpole" else QUAD_RANGES,
         "final_error": {"median": float(np.median(finals)), "max": float(finals.max())},
-        "code_version": code_version(), "wall_s": round(time.time() - t0, 1),
+        "code_version": code_version(), "wall_s": round(time.time() - t0, 1), "executor": where,
         "command": "quattro collect " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["collect"] else " ".join(sys.argv),
     }
     Path(str(out) + ".json").write_text(json.dumps(sidecar, indent=2))
