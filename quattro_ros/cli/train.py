@@ -25,6 +25,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--layers", type=int, default=D.layers)
     parser.add_argument("--dropout", type=float, default=D.dropout)
     parser.add_argument("--epochs", type=int, default=D.epochs)
+    parser.add_argument("--max-steps", type=int, default=D.max_steps,
+                        help="stop after this many optimizer steps (an equal budget across architectures)")
     parser.add_argument("--batch-size", type=int, default=D.batch_size)
     parser.add_argument("--lr", type=float, default=D.lr)
     parser.add_argument("--weight-decay", type=float, default=D.weight_decay)

@@ -40,6 +40,7 @@ class TrainConfig:
     layers: int = 3
     dropout: float = 0.1
     epochs: int = 100
+    max_steps: int | None = None     # stop after this many optimizer steps (a budget equal across models)
     batch_size: int = 256
     lr: float = 1e-3
     weight_decay: float = 0.0
@@ -159,7 +160,7 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
     steps_per_epoch = math.ceil(len(train_set) / bs)
     deadline = time.monotonic() + cfg.time_limit_min * 60 if cfg.time_limit_min else None
     t0 = time.monotonic()
-    history, best, best_epoch, stale = [], math.inf, -1, 0
+    history, best, best_epoch, stale, steps = [], math.inf, -1, 0, 0
     best_metrics: dict = {}
     stop_reason = "epochs"
 
@@ -169,7 +170,7 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
         total, seen = 0.0, 0
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch}/{cfg.epochs}", leave=False,
                    disable=cfg.no_progress, file=sys.stderr)
-        out_of_time = False
+        out_of_time = out_of_steps = False
         for s in bar:
             b = perm[s * bs:(s + 1) * bs]
             loss = torch.nn.functional.mse_loss(model(xt[b], pt[b]), yt[b])
@@ -181,10 +182,14 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
             sched.step()
             total += loss.item() * len(b)
             seen += len(b)
+            steps += 1
             if s % 10 == 0:
                 bar.set_postfix(loss=f"{total / seen:.4g}")
             if deadline and time.monotonic() > deadline:
                 out_of_time = True
+                break
+            if cfg.max_steps and steps >= cfg.max_steps:
+                out_of_steps = True
                 break
         bar.close()
         train_loss = total / max(seen, 1)
@@ -207,8 +212,8 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
             stale += 1
         log(f"epoch {epoch:3d}  train {train_loss:.5g}  val {val_n:.5g}  val raw {val_raw:.5g}  "
             f"{time.monotonic() - t0:7.1f} s{'  *' if improved else ''}")
-        if out_of_time:
-            stop_reason = "time limit"
+        if out_of_time or out_of_steps:
+            stop_reason = "time limit" if out_of_time else f"max steps ({cfg.max_steps})"
             break
         if stale >= cfg.patience:
             stop_reason = f"early stop (no improvement for {cfg.patience} epochs)"
@@ -223,12 +228,12 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
     save_checkpoint(best_model, out, system=cfg.system, data=data.meta, metrics=best_metrics,
                     command=cfg.command_line, seed=cfg.seed, training_time_s=elapsed,
                     extra=dict(argv=list(sys.argv), training={**_train_config(cfg, prompt_len, ff, len(train_set), len(val_set), init),
-                                         "stop_reason": stop_reason, "epochs_run": len(history),
+                                         "stop_reason": stop_reason, "epochs_run": len(history), "steps_run": steps,
                                          "history": history}))
     log(f"best epoch {best_epoch}: val MSE {best:.5g} (normalized), {best_metrics.get('val_mse_raw', float('nan')):.5g} "
         f"(raw); {stop_reason}; {elapsed:.1f} s; checkpoint in {out}")
     return dict(out=str(out), best_epoch=best_epoch, metrics=best_metrics, history=history, stop_reason=stop_reason,
-                training_time_s=elapsed)
+                steps=steps, training_time_s=elapsed)
 
 
 def _initialize(model, path, system: str) -> dict:
@@ -249,7 +254,7 @@ def _initialize(model, path, system: str) -> dict:
 def _train_config(cfg, prompt_len, ff, n_train, n_val, init=None) -> dict:
     return dict(optimizer="Adam", lr=cfg.lr, warmup_steps=cfg.warmup_steps, clip_grad=cfg.clip_grad,
                 device=cfg.device, weight_decay=cfg.weight_decay, batch_size=cfg.batch_size,
-                epochs=cfg.epochs, patience=cfg.patience, val_fraction=cfg.val_fraction,
+                epochs=cfg.epochs, max_steps=cfg.max_steps, patience=cfg.patience, val_fraction=cfg.val_fraction,
                 max_samples=cfg.max_samples, threads=cfg.threads, time_limit_min=cfg.time_limit_min,
                 prompt_len=prompt_len, ff=ff, n_train=n_train, n_val=n_val, loss="MSE on normalized gain tokens",
                 init=init)
