@@ -16,10 +16,11 @@ def _dims(backend) -> tuple[int, int, int, int]:
 
 
 def measure_latency(backend, n_calls: int = 200, warmup: int = 10, x_err=None, prompt_gains=None,
-                    seed: int = 0) -> dict:
+                    seed: int = 0, keep_times: bool = False) -> dict:
     """Time ``n_calls`` calls of ``backend.predict`` at batch 1 -> dict(median_ms, p99_ms, ...).
 
     Inputs are random (fixed ``seed``) unless given. The first ``warmup`` calls are not timed.
+    ``keep_times`` adds every call's time (``times_ms``), to pool calls measured in turns.
     """
     if x_err is None or prompt_gains is None:
         n, m, T, p = _dims(backend)
@@ -35,6 +36,9 @@ def measure_latency(backend, n_calls: int = 200, warmup: int = 10, x_err=None, p
         backend.predict(x_err, prompt_gains)
         times[i] = clock() - t0
     ms = times * 1e3
-    return dict(median_ms=float(np.median(ms)), p99_ms=float(np.percentile(ms, 99)), mean_ms=float(ms.mean()),
-                min_ms=float(ms.min()), max_ms=float(ms.max()), n_calls=int(times.size),
-                backend=getattr(backend, "name", type(backend).__name__))
+    out = dict(median_ms=float(np.median(ms)), p99_ms=float(np.percentile(ms, 99)), mean_ms=float(ms.mean()),
+               min_ms=float(ms.min()), max_ms=float(ms.max()), n_calls=int(times.size),
+               backend=getattr(backend, "name", type(backend).__name__))
+    if keep_times:
+        out["times_ms"] = ms
+    return out

@@ -16,6 +16,7 @@ COMMANDS = {
     "bench": ("quattro_ros.bench.suites", "benchmark suites (results to JSON and BENCHMARKS.md)"),
     "collect": ("quattro_ros.tools.collect", "collect iLQR-in-MPC training data"),
     "train": ("quattro_ros.cli.train", "train a gain transformer from collected data"),
+    "sweep": ("quattro_ros.tools.sweep", "train and measure a grid of transformers (ablation, prompt lengths)"),
     "export-onnx": ("quattro_ros.cli.export_onnx", "export a checkpoint to ONNX and check it against torch"),
     "export-hls": ("quattro_ros.cli.export_hls", "export a checkpoint to the HLS kernel's weights and config"),
     "launch": ("quattro_ros.tools.launch", "start the sim/MPC/blender graph as processes (no ROS needed)"),
