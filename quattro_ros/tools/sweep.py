@@ -306,13 +306,17 @@ def plot(report: dict, path: Path) -> None:
                 for i in range(len(ds)):
                     for j in range(len(hs)):
                         if np.isfinite(grid[i, j]):
-                            ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=7, color="w")
+                            dark = im.norm(shown[i, j]) > 0.5   # viridis_r: high values are dark
+                            ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=7,
+                                    color="w" if dark else "k")
                 ax.set_xticks(range(len(hs)), hs)
                 ax.set_yticks(range(len(ds)), ds)
                 ax.set_xlabel("nhead")
                 ax.set_ylabel("d_model")
                 ax.set_title(f"{label}{' (log10 colour)' if log else ''}, p={p}", fontsize=8)
-                fig.colorbar(im, ax=ax, fraction=0.046)
+                bar = fig.colorbar(im, ax=ax, fraction=0.046)
+                bar.formatter.set_useOffset(False)   # an offset label would sit on the title
+                bar.update_ticks()
     fig.suptitle(f"quattro sweep: {report['system']}, {report['budget']['steps']} steps per cell", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
