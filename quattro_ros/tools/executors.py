@@ -96,7 +96,8 @@ class RayExecutor(_Executor):
         if self._owned:
             try:
                 if address is None:
-                    ray.init(num_cpus=workers, include_dashboard=False, logging_level="warning")
+                    # "local": a new Ray even where `ray start` runs one (that one is --address auto)
+                    ray.init(address="local", num_cpus=workers, include_dashboard=False, logging_level="warning")
                 else:
                     ray.init(address=address, logging_level="warning")
             except (ConnectionError, RuntimeError, ValueError, TimeoutError) as exc:

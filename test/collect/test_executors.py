@@ -20,7 +20,7 @@ def test_ray_collects_what_the_local_pool_collects():
     ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
     with make_executor("local", 2) as local:
         expected = run_jobs(tiny_jobs(), local)
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="warning")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning")
     try:
         with make_executor("ray", 2) as executor:
             assert executor.describe()["cluster_cpus"] == 2
