@@ -16,10 +16,16 @@ width at which both systems pass every start. The sets run on the
 fixed-point C simulation costs 20-110 ms per call); the first
 ``--confirm-starts`` starts of each set are re-run on the ``cosim`` transport
 (the C simulation itself) and their trajectories compared bit for bit.
+
+Every row (per-model result, width-search set) names the run that made it
+(``runs``: the code version, command and machine of each invocation) and carries
+its own UTC start and end and 1-minute load average at both; a run for some
+systems or widths replaces only those rows of the saved ``fpga.json``.
 """
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -127,8 +133,21 @@ def width_set(system_name: str, model_path, width, starts, transport: str, confi
     return out
 
 
+def stamp_start(run_key=None) -> dict:
+    """The start of one row: its run, the UTC time and the 1-minute load average."""
+    return {"run": run_key, "utc_start": utc_now(), "load_start": load_average()}
+
+
+def stamp_end(stamp: dict) -> dict:
+    return {**stamp, "utc_end": utc_now(), "load_end": load_average()}
+
+
+def utc_now() -> str:
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
+
+
 def width_search(systems, widths, starts_per_system: int, seed: int, transport: str, confirm: int,
-                 progress: Path | None = None) -> dict:
+                 progress: Path | None = None, run_key=None) -> dict:
     results = {}
     if progress is not None:
         progress.parent.mkdir(parents=True, exist_ok=True)
@@ -139,7 +158,8 @@ def width_search(systems, widths, starts_per_system: int, seed: int, transport: 
             if path is None:
                 continue
             starts = closed_loop_starts(name, seed, starts_per_system)
-            results[width][name] = width_set(name, path, width, starts, transport, confirm)
+            stamp = stamp_start(run_key)
+            results[width][name] = {**width_set(name, path, width, starts, transport, confirm), **stamp_end(stamp)}
             print(label(width), name, {k: results[width][name].get(k) for k in
                                        ("success", "starts", "wall_s", "cosim_confirmation", "error")},
                   file=sys.stderr, flush=True)
@@ -152,53 +172,92 @@ def width_search(systems, widths, starts_per_system: int, seed: int, transport: 
 
 
 def summarize(search: dict) -> dict:
-    """Add the two answers (smallest passing width, smallest keeping quality) to a width search."""
+    """Add the two answers (smallest passing width, smallest keeping quality) to a width search; the
+    widths in ascending order."""
     results = {parse_widths([k[len("ap_fixed<"):-1]])[0]: v for k, v in search["per_width"].items()}
     best, kept = smallest_passing(results), smallest_keeping_quality(results)
-    return {**search, "smallest_passing": label(best) if best else None,
+    return {**search, "per_width": {label(w): results[w] for w in sorted(results)},
+            "smallest_passing": label(best) if best else None,
             "smallest_keeping_quality": label(kept) if kept else None}
 
 
-def merge_saved(out: list, search: dict | None, saved_path: Path, systems) -> tuple:
-    """Keep the saved results of the systems this run did not cover (``--systems`` a subset)."""
+def merge_saved(out: list, search: dict | None, runs: dict, saved_path: Path, systems) -> tuple:
+    """Keep the saved rows this run did not redo: the per-model results of the other systems, and the
+    width-search sets of other (width, system) pairs when the saved search used the same start sets.
+    Returns (results, search, runs), ``runs`` holding the saved runs that rows still name."""
     try:
         saved = json.loads(saved_path.read_text())
     except (OSError, ValueError):
-        return out, search
+        return out, search, runs
     out = [r for r in saved.get("results", []) if r["system"] not in systems] + out
     old = saved.get("width_search")
-    if search is None:  # --skip-closed-loop: the saved search stays, with the machine line of its own run
-        return out, old
-    if search is not None and old and old.get("transport") == search["transport"] \
-            and old.get("seed") == search["seed"] and old.get("starts_per_system") == search["starts_per_system"]:
-        per_width = {k: {n: r for n, r in v.items() if n not in systems} for k, v in old["per_width"].items()}
+    # Older files kept the runs inside the width search.
+    runs = {**((old or {}).get("runs") or {}), **(saved.get("runs") or {}), **runs}
+    if search is None:  # --skip-closed-loop: the saved search stays, each row with its own run
+        search = old
+    elif old and all(old.get(k) == search[k] for k in ("transport", "seed", "starts_per_system")):
+        per_width = {k: dict(v) for k, v in old["per_width"].items()}
         for k, v in search["per_width"].items():
             per_width.setdefault(k, {}).update(v)
         search = summarize({**search, "per_width": per_width})
-    return out, search
+    if search is not None:
+        search = {k: v for k, v in search.items() if k != "runs"}
+    named = {r.get("run") for r in out} | {v.get("run") for per_system in (search or {}).get("per_width", {}).values()
+                                          for v in per_system.values()}
+    return out, search, {k: v for k, v in runs.items() if k in named}
+
+
+# Thread counts of the numeric libraries: they change wall times (not results), so a run names them.
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
 def run_suite(args) -> dict:
+    from quattro_ros.network.checkpoint import code_version
+
     widths = parse_widths(args.widths) if args.widths else DEFAULT_WIDTHS
+    run = {"code": code_version(), "command": "quattro bench " + " ".join(sys.argv[2:]), **machine(),
+           "thread_env": {k: os.environ[k] for k in THREAD_ENV if k in os.environ},
+           "utc_start": utc_now(), "load_start": load_average()}
+    key = f"{run['code']} {run['utc_start']}"
     out = []
     for name in args.systems:
         for path in shipped_models(name):
+            stamp = stamp_start(key)
             r = run_fpga_bench(path, widths=tuple(sorted(set(widths) | set(DEFAULT_WIDTHS))))
-            r["system"], r["model_name"] = name, path.name
+            r.update(stamp_end(stamp), system=name, model_name=path.name)
             out.append(r)
             print(name, path.name, r["cosim"]["median_ms_per_call"], file=sys.stderr)
     search = None
     if not args.skip_closed_loop:
-        info = {**machine(), "load_start": load_average()}
         search = width_search(args.systems, widths, args.starts, args.seed, args.fpga_transport,
-                              args.confirm_starts, Path(args.out_dir) / "fpga_width_progress.json")
-        search["machine"] = {**info, "load_end": load_average()}
-    out, search = merge_saved(out, search, Path(args.out_dir) / "fpga.json", args.systems)
-    return {"results": out, "width_search": search, "markdown": markdown(out, search)}
+                              args.confirm_starts, Path(args.out_dir) / "fpga_width_progress.json", key)
+    run.update(utc_end=utc_now(), load_end=load_average())
+    out, search, runs = merge_saved(out, search, {key: run}, Path(args.out_dir) / "fpga.json", args.systems)
+    return {"results": out, "width_search": search, "runs": runs, "markdown": markdown(out, search, runs)}
 
 
-def markdown(out: list, search: dict | None) -> str:
+def run_cell(runs: dict, row: dict) -> str:
+    """The run column of a row: the code version, the row's UTC start-end and its load at both."""
+    key = row.get("run")
+    run = runs.get(key)
+    if not isinstance(run, dict) or "utc_start" not in row:
+        return key or "-"  # a run described in words, or a row from before runs were named
+    day, t0 = row["utc_start"][:10], row["utc_start"][11:16]
+    t1 = row["utc_end"][11:16] if row["utc_end"][:10] == day else row["utc_end"][:16]
+    return f"{run['code']}, {day} {t0}-{t1} UTC, load {row['load_start']} / {row['load_end']}"
+
+
+def run_line(key: str, run) -> str:
+    if not isinstance(run, dict):
+        return f"Run {key}: {run}"
+    env = " ".join(f"{k}={v}" for k, v in (run.get("thread_env") or {}).items())
+    return (f"Run `{key}`: `{(env + ' ') if env else ''}{run['command']}`, {run['utc_start']} to {run['utc_end']} UTC. "
+            + machine_line(run))
+
+
+def markdown(out: list, search: dict | None, runs: dict | None = None) -> str:
     """The BENCHMARKS.md section from the suite's results (also from a saved bench_results/fpga.json)."""
+    runs = runs or {}
     md = ["## FPGA kernel (no board: C simulation, emulation and estimates)\n",
           "`quattro bench fpga`. The C simulation is the HLS C++ compiled with g++ -O3 and run on this CPU: "
           "its wall time is a SIMULATION, not FPGA latency. Cycle counts are an ESTIMATE from loop trip counts "
@@ -213,14 +272,15 @@ def markdown(out: list, search: dict | None) -> str:
               "`python hls/cycle_model.py` has the other builds.\n")
     md.append(table(["model", "float cosim ms/call (simulation)", "torch decode ms (same CPU)",
                      "float max error vs torch", "cycles (ESTIMATE)", "ms at 80 / 200 MHz (ESTIMATE)",
-                     "DSP / BRAM36 (ESTIMATE)", "fits", "paper FPGA ms"],
+                     "DSP / BRAM36 (ESTIMATE)", "fits", "paper FPGA ms", "run"],
                     [(r["model_name"], f"{r['cosim']['median_ms_per_call']:.2f}",
                       f"{r['cosim']['torch_decode_median_ms_1thread']:.2f}", f"{r['cosim']['float_max_abs_error']:.1e}",
                       f"{r['cycle_estimate']['total_cycles']:,}",
                       " / ".join(f"{v:.2f}" for v in r["cycle_estimate"]["latency_ms"].values()),
                       f"{r['cycle_estimate']['resources']['dsp']:,} / {r['cycle_estimate']['resources']['bram36']:,}",
                       "yes" if r["cycle_estimate"]["resources"]["fits"] else "no",
-                      r["cycle_estimate"]["paper_fpga_ms"].get(r["system"], "-")) for r in out]))
+                      r["cycle_estimate"]["paper_fpga_ms"].get(r["system"], "-"), run_cell(runs, r))
+                     for r in out]))
     md.append("\n### Fixed point against torch (decoder output, normalized units)\n")
     md.append(table(["model", "width", "decoder MSE", "max error", "gains MSE (normalized)",
                      "fixed C-sim ms/call", "emulation ms/call", "emulation = C-sim (inputs)"],
@@ -234,34 +294,31 @@ def markdown(out: list, search: dict | None) -> str:
                   f"`{search['transport']}`)\n")
         md.append(f"Starts: {search['starts_per_system']} (cart-pole 21x21 grid, {CLOSED_LOOP_S['cartpole']:g} s; "
                   f"quadrotor held-out Latin hypercube seed {search['seed']}, {CLOSED_LOOP_S['quadrotor']:g} s; "
-                  "success as in `quattro bench tf`). The last column re-runs the first starts of each set with "
+                  "success as in `quattro bench tf`). The 'cosim' column re-runs the first starts of each set with "
                   "the `cosim` transport (the C simulation) and counts bit-identical trajectories. "
                   + SAFETY_NET_NOTE + "\n")
-        # A search assembled from several runs names each row's run (``v["run"]``) and describes the runs.
-        runs = search.get("runs") or {}
         rows = []
         for k, per_system in search["per_width"].items():
-            for name, v in per_system.items():
-                run = (v.get("run", ""),) if runs else ()
+            for name, v in sorted(per_system.items()):
                 if "error" in v:
-                    rows.append((k, name, "error: " + v["error"][:80], "-", "-", "-", "-", "-", "-", "-", *run))
+                    rows.append((k, name, "error: " + v["error"][:80], "-", "-", "-", "-", "-", "-", "-",
+                                 run_cell(runs, v)))
                     continue
                 c = v.get("cosim_confirmation", {})
                 rows.append((k, name, f"{v['success']} / {v['starts']}", f"{v['iterations_mean']:.2f}",
                              f"{v['predicted_fraction']:.0%}", v["fallbacks"], f"{v['cost_total']:.1f}",
                              f"{v['worst_final_error']:.1e}", f"{v['wall_s']:.0f}",
                              f"{c['identical_trajectories']} / {c['starts']}" if "starts" in c else
-                             c.get("error", "-"), *run))
+                             c.get("error", "-"), run_cell(runs, v)))
         md.append(table(["width", "system", "success / starts", "iters/solve", "predicted iterations",
                          "fallbacks to exact", "closed-loop cost (sum)", "worst final error",
-                         "wall s", "cosim: identical / re-run"] + (["run"] if runs else []), rows))
+                         "wall s", "cosim: identical / re-run", "run (code, UTC, load 1 min start / end)"], rows))
         md.append(f"\nSmallest width passing every start of both systems: "
                   f"**{search['smallest_passing'] or 'none of the widths run'}** (with the safety net's help). "
                   f"Smallest width that also keeps iLQR-TF's quality (every start passes, closed-loop cost at most "
                   f"{COST_TOL:.0%} and fallbacks at most {FALLBACK_TOL:.0%} above the widest width run): "
                   f"**{search.get('smallest_keeping_quality') or 'none of the widths run'}**.")
-        if search.get("machine"):
+        if search.get("machine"):  # a file from before the rows named their runs
             md.append(f"\nClosed-loop width search run: {machine_line(search['machine'])}")
-        for label_, run in runs.items():
-            md.append(f"\nRun {label_}: {run if isinstance(run, str) else machine_line(run)}")
+    md += [f"\n{run_line(k, run)}" for k, run in runs.items()]
     return "\n".join(md)
