@@ -134,3 +134,18 @@ def test_derived_constants_are_read_from_the_config_struct(hls_copy):
     one = fc.estimate(QUADROTOR, cfg=cfg, kernel=fc.read_kernel(hls_copy))
     assert one["per_layer_cycles"]["attention"] - two["per_layer_cycles"]["attention"] == 101 * (101 - 51)
     assert one["resources"]["dsp"] < two["resources"]["dsp"]
+
+
+def test_the_vitis_script_builds_the_configuration_the_estimate_describes():
+    """hls/scripts/vitis_hls.tcl's defaults (parallelism, layer-norm lanes, width, part) are the
+    latency-oriented build of the estimate: the script and the README's figures describe one kernel."""
+    import re
+
+    tcl = (REPO / "hls" / "scripts" / "vitis_hls.tcl").read_text()
+    defaults = {name: int(v) for name, v in re.findall(r"\[env_or (QK_\w+) (\d+)\]", tcl)}
+    cfg = fc.Config(CARTPOLE)
+    assert defaults == {"QK_PAR": fc.LATENCY_BUILD[0], "QK_PAR_OUT": fc.LATENCY_BUILD[1], "QK_LN_PAR": cfg.ln_par}
+    assert re.search(r"set fixed_w \[arg 3 (\d+)\]", tcl).group(1) == str(fc.TARGET_WIDTH[0])
+    assert re.search(r"set fixed_i \[arg 4 (\d+)\]", tcl).group(1) == str(fc.TARGET_WIDTH[1])
+    part = re.search(r'set part\s+\[arg \$rest "([^"]+)"\]', tcl).group(1)
+    assert fc.PART.name.startswith(part + " ")
