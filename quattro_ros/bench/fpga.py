@@ -251,8 +251,9 @@ def run_line(key: str, run) -> str:
     if not isinstance(run, dict):
         return f"Run {key}: {run}"
     env = " ".join(f"{k}={v}" for k, v in (run.get("thread_env") or {}).items())
-    return (f"Run `{key}`: `{(env + ' ') if env else ''}{run['command']}`, {run['utc_start']} to {run['utc_end']} UTC. "
-            + machine_line(run))
+    note = f" {run['note']}" if run.get("note") else ""  # e.g. a run stopped before its last set
+    return (f"Run `{key}`: `{(env + ' ') if env else ''}{run['command']}`, {run['utc_start']} to {run['utc_end']} UTC."
+            f"{note} " + machine_line(run))
 
 
 def markdown(out: list, search: dict | None, runs: dict | None = None) -> str:

@@ -169,3 +169,5 @@ def test_each_row_shows_its_code_version_utc_time_and_load():
     assert "`OMP_NUM_THREADS=1 quattro bench fpga --systems quadrotor`" in line and "2026-01-01 10:00:00 to 2026-01-02 00:10:00 UTC" in line
     assert "Load average (1 min) 1.0 at the start of the run, 3.5 at its end" in line
     assert bench_fpga.run_line("earlier", runs["earlier"]) == "Run earlier: the numbers of an older run"
+    stopped = {**runs[key], "note": "Stopped after its first set."}
+    assert "00:10:00 UTC. Stopped after its first set. Machine: Xeon" in bench_fpga.run_line(key, stopped)
