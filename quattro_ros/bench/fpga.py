@@ -181,6 +181,9 @@ def summarize(search: dict) -> dict:
             "smallest_keeping_quality": label(kept) if kept else None}
 
 
+EARLIER_PER_MODEL = "earlier per-model"
+
+
 def merge_saved(out: list, search: dict | None, runs: dict, saved_path: Path, systems) -> tuple:
     """Keep the saved rows this run did not redo: the per-model results of the other systems, and the
     width-search sets of other (width, system) pairs when the saved search used the same start sets.
@@ -189,10 +192,18 @@ def merge_saved(out: list, search: dict | None, runs: dict, saved_path: Path, sy
         saved = json.loads(saved_path.read_text())
     except (OSError, ValueError):
         return out, search, runs
-    out = [r for r in saved.get("results", []) if r["system"] not in systems] + out
+    kept = [r for r in saved.get("results", []) if r["system"] not in systems]
     old = saved.get("width_search")
-    # Older files kept the runs inside the width search.
+    # Older files kept the runs inside the width search, and per-model rows named none: they get the
+    # file's own last command and machine, which is all that is known of them.
     runs = {**((old or {}).get("runs") or {}), **(saved.get("runs") or {}), **runs}
+    unnamed = [r for r in kept if "run" not in r]
+    if unnamed and saved.get("command"):
+        runs.setdefault(EARLIER_PER_MODEL, f"per-model rows from before each row named its run; the file holding "
+                                           f"them was last written by `{saved['command']}`. "
+                                           + (machine_line(saved["machine"]) if saved.get("machine") else ""))
+        kept = [r if "run" in r else {**r, "run": EARLIER_PER_MODEL} for r in kept]
+    out = kept + out
     if search is None:  # --skip-closed-loop: the saved search stays, each row with its own run
         search = old
     elif old and all(old.get(k) == search[k] for k in ("transport", "seed", "starts_per_system")):

@@ -171,3 +171,20 @@ def test_each_row_shows_its_code_version_utc_time_and_load():
     assert bench_fpga.run_line("earlier", runs["earlier"]) == "Run earlier: the numbers of an older run"
     stopped = {**runs[key], "note": "Stopped after its first set."}
     assert "00:10:00 UTC. Stopped after its first set. Machine: Xeon" in bench_fpga.run_line(key, stopped)
+
+
+def test_per_model_rows_from_before_runs_were_named_get_the_files_last_command(tmp_path):
+    machine = {"cpu": "Xeon", "cores": 2, "python": "3.11", "load_start": 3.4, "load_end": 3.9}
+    saved = {"results": [{"system": "cartpole", "model_name": "cartpole"},
+                         {"system": "quadrotor", "model_name": "quadrotor", "run": "R"}],
+             "runs": {"R": "a run"}, "command": "quattro bench fpga --skip-closed-loop", "machine": machine}
+    path = tmp_path / "fpga.json"
+    path.write_text(json.dumps(saved))
+    out, _, runs = bench_fpga.merge_saved([], None, {}, path, [])
+    assert [r["run"] for r in out] == [bench_fpga.EARLIER_PER_MODEL, "R"]
+    text = runs[bench_fpga.EARLIER_PER_MODEL]
+    assert "`quattro bench fpga --skip-closed-loop`" in text and "Load average (1 min) 3.4 at the start" in text
+    # Re-run, the system's rows name the new run and the old description goes.
+    out, _, runs = bench_fpga.merge_saved([{"system": "cartpole", "model_name": "cartpole", "run": "N"}], None,
+                                          {"N": "new"}, path, ["cartpole"])
+    assert sorted(r["run"] for r in out) == ["N", "R"] and set(runs) == {"N", "R"}
