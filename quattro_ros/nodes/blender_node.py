@@ -207,7 +207,11 @@ class BlenderNode:
         timeout = self.stale_timeout
         if self.solution is None:   # no solution yet: wait for the first one during the first stale_timeout
             return self.stamp - self.first_stamp <= timeout + STAMP_TOLERANCE_S
-        return self.stamp - self.solution[0] <= timeout + STAMP_TOLERANCE_S
+        # Also while solutions keep arriving (within one mpc_wait of wall time), however old the state they
+        # answer: a restarted MPC starts on a state the plant has long left, and if the blender did not wait
+        # for it, lockstep would run ahead on LQR at full speed and the MPC could never catch up.
+        return (self.stamp - self.solution[0] <= timeout + STAMP_TOLERANCE_S
+                or time.monotonic() - self.solution[2] <= self.node.get_parameter("mpc_wait"))
 
     def output(self) -> None:
         self.waiting_until = None

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quattro_ros.tools.launch.monitor import MONITOR_NAME, Monitor
+from quattro_ros.tools.launch.monitor import MONITOR_NAME, MONITOR_NICE, Monitor
 from quattro_ros.tools.launch.processes import NodeProcesses, pick_free_domain
 from quattro_ros.tools.launch.routing import MODULES, NODES, LaunchError, derivatives_overlay, route_overrides
 from quattro_ros.tools.launch.summary import run_summary
@@ -96,7 +96,8 @@ class Graph:
         """Start the monitor and ``nodes`` (the others can follow with :meth:`start_node`)."""
         self.t_launch = time.monotonic()
         if self.want_monitor:
-            self.monitor = Monitor(self.system, self.namespace, self.domain_id)
+            self.monitor = Monitor(self.system, self.namespace, self.domain_id,
+                                   nice=MONITOR_NICE if self.mode == "realtime" else 0)
         for node in nodes:
             self.start_node(node)
         return self

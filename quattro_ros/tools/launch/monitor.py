@@ -7,9 +7,10 @@ import threading
 import time
 
 MONITOR_NAME = "quattro_launch"
-# An observer must not delay the graph it watches: on 2 cores the monitor at the nodes' priority made the
+# An observer must not delay a realtime graph: on 2 cores the monitor at the nodes' priority made the
 # cart-pole miss about 1 % of its 10 ms periods (state -> blender -> command), at niceness 10 about 0.03 %.
-# At 19 it lost states while both cores were busy; at 10 it kept every one.
+# At 19 it lost states while both cores were busy; at 10 it kept every one. A lockstep graph runs as fast
+# as the CPU allows and its timing does not matter: there a niced monitor would fall minutes behind.
 MONITOR_NICE = 10
 MONITOR_KEEP = 400_000      # samples per topic the monitor keeps (over an hour at 100 Hz)
 
@@ -17,12 +18,12 @@ MONITOR_KEEP = 400_000      # samples per topic the monitor keeps (over an hour 
 class Monitor:
     """A node in this process recording what the graph says (state, command, cost, diagnostics)."""
 
-    def __init__(self, system: str, namespace: str, domain_id: int):
+    def __init__(self, system: str, namespace: str, domain_id: int, nice: int = 0):
         from quattro_msgs_py import qos, topics
         from quattro_msgs_py.qos import QoS
         from quattro_ros import middleware
 
-        self.system = system
+        self.system, self._nice = system, nice
         # On the DDS middleware whatever the nodes run on (the wire is the same): an observer should cost the
         # graph it watches as little as it can, and rclpy's executor costs about twice the CPU per message.
         self.node = middleware.create_node(MONITOR_NAME, namespace=namespace, argv=[], domain_id=domain_id,
@@ -46,8 +47,8 @@ class Monitor:
         self._thread.start()
 
     def _spin(self):
-        if sys.platform == "linux":           # niceness is per thread on Linux: this lowers only the monitor's
-            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), MONITOR_NICE)
+        if self._nice and sys.platform == "linux":   # niceness is per thread on Linux: only the monitor's
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self._nice)
         while not self._stop.is_set():
             self.node.spin_once(0.02)
             for records in (self.states, self.commands, self.costs, self.mpc_commands):
