@@ -102,7 +102,7 @@ class BlenderNode:
         self.node.create_subscription(topics.JOINT_STATE, topics.MPC_SOLUTION, self.on_solution,
                                       input_qos(qos.COMMAND))
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
-                                      qos.REFERENCE)
+                                      input_qos(qos.REFERENCE))
         # The MPC's subscriptions exist before the state one: ready when state matches.
         self.node.create_subscription(topics.STATE_TYPES[s.name], topics.STATE, self.on_state, input_qos(qos.STATE))
         # Also before the first state: rclpy's first log line takes 40 to 90 ms (its logging set-up), which

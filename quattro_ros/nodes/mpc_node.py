@@ -154,10 +154,10 @@ class MpcNode:
         self.diag = Diagnostics(self.node)
         self.node.add_on_set_parameters_callback(self.on_set_parameters)
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
-                                      qos.REFERENCE)
+                                      input_qos(qos.REFERENCE))
         # A plant reset makes the warm start (the plan from the old state) worthless: forget it.
         self.reset_pending = False
-        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, qos.RESET)
+        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, input_qos(qos.RESET))
         rate = p["rate_hz"]
         if rate > 0:
             self.node.create_timer(1.0 / rate, self.on_timer)

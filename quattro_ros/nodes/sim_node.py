@@ -115,7 +115,7 @@ class SimNode:
         self.state_pub = self.node.create_publisher(topics.STATE_TYPES[self.system], topics.STATE, qos.STATE)
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, self.on_command,
                                       input_qos(qos.COMMAND))
-        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, qos.RESET)
+        self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, input_qos(qos.RESET))
         self.diag = Diagnostics(self.node)
         self.realtime_priority = scheduling.apply_realtime_priority(p["realtime_priority"], self.node.get_logger())
 
