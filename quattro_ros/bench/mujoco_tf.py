@@ -99,8 +99,8 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
         mpc.warmup()
         mpcs[label] = mpc
     ref_obj = None if reference == "hover" else make_reference(system, reference)
-    logs = {label: {"solve_ms": [], "iters": 0, "phase_ms": Counter(), "fallbacks": 0, "recycled": 0, "reasons": Counter(),
-                    "refreshes": 0, "predicted": 0, "costs": [], "success": 0, "tracking_rms": []}
+    logs = {label: {"solve_ms": [], "iters": 0, "phase_ms": Counter(), "fallbacks": 0, "recycled": 0,
+                    "reasons": Counter(), "refreshes": 0, "predicted": 0, "costs": [], "success": 0, "tracking_rms": []}
             for label, _ in configs}
     for i, x0 in enumerate(starts):
         for label, _ in configs:
@@ -133,7 +133,8 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
             "solve_s_total": float(ms.sum() / 1e3), "solve_ms_median": float(np.median(ms)),
             "solve_ms_p99": float(np.percentile(ms, 99)), "fallbacks": int(log["fallbacks"]),
             "fallbacks_per_iteration": log["fallbacks"] / log["iters"], "recycled_steps": int(log["recycled"]),
-            "exact_fallbacks_per_iteration": (log["fallbacks"] - log["recycled"]) / log["iters"], "refreshes": int(log["refreshes"]),
+            "exact_fallbacks_per_iteration": (log["fallbacks"] - log["recycled"]) / log["iters"],
+            "refreshes": int(log["refreshes"]),
             "predicted_iterations": int(log["predicted"]), "fallback_reasons": dict(log["reasons"]),
             "costs": log["costs"], "success": int(log["success"]), "starts": len(starts),
             "tracking_rms": log["tracking_rms"]}
@@ -154,7 +155,8 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
 
 def summary_lines(out: dict) -> list:
     lines = [f"{'config':26s} {'ms/iter':>8s} {'x':>6s} {'total s':>8s} {'x':>6s} {'p50':>7s} {'p99':>7s} "
-             f"{'p99/p50':>7s} {'it/sol':>6s} {'fb/it':>7s} {'exfb/it':>7s} {'refr':>5s} {'cost worst':>10s} {'cost tot':>9s} ok"]
+             f"{'p99/p50':>7s} {'it/sol':>6s} {'fb/it':>7s} {'exfb/it':>7s} {'refr':>5s} {'cost worst':>10s} "
+             f"{'cost tot':>9s} ok"]
     for label, r in out.items():
         lines.append(f"{label:26s} {r['mean_ms_per_iteration']:8.3f} {r.get('speedup_per_iteration', 1):6.2f} "
                      f"{r['solve_s_total']:8.3f} {r.get('speedup_total', 1):6.2f} {r['solve_ms_median']:7.2f} "

@@ -110,6 +110,11 @@ class PhaseTimer:
         self.ms[self._phase] += (time.perf_counter() - self._start) * 1e3
 
 
+def shift_steps(M: np.ndarray, shift: int) -> np.ndarray:
+    """Per-step values for a horizon ``shift`` steps later: drop the first ``shift``, repeat the last."""
+    return np.concatenate([M[shift:], np.repeat(M[-1:], shift, axis=0)]) if shift else M.copy()
+
+
 class Jacobians:
     """A [T, n, n], B [T, n, m] along the current nominal trajectory, filled from the back.
 
@@ -128,7 +133,6 @@ class Jacobians:
         if prior is not None:
             self.A[:], self.B[:] = prior
         self.valid = 0  # steps T - valid .. T-1 hold the derivatives along the current (X, U)
-        self._linearized = 0   # steps T - _linearized .. T-1 were linearized at least once in this solve
 
     def cover(self, X, U, steps: int) -> None:
         """Make the last ``steps`` steps valid along (X, U)."""
@@ -136,8 +140,7 @@ class Jacobians:
             lo, hi = self.T - steps, self.T - self.valid
             self.A[lo:hi], self.B[lo:hi] = self.model.linearize(X[lo:hi], U[lo:hi])
             self.valid = steps
-            self._linearized = max(self._linearized, steps)
-            self.known = self.known or self._linearized == self.T
+            self.known = self.known or steps == self.T
 
     def invalidate(self) -> None:
         """The nominal trajectory moved: every derivative is stale."""
@@ -147,7 +150,7 @@ class Jacobians:
         """The derivatives for a horizon ``shift`` steps later (the last step repeated), or None."""
         if not self.known or not 0 <= shift < self.T:
             return None
-        return tuple(np.concatenate([M[shift:], np.repeat(M[-1:], shift, axis=0)]) for M in (self.A, self.B))
+        return shift_steps(self.A, shift), shift_steps(self.B, shift)
 
 
 class Regularization:

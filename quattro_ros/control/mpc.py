@@ -100,9 +100,7 @@ class MPCController:
         shift = self._shift(t)
         if shift is None:
             return np.tile(self.system.u_goal, (self.settings.horizon, 1))
-        if shift == 0:
-            return self._U.copy()
-        return np.concatenate([self._U[shift:], np.repeat(self._U[-1:], shift, axis=0)])
+        return ilqr.shift_steps(self._U, shift)
 
     def solve(self, x, t: float = 0.0, on_backward=None) -> SolveReport:
         """One MPC step from state x at time t; ``on_backward`` is passed to ``ilqr.solve``."""
@@ -128,7 +126,8 @@ class MPCController:
         return SolveReport(
             u=res.U[0].copy(), X=res.X, U=res.U, Xref=Xref, cost=float(res.cost), iterations=res.iterations,
             converged=res.converged, reason=res.reason, solver="ilqr_tf" if predictor is not None else "ilqr",
-            fallbacks=res.fallbacks, recycled_steps=res.recycled_steps, predicted_iterations=res.predicted_iterations,
+            fallbacks=res.fallbacks, recycled_steps=res.recycled_steps,
+            predicted_iterations=res.predicted_iterations,
             fallback_reasons=res.fallback_reasons, timings_ms=dict(res.timings_ms), solve_ms=solve_ms,
             backend=getattr(predictor, "name", "none") if predictor is not None else "none", refresh=refresh)
 

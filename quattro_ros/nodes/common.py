@@ -35,8 +35,8 @@ def declare_all(node, params) -> dict:
 
 
 # Reader-side history of the nodes' input topics (state, command, mpc/solution, reference, reset). The
-# reader's depth is not part of QoS matching, so the writers keep the quattro_msgs_py.qos profiles. Each sample taken is
-# validated and counted (a flood of malformed messages is rejected one by one, not overwritten unseen
+# reader's depth is not part of QoS matching, so the writers keep the quattro_msgs_py.qos profiles. Each
+# sample taken is validated and counted (a flood of malformed messages is rejected one by one, not overwritten unseen
 # in a keep-last 10 cache while the node is busy or descheduled); the MPC solves only the newest
 # valid state of what it took, so a deep queue never turns into a backlog of stale solves.
 INPUT_DEPTH = 200

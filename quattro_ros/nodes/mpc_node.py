@@ -123,7 +123,8 @@ class MpcNode:
         self.label = topics.COMMAND_LABELS[self.system.name]
         self.rejections = Rejections(log)
         self.stats = {"solves": 0, "stale_states": 0, "solve_errors": 0, "warm_start_resets": 0, "fallbacks": 0,
-                      "recycled_steps": 0, "predicted_iterations": 0, "swaps": 0, "load_failures": 0, "reference_updates": 0}
+                      "recycled_steps": 0, "predicted_iterations": 0, "swaps": 0, "load_failures": 0,
+                      "reference_updates": 0}
         self.solve_ms, self.callback_ms = Ring(DIAGNOSTIC_WINDOW), Ring(DIAGNOSTIC_WINDOW)
         self.iterations = RunningMean()
         self.record = Ring(RECORD_LIMIT, (4,)) if p["record_path"] else None   # t, solve, callback ms, iterations

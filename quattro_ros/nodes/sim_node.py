@@ -106,7 +106,7 @@ class SimNode:
         # t, x, u, round trip (NaN: none), wake lateness per period, and every round trip: only kept when
         # a record is asked for
         self.record = (Ring(RECORD_LIMIT, (3 + self.n + self.m,)), Ring(RECORD_LIMIT)) if p["record_path"] else None
-        self._period_ms = (math.nan, 0.0)     # this period's round trip and wake lateness, for the record
+        self._round_trip_ms = math.nan       # this period's round trip (NaN until a command), for the record
         self.x = np.empty(self.n)
         self.physics.reset(self.x0)
         self.physics.state(self.x)
@@ -135,7 +135,7 @@ class SimNode:
             self.latency_ms.append(latency_ms)
             if self.record is not None:
                 self.record[1].append(latency_ms)
-                self._period_ms = (latency_ms, 0.0)
+                self._round_trip_ms = latency_ms
         self.u = u
         self.fresh = True
         self.counts["commands"] += 1
@@ -166,14 +166,14 @@ class SimNode:
         self.clock_pub.publish(cv.clock_msg(self.node.types, t))
         self.state_pub.publish(cv.state_to_msg(self.system, self.node.types, self.x, stamp=t))
         self._published_at = time.perf_counter()
-        self._period_ms = (math.nan, 0.0)
+        self._round_trip_ms = math.nan
         self.fresh = False
 
     def advance(self, late_ms: float = 0.0) -> None:
         if self.physics.apply(self.u):
             self.counts["clipped"] += 1
         if self.record is not None:
-            self.record[0].append(np.concatenate(([self.t], self.x, self.u, (self._period_ms[0], late_ms))))
+            self.record[0].append(np.concatenate(([self.t], self.x, self.u, (self._round_trip_ms, late_ms))))
         self.physics.step(self.every)
         self.counts["steps"] += 1
 
@@ -185,7 +185,8 @@ class SimNode:
         start = time.monotonic()
         next_log = start + 1.0                # quiet when the controllers are there at once
         while ok():
-            missing = want - self.state_pub.subscriber_nodes()
+            seen = self.state_pub.subscriber_nodes()
+            missing = want - seen
             if not missing:
                 break
             waited = time.monotonic() - start
@@ -194,9 +195,8 @@ class SimNode:
                             f"starting anyway (wait_for_nodes names the nodes to wait for)")
                 break
             if time.monotonic() >= next_log:
-                seen = sorted(self.state_pub.subscriber_nodes()) or ["none"]
                 log.info(f"waiting {waited:.0f} s for {', '.join(sorted(missing))} to subscribe to {topic} "
-                         f"(subscribed: {', '.join(seen)})")
+                         f"(subscribed: {', '.join(sorted(seen)) or 'none'})")
                 next_log += WAIT_LOG_S
             self.node.spin_once(0.05)
         # Let the subscribers' own discovery of our writers settle before the first sample.
