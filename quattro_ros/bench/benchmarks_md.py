@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 import platform
 import re
+import time
 from pathlib import Path
 
 HEADER = "# Benchmarks\n\nEvery table here is written by `quattro bench ...` (the command is above each table).\n"
@@ -42,6 +43,19 @@ def machine_line(info: dict) -> str:
     if info.get("load_start") is not None and info.get("load_end") is not None:
         line += f" Load average (1 min) {info['load_start']} at the start of the run, {info['load_end']} at its end."
     return line
+
+
+def utc_now() -> str:
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
+
+
+def stamp_start(run_key=None) -> dict:
+    """The start of one row or part: its run, the UTC time and the 1-minute load average."""
+    return {"run": run_key, "utc_start": utc_now(), "load_start": load_average()}
+
+
+def stamp_end(stamp: dict) -> dict:
+    return {**stamp, "utc_end": utc_now(), "load_end": load_average()}
 
 
 def table(headers, rows) -> str:

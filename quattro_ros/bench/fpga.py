@@ -34,7 +34,8 @@ import numpy as np
 
 from quattro_ros.bench.fpga_kernel import DEFAULT_WIDTHS, run_fpga_bench
 from quattro_ros.bench.tf import CLOSED_LOOP_S, closed_loop, closed_loop_starts, shipped_models
-from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, table
+from quattro_ros.bench.benchmarks_md import (load_average, machine, machine_line, stamp_end, stamp_start,
+                                             table, utc_now)
 
 
 SAFETY_NET_NOTE = ("Success includes the work of the safety net: an iteration whose predicted gains do not lower "
@@ -131,19 +132,6 @@ def width_set(system_name: str, model_path, width, starts, transport: str, confi
                                      {"starts": len(same), "identical_trajectories": int(sum(same)),
                                       "wall_s": time.perf_counter() - t1})
     return out
-
-
-def stamp_start(run_key=None) -> dict:
-    """The start of one row: its run, the UTC time and the 1-minute load average."""
-    return {"run": run_key, "utc_start": utc_now(), "load_start": load_average()}
-
-
-def stamp_end(stamp: dict) -> dict:
-    return {**stamp, "utc_end": utc_now(), "load_end": load_average()}
-
-
-def utc_now() -> str:
-    return time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
 
 
 def width_search(systems, widths, starts_per_system: int, seed: int, transport: str, confirm: int,

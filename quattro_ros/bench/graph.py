@@ -16,8 +16,16 @@
    1 ms = 100 Hz, instead of its default 50 Hz). Missed control periods = periods in
    which no new command reached the simulator; CPU per node from
    ``/proc/<pid>/stat`` (utime + stime over the run's wall time, % of one core).
-3. The launch check: ``quattro launch cartpole --json`` with its defaults
+3. MuJoCo finite-difference derivatives (``-p derivatives:=mujoco``, each system's
+   ``config/*_mujoco.yaml``) in realtime for ``duration`` s at the systems' own rates (cart-pole
+   100 Hz, quadrotor 50 Hz): the configuration's default solver (iLQR-TF) and exact iLQR beside it,
+   with missed periods, solve p50 / p99, exact fallbacks and the final state error.
+4. The launch check: ``quattro launch cartpole --json`` with its defaults
    (realtime, 10 s) as a subprocess: did its JSON say the pole came up within 5 s.
+
+``--graph-parts`` runs some of these (overhead, sustained, mujoco, launch); the parts not run
+are taken from the saved ``graph.json`` of ``--out-dir``, each part keeping the stamp (code
+version, UTC, load) of the run that measured it.
 
 The realtime duration: ``--graph-duration`` where ``quattro bench`` offers it,
 else ``QUATTRO_BENCH_GRAPH_DURATION``, else 120 s; or run this module directly:
@@ -95,7 +103,10 @@ def sustained(system: str, solver: str, duration: float, extra=(), middleware: s
     finally:
         g.stop()
     steps = int(sim.get("steps", 0)) or 1
-    return {"system": system, "solver": solver, "middleware": middleware, "rate_hz": 100, "duration_s": duration, "wall_s": wall,
+    return {"system": system, "solver": solver, "middleware": middleware, "rate_hz": round(steps / duration),
+            "duration_s": duration, "wall_s": wall, "params": list(extra),
+            "iterations_mean": mpc.get("iterations_mean"), "fallbacks": mpc.get("fallbacks"),
+            "recycled_steps": mpc.get("recycled_steps"),
             "periods": steps, "missed_periods": int(sim.get("missed_periods", 0)),
             "missed_pct": 100.0 * int(sim.get("missed_periods", 0)) / steps,
             "overruns": int(sim.get("overruns", 0)),
@@ -144,49 +155,156 @@ def _duration(args) -> float:
     return value
 
 
-def run_suite(args) -> dict:
-    from quattro_ros.assembly.factory import default_model_path
-    duration = _duration(args)
-    model = default_model_path("cartpole")
-    shipped = {"path": str(model), "present": (model / "model.safetensors").exists()}
-    from quattro_ros.bench.faults import middlewares
-    mws = getattr(args, "middlewares", None) or middlewares()
-    overheads, runs = [], []
-    for mw in mws:              # the middlewares side by side: each measurement for each, in turn
-        overheads += [("the three nodes (lockstep)", graph_overhead(middleware=mw)),
-                      ("plus the launcher's monitor on 4 topics", graph_overhead(monitor=True, middleware=mw))]
-    for mw in mws:
-        runs += [sustained("cartpole", "ilqr_tf", duration, middleware=mw),
-                 sustained("quadrotor", "ilqr", duration, ["sim_node:control_every:=10"], middleware=mw)]
-    check = launch_check()
-    rows = [(label, o["middleware"], o["samples"], f"{o['round_trip_ms_p50']:.3f} / {o['round_trip_ms_p99']:.3f}",
-             f"{o['solve_ms_p50']:.3f} / {o['solve_ms_p99']:.3f}",
-             f"{o['overhead_ms_p50']:.3f} / {o['overhead_ms_p99']:.3f}") for label, o in overheads]
+PARTS = ("overhead", "sustained", "mujoco", "launch")
+# MuJoCo derivatives: the overlay's solver (iLQR-TF), then exact iLQR beside it, per system at its own rate.
+MUJOCO_RUNS = (("cartpole", "ilqr_tf"), ("cartpole", "ilqr"), ("quadrotor", "ilqr_tf"), ("quadrotor", "ilqr"))
+
+
+def measure(parts, mws, duration: float) -> dict:
+    """The rows of ``parts`` (the middlewares side by side within each); every row carries its own stamp:
+    the code version, UTC start and end, and the 1-minute load at both."""
+    from quattro_ros.bench.benchmarks_md import stamp_end, stamp_start
+    from quattro_ros.network.checkpoint import code_version
+    code = code_version()
+
+    def stamped(fn, *a, **kw):
+        stamp = stamp_start(code)
+        return {**fn(*a, **kw), **stamp_end(stamp)}
+
+    out = {}
+    for part in parts:
+        if part == "overhead":
+            rows = []
+            for mw in mws:
+                rows += [dict(stamped(graph_overhead, middleware=mw), label="the three nodes (lockstep)"),
+                         dict(stamped(graph_overhead, monitor=True, middleware=mw),
+                              label="plus the launcher's monitor on 4 topics")]
+        elif part == "sustained":
+            rows = []
+            for mw in mws:
+                rows += [stamped(sustained, "cartpole", "ilqr_tf", duration, middleware=mw),
+                         stamped(sustained, "quadrotor", "ilqr", duration, ["sim_node:control_every:=10"],
+                                 middleware=mw)]
+        elif part == "mujoco":
+            rows = [stamped(sustained, system, solver, duration, ["derivatives:=mujoco"], middleware=mw)
+                    for mw in mws for system, solver in MUJOCO_RUNS]
+        else:
+            rows = [dict(stamped(launch_check), middleware=os.environ.get("QUATTRO_MIDDLEWARE", "dds"))]
+        out[part] = rows
+    return out
+
+
+def merge(saved: dict, fresh: dict) -> dict:
+    """``fresh``'s rows, and the saved rows of each part for the middlewares this run did not measure."""
+    out = {}
+    for part in PARTS:
+        if part not in saved and part not in fresh:
+            continue
+        measured = {r.get("middleware") for r in fresh.get(part, [])}
+        out[part] = [r for r in saved.get(part, []) if r.get("middleware") not in measured] + fresh.get(part, [])
+    return out
+
+
+def saved_parts(path: Path) -> dict:
+    """The rows per part of an earlier ``graph.json`` (``{}`` when there is none or it predates parts)."""
+    import json
+    try:
+        parts = json.loads(path.read_text()).get("results", {}).get("parts", {})
+    except (OSError, ValueError):
+        return {}
+    return {k: v for k, v in parts.items() if k in PARTS and isinstance(v, list)}
+
+
+def stamp_line(rows) -> str:
+    """Which run measured the rows: per middleware, the code version, the UTC span and the load."""
+    spans = {}
+    for mw in dict.fromkeys(r.get("middleware") for r in rows):
+        own = [r for r in rows if r.get("middleware") == mw]
+        first, last = own[0], own[-1]
+        if "utc_start" in first:
+            text = (f"{first['run']}, {first['utc_start']} to {last['utc_end'][11:]} UTC, "
+                    f"load {first['load_start']} -> {last['load_end']}")
+        else:
+            text = first.get("run")        # a row from before rows were stamped, described in words
+        if text:
+            spans.setdefault(text, []).append(mw)
+    return ("Measured on " + "; ".join(f"{', '.join(mws)}: {text}" for text, mws in spans.items()) + ".") \
+        if spans else ""
+
+
+def fallback_cell(r: dict) -> str:
+    """Rejected predictions, and how many of them recycled derivatives answered without an exact iteration."""
+    if r.get("fallbacks") is None:
+        return "-"
+    return f"{r['fallbacks']} ({r.get('recycled_steps') or 0})"
+
+
+def sustained_table(rows) -> str:
+    from quattro_ros.bench.benchmarks_md import table
+    return table(["system", "middleware", "solver (backend)", "rate Hz", "periods", "missed %", "overruns",
+                  "solve ms p50 / p99", "iters/solve", "fallbacks (recycled)", "CPU sim / mpc / blender %",
+                  "final state error", "success"],
+                 [(r["system"], r["middleware"], f"{r['solver']} ({r['backend']})", r["rate_hz"], r["periods"],
+                   f"{r['missed_pct']:.2f}", r["overruns"], f"{r['solve_ms_p50']:.3f} / {r['solve_ms_p99']:.3f}",
+                   r.get("iterations_mean") or "-", fallback_cell(r),
+                   " / ".join(f"{r['cpu_pct'].get(n, float('nan')):.0f}" for n in NODES),
+                   f"{r['final_state_error']:.1e}" if r.get("final_state_error") is not None else "-", r["success"])
+                  for r in rows])
+
+
+def markdown(parts: dict, mws) -> str:
     from quattro_ros.bench.benchmarks_md import table
     body = ("## ROS graph\n\n`quattro bench graph`: the three nodes as processes on each middleware "
-            f"({', '.join(mws)}; loopback), one measurement after the other in one run. Overhead = simulator-timed round trip state -> command minus the MPC's solve time of "
-            "the same state (lockstep, exact iLQR, one pair per control period). The first row is the graph "
-            "alone; the second adds `quattro launch`'s monitor, a fourth process subscribed to state, command, "
+            f"({', '.join(mws)}; loopback). Overhead = simulator-timed round trip state -> command minus the MPC's "
+            "solve time of the same state (lockstep, exact iLQR, one pair per control period). The first row is the "
+            "graph alone; the second adds `quattro launch`'s monitor, a fourth process subscribed to state, command, "
             "mpc/cost and mpc/command (what any recorder or echo on those topics costs the loop on this "
-            "2-core machine).\n\n"
-            + table(["measurement", "middleware", "samples", "round trip ms p50 / p99", "solve ms p50 / p99",
-                     "overhead ms p50 / p99"], rows)
-            + f"\n\nSustained realtime closed loop at 100 Hz, {duration:g} s each (CPU: % of one core):\n\n"
-            + table(["system", "middleware", "solver (backend)", "periods", "missed %", "overruns",
-                     "solve ms p50 / p99", "CPU sim / mpc / blender %", "success"],
-                    [(r["system"], r["middleware"], f"{r['solver']} ({r['backend']})", r["periods"], f"{r['missed_pct']:.2f}",
-                      r["overruns"], f"{r['solve_ms_p50']:.3f} / {r['solve_ms_p99']:.3f}",
-                      " / ".join(f"{r['cpu_pct'].get(n, float('nan')):.0f}" for n in NODES), r["success"])
-                     for r in runs])
-            + f"\n\nLaunch check (`quattro launch cartpole`, defaults, 10 s): pole up within 5 s: "
-              f"**{check['pole_up_within_5s']}** (settled at {check['settle_time_s']} s, {check['solver']} / "
-              f"{check['backend']}, {check['wall_s']:.1f} s wall for the 10 s run, exit {check['exit_code']}).")
+            "2-core machine). Each part below names the run that measured it (`--graph-parts` re-runs some).")
+    if "overhead" in parts:
+        o = parts["overhead"]
+        body += "\n\n" + table(
+            ["measurement", "middleware", "samples", "round trip ms p50 / p99", "solve ms p50 / p99",
+             "overhead ms p50 / p99"],
+            [(r["label"], r["middleware"], r["samples"], f"{r['round_trip_ms_p50']:.3f} / {r['round_trip_ms_p99']:.3f}",
+              f"{r['solve_ms_p50']:.3f} / {r['solve_ms_p99']:.3f}",
+              f"{r['overhead_ms_p50']:.3f} / {r['overhead_ms_p99']:.3f}") for r in o]) + "\n\n" + stamp_line(o)
+    if "sustained" in parts:
+        p = parts["sustained"]
+        body += (f"\n\nSustained realtime closed loop at 100 Hz (the quadrotor's control every 10 MuJoCo steps "
+                 f"instead of 20), analytic derivatives, {p[0]['duration_s']:g} s each (CPU: % of one core):\n\n"
+                 + sustained_table(p) + "\n\n" + stamp_line(p))
+    if "mujoco" in parts:
+        p = parts["mujoco"]
+        body += (f"\n\nMuJoCo finite-difference derivatives (`-p derivatives:=mujoco`, which reads "
+                 f"`config/<system>_mujoco.yaml`: iLQR-TF), realtime at each system's own rate, {p[0]['duration_s']:g} s "
+                 "each; exact iLQR (`-p solver:=ilqr`) beside it:\n\n" + sustained_table(p)
+                 + "\n\n" + stamp_line(p))
+    if "launch" in parts:
+        c = parts["launch"][-1]
+        body += (f"\n\nLaunch check (`quattro launch cartpole`, defaults, 10 s): pole up within 5 s: "
+                 f"**{c['pole_up_within_5s']}** (settled at {c['settle_time_s']} s, {c['solver']} / "
+                 f"{c['backend']}, {c['wall_s']:.1f} s wall for the 10 s run, exit {c['exit_code']}). "
+                 + stamp_line(parts["launch"]))
+    return body
+
+
+def run_suite(args) -> dict:
+    from quattro_ros.assembly.factory import default_model_path
+    from quattro_ros.bench.faults import middlewares
+    duration = _duration(args)
+    parts = getattr(args, "graph_parts", None) or PARTS
+    unknown = sorted(set(parts) - set(PARTS))
+    if unknown:
+        raise ValueError(f"unknown graph part(s) {unknown}; choose from {', '.join(PARTS)}")
+    mws = getattr(args, "middlewares", None) or middlewares()
+    merged = merge(saved_parts(Path(getattr(args, "out_dir", "bench_results")) / "graph.json"),
+                   measure(parts, mws, duration))
+    model = default_model_path("cartpole")
+    shipped = {"path": str(model), "present": (model / "model.safetensors").exists()}
+    body = markdown(merged, list(dict.fromkeys(r["middleware"] for rows in merged.values() for r in rows)) or mws)
     body += (f"\n\nCart-pole iLQR-TF model: {shipped['path']} "
              + ("(shipped)." if shipped["present"] else "(absent: exact iLQR ran instead)."))
-    return {"results": {"overhead": [o for _, o in overheads], "sustained": runs,
-                        "launch_check": check, "duration_s": duration,
-                        "cartpole_model": shipped},
-            "markdown": body}
+    return {"results": {"parts": merged, "duration_s": duration, "cartpole_model": shipped}, "markdown": body}
 
 
 def main(argv=None) -> int:
@@ -196,6 +314,7 @@ def main(argv=None) -> int:
     p.add_argument("--duration", "--graph-duration", dest="graph_duration", type=float, default=None,
                    help="realtime run seconds (default: $QUATTRO_BENCH_GRAPH_DURATION, else 120)")
     p.add_argument("--out", default=None, help="write the JSON here")
+    p.add_argument("--graph-parts", nargs="+", choices=PARTS, default=None, help="the parts to run (default all)")
     args = p.parse_args(argv)
     out = run_suite(args)
     print(out["markdown"])

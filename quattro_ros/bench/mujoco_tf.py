@@ -47,14 +47,17 @@ def parse_variant(text: str):
     return name, {k: parse_value(v) for k, v in (kv.split("=", 1) for kv in rest.split(",") if kv)}
 
 
-def configurations(threads, refresh, model_path, tf_settings, solvers=("ilqr", "ilqr_tf"), variants=()):
-    """(label, make_mpc keywords) for exact iLQR and iLQR-TF at each thread count, and for iLQR-TF
-    each refresh period (or each named variant of its settings)."""
+def configurations(threads, refresh, model_path, tf_settings, solvers=("ilqr", "ilqr_tf"), variants=(),
+                   exact_variants=()):
+    """(label, make_mpc keywords) for exact iLQR (and each named variant of its settings: the baselines
+    that share a lever with iLQR-TF) and iLQR-TF at each thread count, and for iLQR-TF each refresh
+    period (or each named variant of its settings)."""
     variants = list(variants) or [(f"refresh{r}", {"tf_refresh_every": r}) for r in refresh]
     out = []
     for th in threads:
         if "ilqr" in solvers:
             out.append((f"ilqr t{th}", {"solver": "ilqr", "threads": th}))
+            out += [(f"ilqr t{th} {name}", {"solver": "ilqr", "threads": th, **extra}) for name, extra in exact_variants]
         if "ilqr_tf" in solvers:
             for name, extra in variants:
                 out.append((f"ilqr_tf t{th} {name}", {"solver": "ilqr_tf", "threads": th, "model_path": model_path,
@@ -99,7 +102,7 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
         mpc.warmup()
         mpcs[label] = mpc
     ref_obj = None if reference == "hover" else make_reference(system, reference)
-    logs = {label: {"solve_ms": [], "iters": 0, "phase_ms": Counter(), "fallbacks": 0, "recycled": 0,
+    logs = {label: {"solve_ms": [], "iters": 0, "phase_ms": Counter(), "fallbacks": 0, "recycled": 0, "recycled_first": 0,
                     "reasons": Counter(), "refreshes": 0, "predicted": 0, "costs": [], "success": 0, "tracking_rms": []}
             for label, _ in configs}
     for i, x0 in enumerate(starts):
@@ -112,6 +115,7 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
                 log["phase_ms"].update(r.timings_ms)
                 log["fallbacks"] += r.fallbacks
                 log["recycled"] += r.recycled_steps
+                log["recycled_first"] += r.recycled_first
                 log["predicted"] += r.predicted_iterations
                 log["refreshes"] += int(r.refresh)
                 for reason in r.fallback_reasons:
@@ -133,6 +137,7 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
             "solve_s_total": float(ms.sum() / 1e3), "solve_ms_median": float(np.median(ms)),
             "solve_ms_p99": float(np.percentile(ms, 99)), "fallbacks": int(log["fallbacks"]),
             "fallbacks_per_iteration": log["fallbacks"] / log["iters"], "recycled_steps": int(log["recycled"]),
+            "recycled_first_solves": int(log["recycled_first"]),
             "exact_fallbacks_per_iteration": (log["fallbacks"] - log["recycled"]) / log["iters"],
             "refreshes": int(log["refreshes"]),
             "predicted_iterations": int(log["predicted"]), "fallback_reasons": dict(log["reasons"]),
@@ -186,6 +191,8 @@ def main(argv=None) -> int:
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="iLQR-TF solver settings")
     ap.add_argument("--variant", nargs="*", default=[], metavar="NAME:KEY=VALUE,...",
                     help="iLQR-TF configurations by name (instead of --refresh), e.g. r0:tf_refresh_every=0")
+    ap.add_argument("--exact-variant", nargs="*", default=[], metavar="NAME:KEY=VALUE,...",
+                    help="exact-iLQR configurations beside the plain one, e.g. rec2:recycle_every=2")
     ap.add_argument("--json", default=None, help="write the results here")
     args = ap.parse_args(argv)
     from quattro_ros.bench.tf import closed_loop_starts
@@ -194,7 +201,7 @@ def main(argv=None) -> int:
     starts = starts[:args.starts]
     tf_settings = {k: parse_value(v) for k, v in (s.split("=", 1) for s in args.set)}
     configs = configurations(args.threads, args.refresh, args.model_path, tf_settings, args.solvers,
-                             [parse_variant(v) for v in args.variant])
+                             [parse_variant(v) for v in args.variant], [parse_variant(v) for v in args.exact_variant])
     load0, t0 = load_average(), time.time()
     out = compare(args.system, configs, starts, args.duration or system.scenario_s, args.derivatives,
                   args.reference)

@@ -223,6 +223,9 @@ def configure(p):
     p.add_argument("--confirm-starts", type=int, default=2,
                    help="fpga suite: starts per set re-run on the cosim transport and compared bit for bit")
     p.add_argument("--graph-duration", type=float, default=None, help="graph suite: seconds of sustained realtime")
+    from quattro_ros.bench.graph import PARTS as GRAPH_PARTS
+    p.add_argument("--graph-parts", nargs="+", choices=GRAPH_PARTS, default=None,
+                   help="graph suite: the parts to run (default all; the others come from the saved graph.json)")
     p.add_argument("--middlewares", nargs="+", choices=("dds", "rclpy"), default=None,
                    help="graph, faults, soak suites: middlewares to run (default: dds, and rclpy where importable)")
     p.add_argument("--runs", type=int, default=5,

@@ -25,6 +25,11 @@ iterations of the solve, earlier solves passed in as ``prior``), no new
 linearization. Only when that step is not accepted with a step size of at least
 ``tf_min_alpha`` does it pay for ``exact_step``.
 
+``recycled_first`` (``SolverSettings.recycle_every``) starts a solve of either solver with
+``recycled_step`` on the ``prior``: consecutive MPC problems differ little, and with costly
+derivatives one backward and one forward pass on the last solve's derivatives often lands
+where a freshly linearized iteration would.
+
 ``solve`` stops when the cost change passes ``SolverSettings.converged``
 (after an iLQR-TF step, only if the exact prompt's expected decrease passes
 it too: a prediction that moves the front of the horizon too little must not
@@ -77,6 +82,7 @@ class ILQRResult:
     reason: str
     fallbacks: int = 0
     recycled_steps: int = 0       # fallbacks answered by recycled derivatives (no exact iteration)
+    recycled_first: bool = False  # the solve began with an accepted step on the prior's derivatives
     predicted_iterations: int = 0
     fallback_reasons: list = field(default_factory=list)
     timings_ms: dict = field(default_factory=lambda: {p: 0.0 for p in PHASES})
@@ -324,7 +330,8 @@ def tf_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularizatio
 
 
 def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSettings,
-          predictor=None, on_backward=None, exact_first: int = 0, prior=None) -> ILQRResult:
+          predictor=None, on_backward=None, exact_first: int = 0, prior=None,
+          recycled_first: bool = False) -> ILQRResult:
     """Run iLQR (``predictor is None`` or ``settings.solver == 'ilqr'``) or iLQR-TF from (x0, U0).
 
     ``exact_first``: with iLQR-TF, the first ``exact_first`` iterations are exact (a partial
@@ -334,7 +341,8 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
     (the nominal trajectory and the gains it produced): the data collector's hook.
 
     ``prior``: (A, B) of an earlier solve for this horizon (``ILQRResult.jacobians.shifted``), which
-    ``recycled_step`` may use after a rejected prediction. Exact iLQR never uses it.
+    ``recycled_step`` may use after a rejected prediction, and, with ``recycled_first``, as the
+    solve's first iteration (either solver). Otherwise exact iLQR never uses it.
     """
     T, m = U0.shape
     n = x0.shape[0]
@@ -344,7 +352,7 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
         X = problem.model.rollout(x0, U)
         J = evaluate(problem, X, U)
     use_tf = predictor is not None and settings.solver == "ilqr_tf"
-    jac = Jacobians(problem.model, T, prior if use_tf else None)
+    jac = Jacobians(problem.model, T, prior if use_tf or recycled_first else None)
     k, K = np.zeros((T, m)), np.zeros((T, m, n))
     reg = Regularization(settings)
     result = ILQRResult(X, U, k, K, J, J, 0, False, "max_iterations", timings_ms=timer.ms, jacobians=jac)
@@ -357,20 +365,23 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
             result.fallback_reasons.append(f"not converged after {settings.tf_max_predicted} predicted iterations; "
                                            "finishing with exact iLQR")
         predicted_now = use_tf and it >= exact_first
-        step = tf_step(problem, jac, X, U, J, reg, k, K, predictor, settings, timer) if predicted_now else None
-        if isinstance(step, Fallback):
-            result.fallbacks += 1
-            result.fallback_reasons.append(step.reason)
-            if settings.tf_recycle:
-                step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer)
+        step = None
+        if it == 0 and recycled_first:
+            step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer)
+            result.recycled_first = step is not None
+        if step is None and predicted_now:
+            step = tf_step(problem, jac, X, U, J, reg, k, K, predictor, settings, timer)
+            if isinstance(step, Fallback):
+                result.fallbacks += 1
+                result.fallback_reasons.append(step.reason)
+                step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer) if settings.tf_recycle \
+                    else None
                 result.recycled_steps += step is not None
             else:
-                step = None
-        elif step is not None:
-            result.predicted_iterations += 1
-            if step.at_optimum:
-                result.converged, result.reason = True, "converged (predicted step within tolerance_abs)"
-                break
+                result.predicted_iterations += 1
+                if step.at_optimum:
+                    result.converged, result.reason = True, "converged (predicted step within tolerance_abs)"
+                    break
         if step is None:
             step = exact_step(problem, jac, X, U, J, reg, k, K, settings, timer, on_backward)
         if step is None:

@@ -38,6 +38,7 @@ class SolveReport:
     solver: str
     fallbacks: int
     recycled_steps: int
+    recycled_first: bool
     predicted_iterations: int
     fallback_reasons: list
     timings_ms: dict
@@ -120,13 +121,14 @@ class MPCController:
             predictor = None
         shift = self._shift(t)
         prior = self._jacobians.shifted(shift) if self._jacobians is not None and shift is not None else None
-        res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward, exact_first, prior)
+        recycle = prior is not None and s.recycle_every > 0 and self._solves % s.recycle_every == 0
+        res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward, exact_first, prior, recycle)
         solve_ms = (time.perf_counter() - start) * 1e3
         self._U, self._t, self._jacobians = res.U, t, res.jacobians
         return SolveReport(
             u=res.U[0].copy(), X=res.X, U=res.U, Xref=Xref, cost=float(res.cost), iterations=res.iterations,
             converged=res.converged, reason=res.reason, solver="ilqr_tf" if predictor is not None else "ilqr",
-            fallbacks=res.fallbacks, recycled_steps=res.recycled_steps,
+            fallbacks=res.fallbacks, recycled_steps=res.recycled_steps, recycled_first=res.recycled_first,
             predicted_iterations=res.predicted_iterations,
             fallback_reasons=res.fallback_reasons, timings_ms=dict(res.timings_ms), solve_ms=solve_ms,
             backend=getattr(predictor, "name", "none") if predictor is not None else "none", refresh=refresh)

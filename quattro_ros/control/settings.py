@@ -42,6 +42,11 @@ class SolverSettings:
     ``tf_recycle``: after a rejected prediction, first try the full backward pass on the
     newest derivatives already at hand (earlier iterations' and solves', shifted), and
     linearize the whole horizon only if that step fails too (``ilqr.recycled_step``).
+    ``recycle_every``: every N-th MPC solve (0: never) begins with that same full backward pass
+    on the last solve's derivatives, shifted by the elapsed steps, instead of a linearization;
+    if no step size of at least ``tf_min_alpha`` takes it, the iteration linearizes as usual.
+    For either solver: with costly derivatives (MuJoCo finite differences) consecutive MPC
+    problems differ little, and a solve that recycles costs one backward and one forward pass.
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
     the exact backward pass runs for that iteration (0 disables the budget).
     """
@@ -64,6 +69,7 @@ class SolverSettings:
     tf_refresh_every: int = 5
     tf_refresh_iterations: int = 0
     tf_recycle: bool = True
+    recycle_every: int = 0
     alphas: tuple = field(init=False, repr=False)
 
     def converged(self, dJ: float, J: float) -> bool:
@@ -106,6 +112,9 @@ class SolverSettings:
             raise InputError(f"tf_refresh_every must be an integer >= 0, got {self.tf_refresh_every!r}")
         if not isinstance(self.tf_refresh_iterations, int) or self.tf_refresh_iterations < 0:
             raise InputError(f"tf_refresh_iterations must be an integer >= 0, got {self.tf_refresh_iterations!r}")
+        if not isinstance(self.recycle_every, int) or isinstance(self.recycle_every, bool) \
+                or self.recycle_every < 0:
+            raise InputError(f"recycle_every must be an integer >= 0, got {self.recycle_every!r}")
         if not isinstance(self.tf_recycle, bool):
             raise InputError(f"tf_recycle must be true or false, got {self.tf_recycle!r}")
         if not 0 < self.tf_min_alpha <= 1:

@@ -80,6 +80,8 @@ PARAMETERS = (
           "iLQR-TF: exact iterations of a refresh solve (0 = the whole solve)", value_range=(0, 1000, 1)),
     Param("tf_recycle", _SOLVER.tf_recycle, "iLQR-TF: after a rejected prediction, try the derivatives already "
           "at hand before linearizing the whole horizon"),
+    Param("recycle_every", _SOLVER.recycle_every, "every N-th solve begins with the last solve's derivatives, "
+          "shifted, instead of a linearization (0 = never; either solver)", value_range=(0, 1000000, 1)),
     Param("threads", 1, "threads of the MuJoCo finite differences (derivatives:=mujoco)", read_only=True,
           value_range=(1, 64, 1)),
     Param("rate_hz", 0.0, "solve rate on the node clock, simulated time with use_sim_time:=true (0 = solve on each state message)", read_only=True,
@@ -119,11 +121,12 @@ class MpcNode:
                                    max_iterations=p["max_iterations"], tolerance=p["tolerance"],
                                    predictor_budget_ms=p["predictor_budget_ms"], threads=p["threads"],
                                    tf_refresh_every=p["tf_refresh_every"],
-                                   tf_refresh_iterations=p["tf_refresh_iterations"], tf_recycle=p["tf_recycle"])
+                                   tf_refresh_iterations=p["tf_refresh_iterations"], tf_recycle=p["tf_recycle"],
+                                   recycle_every=p["recycle_every"])
         self.label = topics.COMMAND_LABELS[self.system.name]
         self.rejections = Rejections(log)
         self.stats = {"solves": 0, "stale_states": 0, "solve_errors": 0, "warm_start_resets": 0, "fallbacks": 0,
-                      "recycled_steps": 0, "predicted_iterations": 0, "swaps": 0, "load_failures": 0,
+                      "recycled_steps": 0, "recycled_first": 0, "predicted_iterations": 0, "swaps": 0, "load_failures": 0,
                       "reference_updates": 0}
         self.solve_ms, self.callback_ms = Ring(DIAGNOSTIC_WINDOW), Ring(DIAGNOSTIC_WINDOW)
         self.iterations = RunningMean()
@@ -231,7 +234,8 @@ class MpcNode:
         if backend is not None and backend not in list_backends():
             return False, f"unknown inference_backend '{backend}'; available: {', '.join(list_backends())}"
         settings = {k: changes[k] for k in ("max_iterations", "tolerance", "predictor_budget_ms", "tf_refresh_every",
-                                               "tf_refresh_iterations", "tf_recycle") if k in changes}
+                                               "tf_refresh_iterations", "tf_recycle", "recycle_every")
+                    if k in changes}
         try:
             new_settings = self.mpc.settings.replace(**settings) if settings else None
             reference = make_reference(self.system, changes["reference"]) if "reference" in changes else None
@@ -322,6 +326,7 @@ class MpcNode:
         self.stats["solves"] += 1
         self.stats["fallbacks"] += report.fallbacks
         self.stats["recycled_steps"] += report.recycled_steps
+        self.stats["recycled_first"] += report.recycled_first
         self.stats["predicted_iterations"] += report.predicted_iterations
         self.solve_ms.append(report.solve_ms)
         self.callback_ms.append(callback_ms)

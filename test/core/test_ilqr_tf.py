@@ -317,6 +317,54 @@ def test_the_mpc_recycles_the_last_solves_derivatives_shifted_and_forgets_them_o
     np.testing.assert_allclose(third.U, first.U, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("solver", ["ilqr", "ilqr_tf"])
+def test_a_recycled_first_iteration_takes_the_exact_step_without_linearizing(solver):
+    """Derivatives of this very trajectory make the recycled first iteration the exact first step,
+    for either solver, with nothing linearized."""
+    system, prob, counted = _counting_problem()
+    settings = SolverSettings(max_iterations=1, solver=solver, prompt_len=5)
+    first_exact = solve(prob, X0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
+    predictor = BrokenPredictor("raise", 30, 5, 5) if solver == "ilqr_tf" else None
+    res = solve(counted, X0, np.zeros((30, 1)), settings, predictor, prior=first_exact.jacobians.shifted(0),
+                recycled_first=True)
+    assert res.recycled_first and counted.model.linearized == 0
+    assert (res.fallbacks, res.predicted_iterations) == (0, 0)
+    np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("case", ["no prior", "misleading prior"])
+def test_a_recycled_first_iteration_that_fails_linearizes_as_usual(case):
+    system, prob, counted = _counting_problem()
+    settings = SolverSettings(max_iterations=1, solver="ilqr")
+    first_exact = solve(prob, X0, np.zeros((30, 1)), settings)
+    A, B = first_exact.jacobians.shifted(0)
+    prior = None if case == "no prior" else (A, -B)
+    res = solve(counted, X0, np.zeros((30, 1)), settings, prior=prior, recycled_first=True)
+    assert not res.recycled_first and counted.model.linearized == 30
+    np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)
+
+
+def test_the_mpc_recycles_at_the_start_of_every_nth_solve_only():
+    system = get_system("cartpole")
+    model = CountingModel(make_model(system))
+    mpc = MPCController(system, model, SolverSettings(solver="ilqr", recycle_every=2))
+    x, reports = X0, []
+    for i in range(6):
+        model.linearized = 0
+        r = mpc.solve(x, i * system.dt)
+        reports.append((r.recycled_first, model.linearized))
+        x = r.X[1]
+    # Solve 1 has no earlier derivatives; solves 2, 4, 6 start on the last solve's, shifted by one step.
+    assert [f for f, _ in reports] == [False, True, False, True, False, True]
+    assert all(n >= 30 for f, n in reports if not f)
+    assert all(n < 30 * 10 for f, n in reports if f)
+    assert any(n == 0 for f, n in reports if f)        # near the optimum the recycled step is the whole solve
+    with pytest.raises(Exception, match="recycle_every"):
+        SolverSettings(recycle_every=-1)
+    with pytest.raises(Exception, match="recycle_every"):
+        SolverSettings(recycle_every=True)
+
+
 def test_shifted_derivatives_move_one_step_per_elapsed_step_and_repeat_the_last():
     system = get_system("cartpole")
     A = np.random.default_rng(0).normal(size=(30, 4, 4))

@@ -25,3 +25,50 @@ def test_graph_overhead_pairs_every_period(tmp_path, monkeypatch, monitor, middl
     # Without a monitor the simulator must not wait for a third subscriber (5 s start timeout).
     assert (tmp_path / "logs").is_dir()
     assert "starting anyway" not in "".join(p.read_text() for p in (tmp_path / "logs").glob("sim_node.*.log"))
+
+
+def test_mujoco_part_runs_the_overlay_at_the_systems_rate(monkeypatch):
+    """The MuJoCo-derivatives part: ``-p derivatives:=mujoco`` reads the overlay (iLQR-TF) and the quadrotor
+    keeps its own 50 Hz; exact iLQR beside it is the same graph with ``-p solver:=ilqr``."""
+    from quattro_ros.bench.graph import sustained
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(fresh_domain()))
+    r = sustained("quadrotor", "ilqr_tf", 2.0, ["derivatives:=mujoco"])
+    assert r["rate_hz"] == 50 and r["periods"] == 100, r
+    assert r["backend"] == "torch" and r["success"] is not None and not r["crashed"], r
+    assert int(r["fallbacks"]) >= int(r["recycled_steps"]) >= 0
+
+
+def test_graph_parts_not_run_come_from_the_saved_json(tmp_path, monkeypatch):
+    """``--graph-parts mujoco`` on one middleware replaces only that part's rows of that middleware; the
+    other rows keep their values and the stamp of the run that measured them."""
+    import json
+    from types import SimpleNamespace
+
+    from quattro_ros.bench import graph
+
+    def row(mw, run, day):
+        return {"system": "quadrotor", "middleware": mw, "solver": "ilqr_tf", "backend": "torch", "rate_hz": 50,
+                "duration_s": 120.0, "periods": 6000, "missed_pct": 0.0, "overruns": 0, "solve_ms_p50": 1.0,
+                "solve_ms_p99": 2.0, "iterations_mean": "1.050", "fallbacks": "7", "recycled_steps": "5",
+                "cpu_pct": {}, "final_state_error": 1e-9, "success": True, "run": run,
+                "utc_start": f"{day} 02:00:00", "utc_end": f"{day} 02:10:00", "load_start": 0.5, "load_end": 0.6}
+
+    overhead = {"label": "the three nodes (lockstep)", "middleware": "dds", "samples": 5000, "run": "old",
+                "utc_start": "2026-12-16 01:00:00", "utc_end": "2026-12-16 01:30:00", "load_start": 0.2,
+                "load_end": 2.0, **{f"{k}_ms_p{q}": 1.0 for k in ("round_trip", "solve", "overhead") for q in (50, 99)}}
+    saved = {"overhead": [overhead], "mujoco": [row("dds", "old", "2026-12-16"), row("rclpy", "old", "2026-12-16")]}
+    (tmp_path / "graph.json").write_text(json.dumps({"results": {"parts": saved}}))
+    monkeypatch.setattr(graph, "measure", lambda parts, mws, duration: {
+        p: [row(mw, "new", "2026-12-17") for mw in mws] for p in parts})
+    args = SimpleNamespace(graph_parts=["mujoco"], middlewares=["dds"], out_dir=str(tmp_path), graph_duration=120.0)
+    parts = graph.run_suite(args)["results"]["parts"]
+    assert list(parts) == ["overhead", "mujoco"] and parts["overhead"] == [overhead]
+    assert [(r["middleware"], r["run"]) for r in parts["mujoco"]] == [("rclpy", "old"), ("dds", "new")]
+    md = graph.markdown(parts, ["dds", "rclpy"])
+    assert "dds: old, 2026-12-16 01:00:00 to 01:30:00 UTC" in md
+    assert "rclpy: old, 2026-12-16 02:00:00" in md and "dds: new, 2026-12-17 02:00:00" in md
+    assert "| 7 (5) |" in md and "MuJoCo finite-difference derivatives" in md
+    with pytest.raises(ValueError, match="unknown graph part"):
+        graph.run_suite(SimpleNamespace(graph_parts=["bogus"], middlewares=["dds"], out_dir=str(tmp_path),
+                                        graph_duration=1.0))
