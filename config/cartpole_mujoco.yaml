@@ -1,9 +1,12 @@
 # Cart-pole with MuJoCo finite-difference derivatives: read after config/cartpole.yaml when
-# `quattro launch cartpole -p derivatives:=mujoco`. The periodic exact refresh does not pay here
-# (closed-loop cost 1.0001x of exact without it, 1.34x faster per iteration against 1.20x with it:
-# BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives").
+# `quattro launch cartpole -p derivatives:=mujoco`. Here exact iLQR that begins every solve
+# with the last solve's derivatives, shifted (recycle_every: 1), is the fastest solver: about
+# 6x faster than plain exact iLQR at the same closed-loop cost, and 1.3x faster than iLQR-TF
+# with the same recycling, whose inference costs more than the 30-step linearization it saves
+# (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives"). `-p solver:=ilqr_tf` runs iLQR-TF.
 /**/mpc_node:
   ros__parameters:
     derivatives: mujoco
-    solver: ilqr_tf
+    solver: ilqr
+    recycle_every: 1
     tf_refresh_every: 0

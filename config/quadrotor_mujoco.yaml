@@ -1,11 +1,15 @@
 # Quadrotor with MuJoCo finite-difference derivatives: read after config/quadrotor.yaml when
 # `quattro launch quadrotor -p derivatives:=mujoco` (or pass it as a second --params-file).
-# There the linearization is the expensive part and iLQR-TF, which linearizes one step of 50,
-# is the faster solver (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives").
+# There the linearization is the expensive part, and at hover consecutive MPC problems differ
+# little: exact iLQR that begins every solve with the last solve's derivatives, shifted
+# (recycle_every: 1), is the fastest solver at the same closed-loop cost, offline and in the
+# realtime graph. iLQR-TF (`-p solver:=ilqr_tf`, with `-p recycle_every:=2` at hover) wins on a
+# moving reference such as the figure-eight, where recycled derivatives go stale
+# (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives").
 /**/mpc_node:
   ros__parameters:
     derivatives: mujoco
-    solver: ilqr_tf
-    model_path: models/quadrotor_small       # half the inference time of the paper config
-    tf_refresh_every: 5                      # without it the closed-loop cost is up to 2% worse
-    tf_refresh_iterations: 1                 # a partial refresh: 1 exact iteration, then predicted
+    solver: ilqr
+    recycle_every: 1
+    model_path: models/quadrotor_small       # for -p solver:=ilqr_tf: half the paper config's inference time
+    tf_refresh_every: 0                      # iLQR-TF: recycling pulls the plan back instead

@@ -35,7 +35,7 @@ def graph_launch_description(system: str) -> LaunchDescription:
         DeclareLaunchArgument("inference_backend", default_value="torch",
                               description="torch, onnxruntime or fpga"),
         DeclareLaunchArgument("derivatives", default_value="analytic",
-                              description="MPC derivatives: analytic, fd or mujoco (mujoco: iLQR-TF defaults)"),
+                              description="MPC derivatives: analytic, fd or mujoco (mujoco also reads config/<system>_mujoco.yaml)"),
         DeclareLaunchArgument("mpc_wait", default_value="0.0",
                               description="blender: wall s to wait for the MPC's answer (0.5 with lockstep)"),
         node("sim_node", {"sim_mode": LaunchConfiguration("sim_mode")}),

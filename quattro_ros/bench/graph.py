@@ -156,8 +156,13 @@ def _duration(args) -> float:
 
 
 PARTS = ("overhead", "sustained", "mujoco", "launch")
-# MuJoCo derivatives: the overlay's solver (iLQR-TF), then exact iLQR beside it, per system at its own rate.
-MUJOCO_RUNS = (("cartpole", "ilqr_tf"), ("cartpole", "ilqr"), ("quadrotor", "ilqr_tf"), ("quadrotor", "ilqr"))
+# MuJoCo derivatives, per system at its own rate: the overlay's default (exact iLQR recycling derivatives at
+# every solve), iLQR-TF with its best recycling period for that system, and plain exact iLQR. Every row names
+# its solver and recycling itself, so a row stays what it says when the overlay changes.
+MUJOCO_RUNS = (("cartpole", "ilqr", ["recycle_every:=1"]), ("cartpole", "ilqr_tf", ["recycle_every:=1"]),
+               ("cartpole", "ilqr", ["recycle_every:=0"]),
+               ("quadrotor", "ilqr", ["recycle_every:=1"]), ("quadrotor", "ilqr_tf", ["recycle_every:=1"]),
+               ("quadrotor", "ilqr", ["recycle_every:=0"]))
 
 
 def measure(parts, mws, duration: float) -> dict:
@@ -186,8 +191,8 @@ def measure(parts, mws, duration: float) -> dict:
                          stamped(sustained, "quadrotor", "ilqr", duration, ["sim_node:control_every:=10"],
                                  middleware=mw)]
         elif part == "mujoco":
-            rows = [stamped(sustained, system, solver, duration, ["derivatives:=mujoco"], middleware=mw)
-                    for mw in mws for system, solver in MUJOCO_RUNS]
+            rows = [stamped(sustained, system, solver, duration, ["derivatives:=mujoco", *extra], middleware=mw)
+                    for mw in mws for system, solver, extra in MUJOCO_RUNS]
         else:
             rows = [dict(stamped(launch_check), middleware=os.environ.get("QUATTRO_MIDDLEWARE", "dds"))]
         out[part] = rows
@@ -241,10 +246,12 @@ def fallback_cell(r: dict) -> str:
 
 def sustained_table(rows) -> str:
     from quattro_ros.bench.benchmarks_md import table
-    return table(["system", "middleware", "solver (backend)", "rate Hz", "periods", "missed %", "overruns",
+    return table(["system", "middleware", "solver (backend)", "-p", "rate Hz", "periods", "missed %", "overruns",
                   "solve ms p50 / p99", "iters/solve", "fallbacks (recycled)", "CPU sim / mpc / blender %",
                   "final state error", "success"],
-                 [(r["system"], r["middleware"], f"{r['solver']} ({r['backend']})", r["rate_hz"], r["periods"],
+                 [(r["system"], r["middleware"], f"{r['solver']} ({r['backend']})",
+                   " ".join(f"`{a}`" for a in [f"solver:={r['solver']}", *r.get("params", [])]), r["rate_hz"],
+                   r["periods"],
                    f"{r['missed_pct']:.2f}", r["overruns"], f"{r['solve_ms_p50']:.3f} / {r['solve_ms_p99']:.3f}",
                    r.get("iterations_mean") or "-", fallback_cell(r),
                    " / ".join(f"{r['cpu_pct'].get(n, float('nan')):.0f}" for n in NODES),
@@ -276,8 +283,10 @@ def markdown(parts: dict, mws) -> str:
     if "mujoco" in parts:
         p = parts["mujoco"]
         body += (f"\n\nMuJoCo finite-difference derivatives (`-p derivatives:=mujoco`, which reads "
-                 f"`config/<system>_mujoco.yaml`: iLQR-TF), realtime at each system's own rate, {p[0]['duration_s']:g} s "
-                 "each; exact iLQR (`-p solver:=ilqr`) beside it:\n\n" + sustained_table(p)
+                 f"`config/<system>_mujoco.yaml`), realtime at each system's own rate, {p[0]['duration_s']:g} s "
+                 "each: the overlay's default (exact iLQR recycling the last solve's derivatives at every solve), "
+                 "iLQR-TF with its best recycling period for the system, and plain exact iLQR (`-p` gives each "
+                 "row's settings):\n\n" + sustained_table(p)
                  + "\n\n" + stamp_line(p))
     if "launch" in parts:
         c = parts["launch"][-1]

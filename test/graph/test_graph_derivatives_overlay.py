@@ -22,15 +22,32 @@ def test_no_overlay_for_analytic_derivatives_or_without_a_params_file():
     assert params_files(g.argv("mpc_node")) == []
 
 
-def test_the_overlay_makes_ilqr_tf_the_mujoco_default():
+def test_the_quadrotor_overlay_recycles_and_keeps_the_fast_model_for_ilqr_tf():
     from quattro_ros.middleware.ros_args import load_params_file
     from quattro_ros.paths import data_dir
     values = {}
     for _pattern, params in load_params_file(str(data_dir("config") / "quadrotor_mujoco.yaml")):
         values.update(params)
-    assert values["solver"] == "ilqr_tf" and values["derivatives"] == "mujoco"
+    assert values["solver"] == "ilqr" and values["derivatives"] == "mujoco" and values["recycle_every"] == 1
+    assert values["model_path"] == "models/quadrotor_small"
 
 
 def test_the_cartpole_has_its_mujoco_overlay_too():
     files = params_files(Graph("cartpole", params=["derivatives:=mujoco"], domain_id=0).argv("mpc_node"))
     assert files[-1].endswith("cartpole_mujoco.yaml")
+
+
+def test_every_overlay_setting_is_an_mpc_node_parameter_in_range():
+    """A typo in an overlay would be dropped by the node without a word: each key must be declared."""
+    from quattro_ros.middleware.ros_args import load_params_file
+    from quattro_ros.nodes.mpc_node import PARAMETERS
+    from quattro_ros.paths import data_dir
+    declared = {p.name: p for p in PARAMETERS}
+    for system in ("cartpole", "quadrotor"):
+        values = {}
+        for _pattern, params in load_params_file(str(data_dir("config") / f"{system}_mujoco.yaml")):
+            values.update(params)
+        assert values["derivatives"] == "mujoco" and values["recycle_every"] >= 1
+        for name, value in values.items():
+            assert name in declared, (system, name)
+            assert type(value) is type(declared[name].default) or isinstance(declared[name].default, float), name
