@@ -1,9 +1,10 @@
 # Cart-pole with MuJoCo finite-difference derivatives: read after config/cartpole.yaml when
-# `quattro launch cartpole -p derivatives:=mujoco`. Here exact iLQR that begins every solve
-# with the last solve's derivatives, shifted (recycle_every: 1), is the fastest solver: about
-# 6x faster than plain exact iLQR at the same closed-loop cost, and 1.3x faster than iLQR-TF
-# with the same recycling, whose inference costs more than the 30-step linearization it saves
-# (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives"). `-p solver:=ilqr_tf` runs iLQR-TF.
+# `quattro launch cartpole -p derivatives:=mujoco`. Exact iLQR that begins every solve with the
+# last solve's derivatives, shifted (recycle_every: 1), is about 4x faster per iteration than
+# plain exact iLQR at the same closed-loop cost. iLQR-TF with the same recycling only ties it
+# offline (its inference costs about what the 30-step linearization it saves does) and is
+# slower in the realtime graph (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives").
+# `-p solver:=ilqr_tf` runs iLQR-TF.
 /**/mpc_node:
   ros__parameters:
     derivatives: mujoco

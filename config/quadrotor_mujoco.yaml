@@ -1,11 +1,11 @@
 # Quadrotor with MuJoCo finite-difference derivatives: read after config/quadrotor.yaml when
 # `quattro launch quadrotor -p derivatives:=mujoco` (or pass it as a second --params-file).
-# There the linearization is the expensive part, and at hover consecutive MPC problems differ
-# little: exact iLQR that begins every solve with the last solve's derivatives, shifted
-# (recycle_every: 1), is the fastest solver at the same closed-loop cost, offline and in the
-# realtime graph. iLQR-TF (`-p solver:=ilqr_tf`, with `-p recycle_every:=2` at hover) wins on a
-# moving reference such as the figure-eight, where recycled derivatives go stale
-# (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives").
+# There the linearization is the expensive part, and consecutive MPC problems differ little:
+# exact iLQR that begins every solve with the last solve's derivatives, shifted
+# (recycle_every: 1), has the shortest solves in the realtime graph, at the same closed-loop
+# cost as plain exact iLQR. iLQR-TF with the same recycling (`-p solver:=ilqr_tf`) is faster
+# offline, above all on a moving reference such as the figure-eight, but its solves in the
+# MPC node took 4-6x their offline time (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives").
 /**/mpc_node:
   ros__parameters:
     derivatives: mujoco
