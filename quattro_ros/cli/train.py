@@ -16,7 +16,9 @@ from quattro_ros.learning.train import SYSTEM_DEFAULTS, TrainConfig, train
 def configure(parser: argparse.ArgumentParser) -> None:
     D = TrainConfig
     parser.add_argument("--system", required=True, choices=sorted(SYSTEM_DEFAULTS))
-    parser.add_argument("--data", required=True, help="collector output (.npz with a .json sidecar)")
+    parser.add_argument("--data", required=True, nargs="+",
+                        help="collector output (.npz with a .json sidecar); several files are concatenated "
+                             "(e.g. exact iLQR's data and a DAgger set)")
     parser.add_argument("--out", required=True, help="output directory for the checkpoint and model card")
     parser.add_argument("--prompt-len", type=int, default=None, help="default: cartpole 5, quadrotor 1")
     parser.add_argument("--d-model", type=int, default=D.d_model)
@@ -52,7 +54,10 @@ def command_line(args: argparse.Namespace) -> str:
         if key in ("command_line", "argv") or value is None or value is False:
             continue
         flag = "--" + key.replace("_", "-")
-        parts += [flag] if value is True else [flag, str(value)]
+        if isinstance(value, list):
+            parts += [flag, *map(str, value)]
+        else:
+            parts += [flag] if value is True else [flag, str(value)]
     return shlex.join(parts)
 
 

@@ -277,6 +277,22 @@ def exact_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regulariza
     return Step(Xn, Un, Jn) if accepted else None
 
 
+def exact_gains(problem: Problem, X, U, mu: float, settings: SolverSettings):
+    """The gains (k, K) of the exact full backward pass at (X, U), computed beside a solve: its own
+    linearization and regularization (raised from ``mu`` as ``exact_step`` raises it), none of the
+    solve's state touched. None when the pass is not positive definite even at ``mu_max``."""
+    T, m = U.shape
+    A, B = problem.model.linearize(X[:T], U)
+    k, K = np.zeros((T, m)), np.zeros((T, m, X.shape[1]))
+    reg = Regularization(settings)
+    reg.mu = mu
+    ok = backward(problem, A, B, X, U, reg.mu, 0, k, K)[0]
+    while not ok and not reg.at_max:
+        reg.increase()
+        ok = backward(problem, A, B, X, U, reg.mu, 0, k, K)[0]
+    return (k, K) if ok else None
+
+
 def recycled_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K,
                   settings: SolverSettings, timer: PhaseTimer) -> Step | None:
     """The full backward pass on the newest derivatives of each step (``Jacobians.known``), no new
@@ -324,7 +340,7 @@ def tf_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularizatio
 
 
 def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSettings,
-          predictor=None, on_backward=None, exact_first: int = 0, prior=None) -> ILQRResult:
+          predictor=None, on_backward=None, exact_first: int = 0, prior=None, on_iteration=None) -> ILQRResult:
     """Run iLQR (``predictor is None`` or ``settings.solver == 'ilqr'``) or iLQR-TF from (x0, U0).
 
     ``exact_first``: with iLQR-TF, the first ``exact_first`` iterations are exact (a partial
@@ -332,6 +348,10 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
 
     ``on_backward(X, U, k, K)``, if given, sees every exact full backward pass
     (the nominal trajectory and the gains it produced): the data collector's hook.
+
+    ``on_iteration(problem, X, U, mu)``, if given, sees the nominal trajectory every iteration
+    starts from and the regularization it starts with, predicted or exact (the collector labels
+    the states iLQR-TF visits with ``exact_gains`` there); it must leave them unchanged.
 
     ``prior``: (A, B) of an earlier solve for this horizon (``ILQRResult.jacobians.shifted``), which
     ``recycled_step`` may use after a rejected prediction. Exact iLQR never uses it.
@@ -356,6 +376,8 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
             result.fallbacks += 1
             result.fallback_reasons.append(f"not converged after {settings.tf_max_predicted} predicted iterations; "
                                            "finishing with exact iLQR")
+        if on_iteration is not None:
+            on_iteration(problem, X, U, reg.mu)
         predicted_now = use_tf and it >= exact_first
         step = tf_step(problem, jac, X, U, J, reg, k, K, predictor, settings, timer) if predicted_now else None
         if isinstance(step, Fallback):

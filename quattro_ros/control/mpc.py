@@ -102,8 +102,9 @@ class MPCController:
             return np.tile(self.system.u_goal, (self.settings.horizon, 1))
         return ilqr.shift_steps(self._U, shift)
 
-    def solve(self, x, t: float = 0.0, on_backward=None) -> SolveReport:
-        """One MPC step from state x at time t; ``on_backward`` is passed to ``ilqr.solve``."""
+    def solve(self, x, t: float = 0.0, on_backward=None, on_iteration=None) -> SolveReport:
+        """One MPC step from state x at time t; ``on_backward`` and ``on_iteration`` are passed to
+        ``ilqr.solve``."""
         x = self.system.check_state(x)
         s, T = self.settings, self.settings.horizon
         start = time.perf_counter()
@@ -120,7 +121,8 @@ class MPCController:
             predictor = None
         shift = self._shift(t)
         prior = self._jacobians.shifted(shift) if self._jacobians is not None and shift is not None else None
-        res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward, exact_first, prior)
+        res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward, exact_first, prior,
+                         on_iteration)
         solve_ms = (time.perf_counter() - start) * 1e3
         self._U, self._t, self._jacobians = res.U, t, res.jacobians
         return SolveReport(

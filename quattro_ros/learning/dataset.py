@@ -167,6 +167,40 @@ def load_dataset(path, prompt_len: int, system: str | None = None, max_samples: 
                        prompt_len=p, meta=meta)
 
 
+def load_datasets(paths, prompt_len: int, system: str | None = None, max_samples: int | None = None,
+                  seed: int = 0) -> GainDataset:
+    """``load_dataset`` of one path, or of several concatenated (e.g. exact iLQR's data and a DAgger
+    set driven by iLQR-TF). The files must agree on system, horizon, dt, n and m; each file's
+    starts keep their own ids (offset past the previous file's), so a split by start never puts
+    one episode in both parts. ``max_samples`` then keeps a random subset of all rows (from ``seed``).
+    The meta is the one file's sidecar, or the shared keys with ``files``: every sidecar.
+    """
+    paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
+    if not paths:
+        raise DatasetError("no data file given")
+    if len(paths) == 1:
+        return load_dataset(paths[0], prompt_len, system, max_samples, seed)
+    parts = [load_dataset(p, prompt_len, system) for p in paths]
+    first = parts[0]
+    for path, part in zip(paths[1:], parts[1:]):
+        for key in ("system", "horizon", "dt", "n", "m"):
+            if part.meta.get(key, first.meta.get(key)) != first.meta.get(key, part.meta.get(key)):
+                raise DatasetError(f"data {path} has {key}={part.meta.get(key)}, but {paths[0]} has "
+                                   f"{key}={first.meta.get(key)}")
+    offsets = np.cumsum([0] + [int(p.start_id.max()) + 1 for p in parts[:-1]])
+    start_id = np.concatenate([p.start_id + off for p, off in zip(parts, offsets)])
+    files = [{"path": str(path), **p.meta} for path, p in zip(paths, parts)]
+    meta = {**{key: first.meta.get(key) for key in ("system", "horizon", "dt", "n", "m")},
+            "samples": int(start_id.size), "files": files}
+    data = GainDataset(np.concatenate([p.x_err for p in parts]), np.concatenate([p.prompt for p in parts]),
+                       np.concatenate([p.target for p in parts]), start_id, first.n, first.m, first.horizon,
+                       first.prompt_len, meta)
+    del parts
+    if max_samples is not None and max_samples < len(data):
+        data = data.subset(np.sort(np.random.default_rng(seed).choice(len(data), size=max_samples, replace=False)))
+    return data
+
+
 def split_by_start(start_id: np.ndarray, val_fraction: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Row indices (train, val), split by ``start_id`` so no episode lands in both. Deterministic in ``seed``."""
     start_id = np.asarray(start_id)

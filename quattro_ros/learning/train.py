@@ -27,11 +27,12 @@ SYSTEM_DEFAULTS = {
 @dataclass
 class TrainConfig:
     """One training run. ``data`` is the collector's ``.npz`` (with its ``.json``
-    sidecar), ``out`` the checkpoint directory; ``prompt_len`` and ``ff`` of
-    ``None`` take ``SYSTEM_DEFAULTS``; ``command_line`` is recorded in the model card.
+    sidecar) or a list of them (concatenated: ``dataset.load_datasets``), ``out``
+    the checkpoint directory; ``prompt_len`` and ``ff`` of ``None`` take
+    ``SYSTEM_DEFAULTS``; ``command_line`` is recorded in the model card.
     """
     system: str
-    data: str | Path
+    data: str | Path | list
     out: str | Path
     prompt_len: int | None = None
     d_model: int = 128
@@ -102,7 +103,7 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
     from tqdm import tqdm
 
     from quattro_ros.network.checkpoint import save_checkpoint
-    from quattro_ros.learning.dataset import load_dataset, split_by_start
+    from quattro_ros.learning.dataset import load_datasets, split_by_start
     from quattro_ros.network.model import GainTransformer
 
     defaults = SYSTEM_DEFAULTS[cfg.system]
@@ -117,7 +118,7 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    data = load_dataset(cfg.data, prompt_len, system=cfg.system, max_samples=cfg.max_samples, seed=cfg.seed)
+    data = load_datasets(cfg.data, prompt_len, system=cfg.system, max_samples=cfg.max_samples, seed=cfg.seed)
     tr_idx, va_idx = split_by_start(data.start_id, cfg.val_fraction, seed=cfg.seed)
     if len(tr_idx) == 0:
         raise SystemExit("quattro train: no training samples")

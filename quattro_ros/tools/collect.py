@@ -1,12 +1,19 @@
 """``quattro collect``: iLQR inside closed-loop MPC in MuJoCo, logging every iteration.
 
-For each start, MPC with exact iLQR runs against the MuJoCo plant; every full
-backward pass of every kept MPC step logs the nominal trajectory and the gains
-it produced, ``(X, k, K, U)``, with the reference along the horizon. Starts:
-the paper's grid for the cart-pole, a Latin hypercube for the quadrotor. Runs
-in parallel over starts, one job each, on a local process pool or on Ray
-(``--executor``, ``--workers``, ``--address``: ``tools.executors``), and gives
-the same file on either, reproducible from ``--seed``.
+For each start, MPC drives the MuJoCo plant and every iteration of every kept
+MPC step logs the nominal trajectory and exact iLQR's gains there, ``(X, k,
+K, U)``, with the reference along the horizon. The driver (``--driver``) is
+exact iLQR, whose own full backward passes are the labels, or iLQR-TF with a
+trained model (``--model``): then every iteration, predicted or exact, is
+labelled by an exact full backward pass at the nominal trajectory it starts
+from, computed beside the controller (``ilqr.exact_gains``) without changing
+what it does. Training on those labels (dataset aggregation) covers the states
+and warm starts iLQR-TF itself visits, which exact iLQR's data misses.
+Starts: the paper's grid for the cart-pole, a Latin hypercube for the
+quadrotor (widened with ``--range-scale``, pushed with ``--velocity-range`` /
+``--rate-range``). Runs in parallel over starts, one job each, on a local
+process pool or on Ray (``--executor``, ``--workers``, ``--address``:
+``tools.executors``), and gives the same file on either, reproducible from ``--seed``.
 Writes a compressed ``.npz`` and a JSON sidecar (the contract in ``learning.dataset``).
 """
 from __future__ import annotations
@@ -29,7 +36,9 @@ from quattro_ros.tools.executors import add_arguments as add_executor_arguments
 CARTPOLE_GRID = {"x": (-0.5, 0.5), "theta": (-0.5, 0.5), "step": 0.05}
 QUAD_RANGES = {"px": (-0.3, 0.3), "py": (-0.3, 0.3), "pz": (0.2, 0.5), "roll": (-0.2, 0.2),
                "pitch": (-0.2, 0.2), "yaw": (-0.5, 0.5)}
-QUAD_INDEX = {"px": 0, "py": 1, "pz": 2, "roll": 6, "pitch": 7, "yaw": 8}
+QUAD_INDEX = {"px": 0, "py": 1, "pz": 2, "vx": 3, "vy": 4, "vz": 5, "roll": 6, "pitch": 7, "yaw": 8,
+              "wx": 9, "wy": 10, "wz": 11}
+DRIVERS = ("ilqr", "ilqr_tf")
 
 
 def cartpole_grid_starts() -> np.ndarray:
@@ -42,69 +51,122 @@ def cartpole_grid_starts() -> np.ndarray:
     return starts
 
 
-def quadrotor_lhs_starts(count: int, seed: int) -> np.ndarray:
-    """Latin-hypercube starts in the paper's ranges, zero velocities and rates -> [count, 12]."""
+def quadrotor_ranges(scale: float = 1.0, velocity: float = 0.0, rate: float = 0.0) -> dict:
+    """The start ranges: the paper's, each widened ``scale`` times about its centre, and when
+    ``velocity`` / ``rate`` > 0 linear velocities in [-velocity, velocity] m/s and body rates in
+    [-rate, rate] rad/s (a push away from hover; the paper's starts are at rest)."""
+    if not scale > 0 or velocity < 0 or rate < 0:
+        raise InputError(f"--range-scale must be > 0 and --velocity-range, --rate-range >= 0, got "
+                         f"{scale}, {velocity}, {rate}")
+    # Written so that scale 1 gives the paper's bounds exactly (the base set stays reproducible).
+    ranges = {name: (lo - (scale - 1) * (hi - lo) / 2, hi + (scale - 1) * (hi - lo) / 2)
+              for name, (lo, hi) in QUAD_RANGES.items()}
+    for names, half in ((("vx", "vy", "vz"), velocity), (("wx", "wy", "wz"), rate)):
+        if half > 0:
+            ranges.update({name: (-half, half) for name in names})
+    return ranges
+
+
+def quadrotor_lhs_starts(count: int, seed: int, ranges: dict | None = None) -> np.ndarray:
+    """Latin-hypercube starts in ``ranges`` (default the paper's), the other states zero -> [count, 12]."""
     from scipy.stats import qmc
-    sample = qmc.LatinHypercube(d=len(QUAD_RANGES), seed=seed).random(count)
-    lo = np.array([r[0] for r in QUAD_RANGES.values()])
-    hi = np.array([r[1] for r in QUAD_RANGES.values()])
+    ranges = ranges or QUAD_RANGES
+    sample = qmc.LatinHypercube(d=len(ranges), seed=seed).random(count)
+    lo = np.array([r[0] for r in ranges.values()])
+    hi = np.array([r[1] for r in ranges.values()])
     scaled = qmc.scale(sample, lo, hi)
     starts = np.zeros((count, 12))
-    for j, name in enumerate(QUAD_RANGES):
+    for j, name in enumerate(ranges):
         starts[:, QUAD_INDEX[name]] = scaled[:, j]
     return starts
 
 
-def make_starts(system_name: str, count: int | None, seed: int) -> np.ndarray:
+def make_starts(system_name: str, count: int | None, seed: int, ranges: dict | None = None) -> np.ndarray:
     if system_name == "cartpole":
         grid = cartpole_grid_starts()
         if count is None or count >= len(grid):
             return grid
         idx = np.sort(np.random.default_rng(seed).choice(len(grid), count, replace=False))
         return grid[idx]
-    return quadrotor_lhs_starts(2000 if count is None else count, seed)
+    return quadrotor_lhs_starts(2000 if count is None else count, seed, ranges)
+
+
+class LoggingPolicy:
+    """The MPC as a closed-loop policy that logs the samples of every ``every``-th step into ``rows``.
+
+    ``driver`` ``ilqr``: the solver's own full backward passes (``on_backward``). ``ilqr_tf``: at
+    every iteration's nominal trajectory an exact full backward pass beside the solver
+    (``on_iteration`` + ``ilqr.exact_gains``), which leaves the solve as it would be unlogged.
+    """
+
+    name = "mpc"
+
+    def __init__(self, mpc, driver: str, every: int):
+        self.mpc, self.driver, self.every = mpc, driver, every
+        self.rows = {"X": [], "ref": [], "k": [], "K": [], "U": [], "mpc_step": [], "iteration": []}
+        self.step = -1
+        self.reports = []
+
+    def _log(self, X, U, k, K):
+        rows = self.rows
+        for key, value in (("X", X), ("ref", self._Xref), ("k", k), ("K", K), ("U", U)):
+            rows[key].append(value.astype(np.float32))
+        rows["mpc_step"].append(self.step)
+        rows["iteration"].append(self._iteration)
+        self._iteration += 1
+
+    def _label(self, problem, X, U, mu):
+        from quattro_ros.control.ilqr import exact_gains
+        gains = exact_gains(problem, X, U, mu, self.mpc.settings)
+        if gains is not None:
+            self._log(X, U, *gains)
+        else:
+            self._iteration += 1   # no label there; the next one keeps its iteration number
+
+    def control(self, x, t):
+        self.step += 1
+        self._iteration = 0
+        hooks = {}
+        if self.step % self.every == 0:
+            mpc = self.mpc
+            self._Xref = mpc.reference.sample(t, mpc.system.dt, mpc.settings.horizon + 1)
+            hooks = {"on_backward": self._log} if self.driver == "ilqr" else {"on_iteration": self._label}
+        report = self.mpc.solve(x, t, **hooks)
+        self.reports.append(report)
+        return report.u, {}
 
 
 def _collect_one(job):
     """Worker: one closed-loop episode; returns its samples as a dict of arrays."""
     from sim_bridge.closed_loop import run_closed_loop
-    from quattro_ros.control.policies import MPCPolicy
-    from quattro_ros.assembly.factory import make_mpc
 
-    system_name, start_id, x0, duration, every, settings = job
+    system_name, start_id, x0, duration, every, options = job
     system = get_system(system_name)
-    mpc, _ = make_mpc(system, "ilqr", **settings)
-    rows = {"X": [], "ref": [], "k": [], "K": [], "U": [], "mpc_step": [], "iteration": []}
-    state = {"step": -1, "iteration": 0, "Xref": None}
-
-    class Logging(MPCPolicy):
-        def control(self, x, t):
-            state["step"] += 1
-            state["iteration"] = 0
-            keep = state["step"] % every == 0
-            T = mpc.settings.horizon
-            Xref = mpc.reference.sample(t, system.dt, T + 1)
-
-            def log(X, U, k, K):
-                rows["X"].append(X.astype(np.float32))
-                rows["ref"].append(Xref.astype(np.float32))
-                rows["k"].append(k.astype(np.float32))
-                rows["K"].append(K.astype(np.float32))
-                rows["U"].append(U.astype(np.float32))
-                rows["mpc_step"].append(state["step"])
-                rows["iteration"].append(state["iteration"])
-                state["iteration"] += 1
-
-            report = mpc.solve(x, t, on_backward=log if keep else None)
-            return report.u, {}
-
-    run = run_closed_loop(system, Logging(mpc), x0, duration)
+    mpc = make_driver(system, options)
+    policy = LoggingPolicy(mpc, options["driver"], every)
+    run = run_closed_loop(system, policy, x0, duration,
+                          reference=None if options["reference"] == "hover" else mpc.reference)
+    rows = policy.rows
     out = {k: np.stack(v) if v else None for k, v in rows.items() if k not in ("mpc_step", "iteration")}
     out["mpc_step"] = np.asarray(rows["mpc_step"], dtype=np.int32)
     out["iteration"] = np.asarray(rows["iteration"], dtype=np.int32)
     out["start_id"] = np.full(len(rows["mpc_step"]), start_id, dtype=np.int32)
-    out["final_error"] = float(np.linalg.norm(run.x_final - system.x_goal))
+    out["final_error"] = float(np.linalg.norm(run.x_final - run.Xref[-1]))
+    out["fallbacks"] = sum(r.fallbacks for r in policy.reports)
+    out["iterations"] = sum(r.iterations for r in policy.reports)
     return out
+
+
+def make_driver(system, options: dict):
+    """The MPC that drives the plant (``assembly.factory.make_mpc``, as the nodes build it); an
+    ``ilqr_tf`` driver whose model does not load is an error here, not exact iLQR in disguise."""
+    from quattro_ros.assembly.factory import make_mpc, make_reference
+    settings = dict(options["settings"])
+    mpc, notes = make_mpc(system, options["driver"], options["derivatives"], model_path=options["model"],
+                          reference=make_reference(system, options["reference"]), **settings)
+    if notes:
+        raise InputError(notes[0])
+    return mpc
 
 
 def code_version() -> str:
@@ -117,6 +179,7 @@ def code_version() -> str:
 
 
 def configure(p):
+    from quattro_ros.assembly.factory import DERIVATIVES, REFERENCES
     p.add_argument("--system", choices=SYSTEMS, required=True)
     p.add_argument("--out", required=True, help="output .npz (a .npz.json sidecar is written beside it)")
     p.add_argument("--starts", type=int, default=None,
@@ -128,12 +191,63 @@ def configure(p):
     p.add_argument("--seed", type=int, default=0)
     add_executor_arguments(p, default_workers=max(1, (mp.cpu_count() or 1)))
     p.add_argument("--max-iterations", type=int, default=10)
+    p.add_argument("--driver", choices=DRIVERS, default="ilqr",
+                   help="the MPC solver that drives the plant; the labels are exact iLQR's either way "
+                        "(ilqr_tf: an exact full backward pass beside every iteration)")
+    p.add_argument("--model", default=None, help="--driver ilqr_tf: the checkpoint (default: the shipped model)")
+    p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic",
+                   help="derivative provider of the driver and of the labels")
+    p.add_argument("--reference", choices=REFERENCES, default="hover")
+    p.add_argument("--tf-refresh-every", type=int, default=None,
+                   help="--driver ilqr_tf: every N-th solve exact (0: never; default the solver's)")
+    p.add_argument("--tf-refresh-iterations", type=int, default=None,
+                   help="--driver ilqr_tf: exact iterations of a refresh solve (0: all; default the solver's)")
+    p.add_argument("--range-scale", type=float, default=1.0,
+                   help="quadrotor: widen each start range this many times about its centre")
+    p.add_argument("--velocity-range", type=float, default=0.0,
+                   help="quadrotor: initial linear velocities in [-V, V] m/s (default at rest)")
+    p.add_argument("--rate-range", type=float, default=0.0,
+                   help="quadrotor: initial body rates in [-W, W] rad/s (default at rest)")
 
 
-def collect_jobs(system_name: str, starts: np.ndarray, duration: float, every: int, max_iterations: int) -> list:
-    """One job per start. An episode has no randomness of its own: the seed acts through the starts."""
-    settings = {"max_iterations": max_iterations}
-    return [(system_name, i, starts[i], duration, every, settings) for i in range(len(starts))]
+DEFAULT_DRIVER = {"driver": "ilqr", "derivatives": "analytic", "model": None, "reference": "hover", "settings": {}}
+
+
+def collect_jobs(system_name: str, starts: np.ndarray, duration: float, every: int, max_iterations: int,
+                 driver: dict | None = None) -> list:
+    """One job per start. An episode has no randomness of its own: the seed acts through the starts.
+
+    ``driver``: ``DEFAULT_DRIVER``'s keys (solver, derivatives, model, reference, solver settings)."""
+    options = {**DEFAULT_DRIVER, **(driver or {})}
+    options["settings"] = {**options["settings"], "max_iterations": max_iterations}
+    return [(system_name, i, starts[i], duration, every, options) for i in range(len(starts))]
+
+
+def driver_options(args, system) -> tuple[dict, object]:
+    """The driver of ``args`` and one MPC built from it: checked before any job starts (a bad option
+    is one clear error, a model that does not load too)."""
+    tf_only = {"--model": args.model, "--tf-refresh-every": args.tf_refresh_every,
+               "--tf-refresh-iterations": args.tf_refresh_iterations}
+    given = [flag for flag, value in tf_only.items() if value is not None]
+    if args.driver != "ilqr_tf" and given:
+        raise InputError(f"{', '.join(given)} only apply to --driver ilqr_tf")
+    settings = {key: value for key, value in (("tf_refresh_every", args.tf_refresh_every),
+                                              ("tf_refresh_iterations", args.tf_refresh_iterations))
+                if value is not None}
+    options = {"driver": args.driver, "derivatives": args.derivatives, "model": args.model,
+               "reference": args.reference, "settings": settings}
+    mpc = make_driver(system, {**options, "settings": {**settings, "max_iterations": args.max_iterations}})
+    return options, mpc
+
+
+def model_record(options: dict, mpc) -> dict | None:
+    """What the sidecar says of an ``ilqr_tf`` driver's model: the path given and the loaded card's weights."""
+    if options["driver"] != "ilqr_tf":
+        return None
+    card = getattr(mpc.predictor, "card", {})
+    return {"path": options["model"] or f"models/{mpc.system.name} (the shipped default)",
+            "weights_sha256": card.get("weights_sha256"),
+            "architecture": {k: card.get("architecture", {}).get(k) for k in ("d_model", "nhead", "num_layers")}}
 
 
 def run_jobs(jobs: list, executor, desc: str = "collect") -> dict:
@@ -147,7 +261,8 @@ def run_jobs(jobs: list, executor, desc: str = "collect") -> dict:
     finals = np.array([p["final_error"] for p in parts])
     arrays = {k: np.concatenate([p[k] for p in parts]) for k in
               ("X", "ref", "k", "K", "U", "start_id", "mpc_step", "iteration")}
-    return {"arrays": arrays, "final_error": finals}
+    return {"arrays": arrays, "final_error": finals, "fallbacks": sum(p["fallbacks"] for p in parts),
+            "iterations": sum(p["iterations"] for p in parts)}
 
 
 def run(args) -> int:
@@ -163,8 +278,14 @@ def _run(args) -> int:
     duration = args.duration or system.scenario_s
     if args.every < 1 or duration <= 0:
         raise InputError("--every must be >= 1 and --duration > 0")
-    starts = make_starts(system.name, args.starts, args.seed)
-    jobs = collect_jobs(system.name, starts, duration, args.every, args.max_iterations)
+    widened = (args.range_scale, args.velocity_range, args.rate_range) != (1.0, 0.0, 0.0)
+    if system.name == "cartpole" and widened:
+        raise InputError("--range-scale, --velocity-range and --rate-range are for the quadrotor")
+    ranges = CARTPOLE_GRID if system.name == "cartpole" else \
+        quadrotor_ranges(args.range_scale, args.velocity_range, args.rate_range)
+    driver, probe = driver_options(args, system)
+    starts = make_starts(system.name, args.starts, args.seed, None if system.name == "cartpole" else ranges)
+    jobs = collect_jobs(system.name, starts, duration, args.every, args.max_iterations, driver)
     t0 = time.time()
     with make_executor(args.executor, args.workers, args.address) as executor:
         where = executor.describe()
@@ -178,11 +299,17 @@ def _run(args) -> int:
         "samples": int(arrays["X"].shape[0]), "starts": int(len(starts)), "duration_s": duration,
         "every": args.every, "seed": args.seed, "max_iterations": args.max_iterations,
         "start_distribution": "grid" if system.name == "cartpole" else "latin_hypercube",
-        "ranges": CARTPOLE_GRID if system.name == "cartpole" else QUAD_RANGES,
+        "ranges": ranges, "range_scale": args.range_scale,
+        "driver": driver["driver"], "model": model_record(driver, probe), "derivatives": driver["derivatives"],
+        "reference": driver["reference"], "driver_settings": driver["settings"],
+        "labels": "exact iLQR's full backward passes" if driver["driver"] == "ilqr" else
+                  "an exact full backward pass at every iteration's nominal trajectory, beside the driver",
+        "driver_fallbacks_per_iteration": result["fallbacks"] / max(result["iterations"], 1),
         "final_error": {"median": float(np.median(finals)), "max": float(finals.max())},
         "code_version": code_version(), "wall_s": round(time.time() - t0, 1), "executor": where,
         "command": "quattro collect " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["collect"] else " ".join(sys.argv),
     }
     Path(str(out) + ".json").write_text(json.dumps(sidecar, indent=2))
-    print(json.dumps({k: sidecar[k] for k in ("system", "samples", "starts", "wall_s", "final_error")}))
+    print(json.dumps({k: sidecar[k] for k in ("system", "samples", "starts", "wall_s", "final_error",
+                                              "driver_fallbacks_per_iteration")}))
     return 0

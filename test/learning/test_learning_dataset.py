@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from quattro_ros.learning.dataset import DatasetError, load_dataset, split_by_start
+from quattro_ros.learning.dataset import DatasetError, load_dataset, load_datasets, split_by_start
 
 
 def test_inputs_and_targets(synthetic):
@@ -24,6 +24,25 @@ def test_quadrotor_token_layout(synthetic):
     assert ds.token_dim == 52 and ds.prompt.shape == (6, 1, 52)
     np.testing.assert_allclose(ds.target[0, 2, 4:16], a["K"][0, 2, 0], rtol=1e-6)
     np.testing.assert_allclose(ds.target[0, 2, 16:28], a["K"][0, 2, 1], rtol=1e-6)
+
+
+def test_several_files_concatenate_with_their_own_starts(synthetic):
+    base, a = synthetic(name="base.npz", n_starts=6, per_start=20, T=12)
+    dagger, b = synthetic(name="dagger.npz", n_starts=4, per_start=10, T=12, seed=1)
+    ds = load_datasets([base, dagger], prompt_len=3, system="cartpole")
+    assert len(ds) == 160 and ds.meta["samples"] == 160 and ds.meta["system"] == "cartpole"
+    assert [f["path"] for f in ds.meta["files"]] == [str(base), str(dagger)]
+    # The second file's start 0 is not the first file's: ids are offset, so a split keeps episodes whole.
+    np.testing.assert_array_equal(np.unique(ds.start_id), np.arange(10))
+    np.testing.assert_allclose(ds.x_err[120:], (b["X"] - b["ref"]).astype(np.float32), atol=1e-6)
+    one = load_datasets([base], prompt_len=3)
+    assert len(one) == 120 and one.meta == load_dataset(base, prompt_len=3).meta
+    assert len(load_datasets([base, dagger], prompt_len=3, max_samples=50)) == 50
+    other, _ = synthetic(name="other.npz", T=10)
+    with pytest.raises(DatasetError, match="horizon=10"):
+        load_datasets([base, other], prompt_len=3)
+    with pytest.raises(DatasetError, match="no data file"):
+        load_datasets([], prompt_len=3)
 
 
 def test_split_by_start_is_disjoint_and_deterministic():

@@ -49,3 +49,16 @@ def test_init_continues_from_a_checkpoint_and_refuses_another_architecture(synth
     assert abs(card["metrics"]["val_mse_normalized"] - first["metrics"]["val_mse_normalized"]) < 1e-6
     with pytest.raises(SystemExit, match="d_model 32 \\(options say 64\\)"):
         _tiny(path, tmp_path / "c", "--epochs", "1", "--init", str(tmp_path / "a"), d_model="64")
+
+
+def test_training_on_two_files_records_both(synthetic, tmp_path):
+    base, _ = synthetic(name="base.npz", n_starts=6, per_start=12)
+    dagger, _ = synthetic(name="dagger.npz", n_starts=4, per_start=12, seed=1)
+    out = tmp_path / "both"
+    assert cli.main(["train", "--system", "cartpole", "--data", str(base), str(dagger), "--out", str(out),
+                     "--prompt-len", "3", "--d-model", "32", "--nhead", "4", "--ff", "64", "--layers", "1",
+                     "--epochs", "1", "--batch-size", "32", "--threads", "1", "--no-progress"]) == 0
+    card = json.loads((out / "model_card.json").read_text())
+    assert [f["path"] for f in card["data"]["files"]] == [str(base), str(dagger)]
+    assert card["data"]["samples"] == 120 and f"--data {base} {dagger} --out" in card["command"]
+    assert card["training"]["n_train"] + card["training"]["n_val"] == 120
