@@ -175,3 +175,26 @@ def test_mpc_refuses_bad_states():
     x[3] = np.nan
     with pytest.raises(InputError, match="non-finite values at indices \\[3\\]"):
         mpc.solve(x)
+
+
+@pytest.mark.parametrize("name", ["cartpole", "quadrotor"])
+def test_on_iteration_sees_every_nominal_and_exact_gains_match_the_solvers_pass(name):
+    from quattro_ros.control.ilqr import exact_gains
+    system = get_system(name)
+    T = 20
+    prob = problem_for(system, T)
+    settings = SolverSettings(horizon=T)
+    x0 = system.x_goal + np.random.default_rng(1).normal(scale=0.1, size=system.n)
+    U0 = np.tile(system.u_goal, (T, 1))
+    passes, seen = [], []
+    plain = solve(prob, x0, U0, settings)
+    res = solve(prob, x0, U0, settings, on_backward=lambda X, U, k, K: passes.append((X.copy(), k.copy(), K.copy())),
+                on_iteration=lambda p, X, U, mu: seen.append((X.copy(), U.copy(), mu)))
+    assert res.iterations == plain.iterations >= 2 and len(seen) == res.iterations == len(passes)
+    np.testing.assert_array_equal(res.U, plain.U)
+    for (X, U, mu), (Xb, k, K) in zip(seen, passes):
+        np.testing.assert_array_equal(X, Xb)        # the hook sees the nominal the iteration starts from
+        gains = exact_gains(prob, X, U, mu, settings)
+        assert gains is not None
+        np.testing.assert_allclose(gains[0], k, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(gains[1], K, rtol=1e-10, atol=1e-12)
