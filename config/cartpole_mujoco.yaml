@@ -3,7 +3,7 @@
 # last solve's derivatives, shifted (recycle_every: 1), is about 4x faster per iteration than
 # plain exact iLQR at the same closed-loop cost. iLQR-TF with the same recycling only ties it
 # offline (its inference costs about what the 30-step linearization it saves does) and is
-# slower in the realtime graph (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives").
+# no faster in the realtime graph (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives").
 # `-p solver:=ilqr_tf` runs iLQR-TF.
 /**/mpc_node:
   ros__parameters:

@@ -2,10 +2,10 @@
 # `quattro launch quadrotor -p derivatives:=mujoco` (or pass it as a second --params-file).
 # There the linearization is the expensive part, and consecutive MPC problems differ little:
 # exact iLQR that begins every solve with the last solve's derivatives, shifted
-# (recycle_every: 1), has the shortest solves in the realtime graph, at the same closed-loop
-# cost as plain exact iLQR. iLQR-TF with the same recycling (`-p solver:=ilqr_tf`) is faster
-# offline, above all on a moving reference such as the figure-eight, but its solves in the
-# MPC node took 4-6x their offline time (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives").
+# (recycle_every: 1), was fast in every realtime graph run, at the same closed-loop cost as
+# plain exact iLQR. iLQR-TF with the same recycling (`-p solver:=ilqr_tf`) is faster offline,
+# above all on a moving reference such as the figure-eight, but in the graph its solves took
+# 3.5x longer on DDS than on rclpy (BENCHMARKS.md, "iLQR-TF with MuJoCo derivatives").
 /**/mpc_node:
   ros__parameters:
     derivatives: mujoco
