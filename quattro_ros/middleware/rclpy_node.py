@@ -102,10 +102,23 @@ def init(argv=None) -> None:
 
 def shutdown() -> None:
     for context in list(_contexts.values()):
-        context.try_shutdown()
+        _shut_down(context.try_shutdown, context.ok)
     _contexts.clear()
     if rclpy.ok():
-        rclpy.shutdown()
+        _shut_down(rclpy.shutdown, rclpy.ok)
+        rclpy.uninstall_signal_handlers()     # rclpy.shutdown does it too, unless it raised
+
+
+def _shut_down(shut, still_ok) -> None:
+    """``shut()``, unless rclpy's own SIGINT handling got there first: it shuts the contexts down from its
+    own thread, and between an ``ok()`` and the shutdown call it may already have, so the call raises
+    (RCLError: rcl_shutdown already called). Seen under ros2 launch: a SIGINT during a solve killed
+    mpc_node with exit code 1."""
+    try:
+        shut()
+    except Exception:
+        if still_ok():
+            raise
 
 
 def _context_for(argv, domain_id):

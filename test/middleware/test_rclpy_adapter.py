@@ -203,3 +203,30 @@ def test_spin_once_takes_every_waiting_callback_in_batches(adapter):
     ex.ready = [[boom]]
     with pytest.raises(ValueError, match="callback failed"):
         node.spin_once(0.05)
+
+
+def test_shutdown_after_rclpys_own_sigint_shutdown_does_not_raise(adapter):
+    """rclpy's SIGINT handling shuts the context down from its own thread: between our ok() and our
+    shutdown() it may already have, and rclpy.shutdown then raises. That must not kill the node (it did,
+    exit code 1, under ros2 launch); a failure with the context still up must still raise."""
+    import rclpy
+    from quattro_ros.middleware import rclpy_node
+
+    class RCLError(RuntimeError):
+        pass
+
+    uninstalled = []
+    rclpy.uninstall_signal_handlers = lambda: uninstalled.append(True)
+
+    def shut_down_already():
+        rclpy._ok = False                  # what the signal thread did a moment ago
+        raise RCLError("failed to shutdown: rcl_shutdown already called on the given context")
+    rclpy._ok, rclpy.shutdown = True, shut_down_already
+    rclpy_node.shutdown()
+    assert uninstalled and not rclpy.ok()
+
+    def broken():
+        raise RCLError("some other failure")
+    rclpy._ok, rclpy.shutdown = True, broken
+    with pytest.raises(RCLError):
+        rclpy_node.shutdown()
