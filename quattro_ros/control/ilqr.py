@@ -263,6 +263,16 @@ def predict_gains(predictor, problem: Problem, X, k, K, p: int, budget_ms: float
     k[:T - p], K[:T - p] = tokens_to_gains(tokens, m, n)
 
 
+def regularized_backward(problem: Problem, A, B, X, U, reg: Regularization, k, K) -> bool:
+    """The full backward pass into k, K, raising ``reg.mu`` until it is positive definite; False if
+    it is not even at ``mu_max``."""
+    ok = backward(problem, A, B, X, U, reg.mu, 0, k, K)[0]
+    while not ok and not reg.at_max:
+        reg.increase()
+        ok = backward(problem, A, B, X, U, reg.mu, 0, k, K)[0]
+    return ok
+
+
 def exact_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K,
                settings: SolverSettings, timer: PhaseTimer, on_backward=None) -> Step | None:
     """One iteration of exact iLQR; None when no step size lowers the cost, or the backward
@@ -270,10 +280,7 @@ def exact_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regulariza
     with timer.phase("linearize"):
         jac.cover(X, U, jac.T)
     with timer.phase("backward"):
-        ok = backward(problem, jac.A, jac.B, X, U, reg.mu, 0, k, K)[0]
-        while not ok and not reg.at_max:
-            reg.increase()
-            ok = backward(problem, jac.A, jac.B, X, U, reg.mu, 0, k, K)[0]
+        ok = regularized_backward(problem, jac.A, jac.B, X, U, reg, k, K)
     if not ok:
         return None
     if on_backward is not None:
@@ -292,11 +299,7 @@ def exact_gains(problem: Problem, X, U, mu: float, settings: SolverSettings):
     k, K = np.zeros((T, m)), np.zeros((T, m, X.shape[1]))
     reg = Regularization(settings)
     reg.mu = mu
-    ok = backward(problem, A, B, X, U, reg.mu, 0, k, K)[0]
-    while not ok and not reg.at_max:
-        reg.increase()
-        ok = backward(problem, A, B, X, U, reg.mu, 0, k, K)[0]
-    return (k, K) if ok else None
+    return (k, K) if regularized_backward(problem, A, B, X, U, reg, k, K) else None
 
 
 def recycled_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K,

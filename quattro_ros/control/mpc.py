@@ -120,9 +120,12 @@ class MPCController:
             exact_first = s.tf_refresh_iterations      # a partial refresh: exact first, then predicted
         elif refresh:
             predictor = None
+        recycle = s.recycle_every > 0 and self._solves % s.recycle_every == 0
         shift = self._shift(t)
-        prior = self._jacobians.shifted(shift) if self._jacobians is not None and shift is not None else None
-        recycle = prior is not None and s.recycle_every > 0 and self._solves % s.recycle_every == 0
+        prior = None          # the last solve's derivatives, shifted: copied only for a solve that may use them
+        if (predictor is not None or recycle) and self._jacobians is not None and shift is not None:
+            prior = self._jacobians.shifted(shift)
+        recycle = recycle and prior is not None
         res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward, exact_first, prior,
                          recycled_first=recycle, on_iteration=on_iteration)
         solve_ms = (time.perf_counter() - start) * 1e3
