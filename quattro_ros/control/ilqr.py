@@ -33,9 +33,11 @@ where a freshly linearized iteration would.
 ``solve`` stops when the cost change passes ``SolverSettings.converged``
 (after an iLQR-TF step, only if the exact prompt's expected decrease passes
 it too: a prediction that moves the front of the horizon too little must not
-end a solve whose tail still shows a gap), after
-``max_iterations``, or when regularization exceeds ``mu_max`` without an
-accepted step.
+end a solve whose tail still shows a gap), when no step size lowers the cost
+but the backward pass expects no decrease worth the test and the best trial is
+within ``tolerance_abs`` (``unimproved``: the plan is at the optimum, where
+rounding decides whether a trial lowers the cost), after ``max_iterations``, or
+when regularization exceeds ``mu_max`` without an accepted step.
 """
 from __future__ import annotations
 
@@ -82,7 +84,7 @@ class ILQRResult:
     reason: str
     fallbacks: int = 0
     recycled_steps: int = 0       # fallbacks answered by recycled derivatives (no exact iteration)
-    recycled_first: bool = False  # the solve began with an accepted step on the prior's derivatives
+    recycled_first: bool = False  # the prior's derivatives answered the first iteration (step or stop)
     predicted_iterations: int = 0
     fallback_reasons: list = field(default_factory=list)
     timings_ms: dict = field(default_factory=lambda: {p: 0.0 for p in PHASES})
@@ -187,7 +189,7 @@ class Step:
     J: float
     # iLQR-TF: the exact prompt's own expected decrease passes the stopping test.
     tail_converged: bool = True
-    # iLQR-TF: no step size lowered the cost, which changed by less than tolerance_abs: keep the plan, stop.
+    # No step size lowered the cost, which changed by less than tolerance_abs: keep the plan, stop.
     at_optimum: bool = False
 
 
@@ -263,14 +265,27 @@ def predict_gains(predictor, problem: Problem, X, k, K, p: int, budget_ms: float
     k[:T - p], K[:T - p] = tokens_to_gains(tokens, m, n)
 
 
-def regularized_backward(problem: Problem, A, B, X, U, reg: Regularization, k, K) -> bool:
-    """The full backward pass into k, K, raising ``reg.mu`` until it is positive definite; False if
-    it is not even at ``mu_max``."""
-    ok = backward(problem, A, B, X, U, reg.mu, 0, k, K)[0]
+def regularized_backward(problem: Problem, A, B, X, U, reg: Regularization, k, K) -> tuple[bool, float]:
+    """The full backward pass into k, K, raising ``reg.mu`` until it is positive definite.
+
+    Returns (ok, expected decrease dV1 + dV2); ok is False if the pass is not positive definite
+    even at ``mu_max``."""
+    ok, dV1, dV2, _, _ = backward(problem, A, B, X, U, reg.mu, 0, k, K)
     while not ok and not reg.at_max:
         reg.increase()
-        ok = backward(problem, A, B, X, U, reg.mu, 0, k, K)[0]
-    return ok
+        ok, dV1, dV2, _, _ = backward(problem, A, B, X, U, reg.mu, 0, k, K)
+    return ok, dV1 + dV2
+
+
+def unimproved(settings: SolverSettings, X, U, J: float, expected: float, best: float) -> Step | None:
+    """The step after a line search that lowered nothing: the plan kept as optimal (``at_optimum``)
+    when the backward pass expected no decrease worth the stopping test and the best trial changed
+    the cost by at most ``tolerance_abs``, else None. At the optimum rounding decides whether a
+    trial lowers the cost, and that must not cost more passes (or, for exact iLQR, raise ``mu``
+    to its maximum)."""
+    if settings.converged(expected, J) and abs(best - J) <= settings.tolerance_abs:
+        return Step(X, U, J, at_optimum=True)
+    return None
 
 
 def exact_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K,
@@ -280,14 +295,14 @@ def exact_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regulariza
     with timer.phase("linearize"):
         jac.cover(X, U, jac.T)
     with timer.phase("backward"):
-        ok = regularized_backward(problem, jac.A, jac.B, X, U, reg, k, K)
+        ok, expected = regularized_backward(problem, jac.A, jac.B, X, U, reg, k, K)
     if not ok:
         return None
     if on_backward is not None:
         on_backward(X, U, k, K)
     with timer.phase("forward"):
         accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.alphas)
-    return Step(Xn, Un, Jn) if accepted else None
+    return Step(Xn, Un, Jn) if accepted else unimproved(settings, X, U, J, expected, Jn)
 
 
 def exact_gains(problem: Problem, X, U, mu: float, settings: SolverSettings):
@@ -299,7 +314,7 @@ def exact_gains(problem: Problem, X, U, mu: float, settings: SolverSettings):
     k, K = np.zeros((T, m)), np.zeros((T, m, X.shape[1]))
     reg = Regularization(settings)
     reg.mu = mu
-    return (k, K) if regularized_backward(problem, A, B, X, U, reg, k, K) else None
+    return (k, K) if regularized_backward(problem, A, B, X, U, reg, k, K)[0] else None
 
 
 def recycled_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K,
@@ -310,12 +325,12 @@ def recycled_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regular
     if not jac.known:
         return None
     with timer.phase("backward"):
-        ok = backward(problem, jac.A, jac.B, X, U, reg.mu, 0, k, K)[0]
+        ok, dV1, dV2, _, _ = backward(problem, jac.A, jac.B, X, U, reg.mu, 0, k, K)
     if not ok:
         return None
     with timer.phase("forward"):
         accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
-    return Step(Xn, Un, Jn) if accepted else None
+    return Step(Xn, Un, Jn) if accepted else unimproved(settings, X, U, J, dV1 + dV2, Jn)
 
 
 def tf_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K, predictor,
@@ -340,11 +355,11 @@ def tf_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularizatio
         accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
     if accepted:
         return Step(Xn, Un, Jn, tail_converged=tail_converged)
-    if tail_converged and abs(Jn - J) <= settings.tolerance_abs:
-        # At the optimum no step lowers the cost. A predicted step that changes it by less than
-        # the absolute tolerance, with the exact tail converged too, ends the solve (the paper's
-        # |J_new - J| < eps) instead of paying for an exact pass that could not do better.
-        return Step(X, U, J, at_optimum=True)
+    # At the optimum the predicted step ends the solve (the paper's |J_new - J| < eps) instead of
+    # paying for an exact pass that could not do better; the exact tail's test stands for the whole.
+    at_optimum = unimproved(settings, X, U, J, expected, Jn)
+    if at_optimum is not None:
+        return at_optimum
     return Fallback(f"no step size >= {settings.tf_min_alpha} lowered the cost with the predicted gains")
 
 
@@ -404,9 +419,6 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
                 result.recycled_steps += step is not None
             else:
                 result.predicted_iterations += 1
-                if step.at_optimum:
-                    result.converged, result.reason = True, "converged (predicted step within tolerance_abs)"
-                    break
         if step is None:
             step = exact_step(problem, jac, X, U, J, reg, k, K, settings, timer, on_backward)
         if step is None:
@@ -415,6 +427,9 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
                 break
             reg.increase()
             continue
+        if step.at_optimum:
+            result.converged, result.reason = True, "converged (no step lowered the cost; all within tolerance_abs)"
+            break
         dJ = J - step.J
         X, U, J = step.X, step.U, step.J
         jac.invalidate()

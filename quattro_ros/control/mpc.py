@@ -126,6 +126,10 @@ class MPCController:
         if (predictor is not None or recycle) and self._jacobians is not None and shift is not None:
             prior = self._jacobians.shifted(shift)
         recycle = recycle and prior is not None
+        if predictor is not None and s.recycle_every > 0 and prior is None:
+            # Predicted iterations linearize the prompt only, so without one exact iteration after a
+            # reset (or a gap) no later solve would have the whole horizon's derivatives to recycle.
+            exact_first = max(exact_first, 1)
         res = ilqr.solve(problem, x, self.warm_start(t), s, predictor, on_backward, exact_first, prior,
                          recycled_first=recycle, on_iteration=on_iteration)
         solve_ms = (time.perf_counter() - start) * 1e3

@@ -45,6 +45,8 @@ class SolverSettings:
     ``recycle_every``: every N-th MPC solve (0: never) begins with that same full backward pass
     on the last solve's derivatives, shifted by the elapsed steps, instead of a linearization;
     if no step size of at least ``tf_min_alpha`` takes it, the iteration linearizes as usual.
+    With iLQR-TF, a solve with nothing to recycle (the first, or the first after the warm start
+    was dropped) begins with one exact iteration, so that the next has every step's derivatives.
     For either solver: with costly derivatives (MuJoCo finite differences) consecutive MPC
     problems differ little, and a solve that recycles costs one backward and one forward pass.
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and

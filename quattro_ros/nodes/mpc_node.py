@@ -91,8 +91,8 @@ PARAMETERS = (
     Param("derivatives", "analytic", "Jacobians: analytic, fd or mujoco", read_only=True,
           choices=DERIVATIVES),
     Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
-    Param("record_path", "", "write per-solve timings to this .npz at exit ('' = off; the newest "
-          "RECORD_LIMIT solves are kept)", read_only=True),
+    Param("record_path", "", "write per-solve timings, iteration counts and costs to this .npz at exit "
+          "('' = off; the newest RECORD_LIMIT solves are kept)", read_only=True),
 )
 
 DIAGNOSTIC_WINDOW = 1000      # solves the diagnostics' percentiles are over
@@ -130,7 +130,8 @@ class MpcNode:
                       "reference_updates": 0}
         self.solve_ms, self.callback_ms = Ring(DIAGNOSTIC_WINDOW), Ring(DIAGNOSTIC_WINDOW)
         self.iterations = RunningMean()
-        self.record = Ring(RECORD_LIMIT, (4,)) if p["record_path"] else None   # t, solve, callback ms, iterations
+        # t, solve ms, callback ms, iterations, predicted iterations, fallbacks, recycled first step, cost
+        self.record = Ring(RECORD_LIMIT, (8,)) if p["record_path"] else None
         self.phase_sum = {}
         self.last = None
         self.last_solved = None            # (stamp, perf_counter) of the last state solved
@@ -332,7 +333,8 @@ class MpcNode:
         self.callback_ms.append(callback_ms)
         self.iterations.add(report.iterations)
         if self.record is not None:
-            self.record.append((t, report.solve_ms, callback_ms, report.iterations))
+            self.record.append((t, report.solve_ms, callback_ms, report.iterations, report.predicted_iterations,
+                                report.fallbacks, report.recycled_first, report.cost))
         for k, v in report.timings_ms.items():
             self.phase_sum[k] = self.phase_sum.get(k, 0.0) + v
 
@@ -395,6 +397,7 @@ class MpcNode:
         if path and self.record is not None:
             rows = self.record.values()
             np.savez(path, t=rows[:, 0], solve_ms=rows[:, 1], callback_ms=rows[:, 2], iterations=rows[:, 3],
+                     predicted_iterations=rows[:, 4], fallbacks=rows[:, 5], recycled_first=rows[:, 6], cost=rows[:, 7],
                      dropped=self.record.dropped)
         self.diag.publish_final(self.diagnostic_values)
         self.node.destroy()

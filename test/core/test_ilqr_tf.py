@@ -365,6 +365,53 @@ def test_the_mpc_recycles_at_the_start_of_every_nth_solve_only():
         SolverSettings(recycle_every=True)
 
 
+class AtOptimumPredictor:
+    """Predicts zero gains: at the goal, where the plan is optimal, they are right; away from it the
+    line search rejects them."""
+
+    name = "zeros"
+
+    def predict(self, x_err, prompt):
+        return np.zeros((x_err.shape[0] - 1 - prompt.shape[0], prompt.shape[1]))
+
+
+def test_after_a_reset_an_ilqr_tf_mpc_that_recycles_linearizes_once_and_recycles_again():
+    """Predicted iterations linearize the prompt only: without one exact iteration after a reset, a
+    plan at the optimum would never again have the whole horizon's derivatives to recycle."""
+    system = get_system("cartpole")
+    model = CountingModel(make_model(system))
+    mpc = MPCController(system, model, SolverSettings(solver="ilqr_tf", tf_refresh_every=0, recycle_every=1),
+                        predictor=AtOptimumPredictor())
+    x_goal = system.x_goal
+    for reset in (False, True):
+        if reset:
+            mpc.reset()
+        reports = []
+        for i in range(4):
+            model.linearized = 0
+            reports.append((mpc.solve(x_goal, i * system.dt), model.linearized))
+        first, n_first = reports[0]
+        assert not first.recycled_first and n_first == 30          # one exact iteration: the whole horizon
+        assert all(r.recycled_first and n == 0 and r.converged for r, n in reports[1:])
+
+
+@pytest.mark.parametrize("solver", ["ilqr", "ilqr_tf"])
+def test_a_solve_at_the_optimum_stops_at_once_without_raising_mu(solver):
+    """At the goal no step lowers the cost (rounding decides): the first iteration keeps the plan as
+    converged instead of raising the regularization to its maximum, for either solver."""
+    system, prob = cartpole_problem()
+    counted = Problem(CountingModel(prob.model), prob.cost, prob.Xref, prob.Uref, prob.u_min, prob.u_max)
+    predictor = AtOptimumPredictor() if solver == "ilqr_tf" else None
+    U0 = np.tile(system.u_goal, (30, 1))
+    res = solve(counted, system.x_goal, U0, SolverSettings(solver=solver), predictor)
+    assert res.converged and res.iterations == 1 and res.cost == 0.0
+    np.testing.assert_array_equal(res.U, U0)
+    assert res.reason.startswith("converged (no step lowered the cost")
+    # Away from it the exact pass expects a decrease: not a stop, the solve goes on to its optimum.
+    away = solve(prob, X0, U0, SolverSettings(solver=solver), predictor)
+    assert away.converged and away.iterations > 1 and away.cost < away.initial_cost
+
+
 def test_shifted_derivatives_move_one_step_per_elapsed_step_and_repeat_the_last():
     system = get_system("cartpole")
     A = np.random.default_rng(0).normal(size=(30, 4, 4))

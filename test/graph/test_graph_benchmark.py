@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from graph_helpers import MIDDLEWARES, fresh_domain
@@ -22,6 +23,11 @@ def test_graph_overhead_pairs_every_period(tmp_path, monkeypatch, monitor, middl
         assert math.isfinite(r[key]) and r[key] > 0, (key, r)
     assert r["round_trip_ms_p50"] > r["solve_ms_p50"]
     assert r["overhead_ms_p99"] >= r["overhead_ms_p50"]
+    # mpc_node's per-solve record: what each solve did, beside its timings (exact iLQR: nothing predicted).
+    rec = np.load(tmp_path / "mpc.npz")
+    assert len(rec["t"]) == len(rec["cost"]) >= 75
+    assert np.all(rec["iterations"] >= 1) and not rec["predicted_iterations"].any() and not rec["fallbacks"].any()
+    assert set(np.unique(rec["recycled_first"])) <= {0.0} and np.all(np.isfinite(rec["cost"]) & (rec["cost"] >= 0))
     # Without a monitor the simulator must not wait for a third subscriber (5 s start timeout).
     assert (tmp_path / "logs").is_dir()
     assert "starting anyway" not in "".join(p.read_text() for p in (tmp_path / "logs").glob("sim_node.*.log"))
