@@ -395,6 +395,7 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
     reg = Regularization(settings)
     result = ILQRResult(X, U, k, K, J, J, 0, False, "max_iterations", timings_ms=timer.ms, jacobians=jac)
 
+    confirm = False       # a predicted step passed the stopping test: the recycled pass must agree
     for it in range(settings.max_iterations):
         result.iterations = it + 1
         if use_tf and result.predicted_iterations >= settings.tf_max_predicted:
@@ -405,10 +406,14 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
         if on_iteration is not None:
             on_iteration(problem, X, U, reg.mu)
         predicted_now = use_tf and it >= exact_first
-        step = None
-        if it == 0 and recycled_first:
+        step, predicted = None, False
+        if (it == 0 and recycled_first) or confirm:
             step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer)
-            result.recycled_first = step is not None
+            result.recycled_first = result.recycled_first or (it == 0 and step is not None)
+            if confirm and step is not None and step.at_optimum:
+                result.converged, result.reason = True, "converged (predicted, confirmed by the recycled pass)"
+                break
+            confirm = False
         if step is None and predicted_now:
             step = tf_step(problem, jac, X, U, J, reg, k, K, predictor, settings, timer)
             if isinstance(step, Fallback):
@@ -419,6 +424,7 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
                 result.recycled_steps += step is not None
             else:
                 result.predicted_iterations += 1
+                predicted = True
         if step is None:
             step = exact_step(problem, jac, X, U, J, reg, k, K, settings, timer, on_backward)
         if step is None:
@@ -427,14 +433,20 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
                 break
             reg.increase()
             continue
-        if step.at_optimum:
+        # A predicted step that would end the solve may have stalled short of the optimum (the exact
+        # tail says nothing of the front): with tf_confirm the full pass on the derivatives at hand
+        # decides, one backward and one forward pass, nothing linearized.
+        confirm = predicted and settings.tf_confirm and jac.known
+        if step.at_optimum and not confirm:
             result.converged, result.reason = True, "converged (no step lowered the cost; all within tolerance_abs)"
             break
         dJ = J - step.J
         X, U, J = step.X, step.U, step.J
         jac.invalidate()
         reg.decrease()
-        if settings.converged(dJ, J) and step.tail_converged:
+        if not (settings.converged(dJ, J) and step.tail_converged):
+            confirm = False
+        elif not confirm:
             result.converged, result.reason = True, "converged"
             break
 

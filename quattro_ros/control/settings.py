@@ -49,6 +49,11 @@ class SolverSettings:
     was dropped) begins with one exact iteration, so that the next has every step's derivatives.
     For either solver: with costly derivatives (MuJoCo finite differences) consecutive MPC
     problems differ little, and a solve that recycles costs one backward and one forward pass.
+    ``tf_confirm``: a predicted step that passes the stopping test ends the solve only if the
+    full backward pass on the derivatives at hand (``ilqr.recycled_step``, nothing linearized)
+    expects no decrease worth the test either; otherwise its step is taken and the solve goes
+    on. Off, a predictor that stalls short of the optimum can end a solve there (what
+    ``tf_refresh_every`` repairs later, at the price of exact solves).
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
     the exact backward pass runs for that iteration (0 disables the budget).
     """
@@ -72,6 +77,7 @@ class SolverSettings:
     tf_refresh_iterations: int = 0
     tf_recycle: bool = True
     recycle_every: int = 0
+    tf_confirm: bool = False
     alphas: tuple = field(init=False, repr=False)
 
     def converged(self, dJ: float, J: float) -> bool:
@@ -117,8 +123,9 @@ class SolverSettings:
         if not isinstance(self.recycle_every, int) or isinstance(self.recycle_every, bool) \
                 or self.recycle_every < 0:
             raise InputError(f"recycle_every must be an integer >= 0, got {self.recycle_every!r}")
-        if not isinstance(self.tf_recycle, bool):
-            raise InputError(f"tf_recycle must be true or false, got {self.tf_recycle!r}")
+        for name in ("tf_recycle", "tf_confirm"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not 0 < self.tf_min_alpha <= 1:
             raise InputError(f"tf_min_alpha must be in (0, 1], got {self.tf_min_alpha!r}")
         self.alphas = tuple(0.5 ** i for i in range(self.line_search_steps))

@@ -80,6 +80,8 @@ PARAMETERS = (
           "iLQR-TF: exact iterations of a refresh solve (0 = the whole solve)", value_range=(0, 1000, 1)),
     Param("tf_recycle", _SOLVER.tf_recycle, "iLQR-TF: after a rejected prediction, try the derivatives already "
           "at hand before linearizing the whole horizon"),
+    Param("tf_confirm", _SOLVER.tf_confirm, "iLQR-TF: a predicted step ends a solve only if the full backward pass "
+          "on the derivatives at hand agrees (no linearization)"),
     Param("recycle_every", _SOLVER.recycle_every, "every N-th solve begins with the last solve's derivatives, "
           "shifted, instead of a linearization (0 = never; either solver)", value_range=(0, 1000000, 1)),
     Param("threads", 1, "threads of the MuJoCo finite differences (derivatives:=mujoco)", read_only=True,
@@ -122,7 +124,7 @@ class MpcNode:
                                    predictor_budget_ms=p["predictor_budget_ms"], threads=p["threads"],
                                    tf_refresh_every=p["tf_refresh_every"],
                                    tf_refresh_iterations=p["tf_refresh_iterations"], tf_recycle=p["tf_recycle"],
-                                   recycle_every=p["recycle_every"])
+                                   recycle_every=p["recycle_every"], tf_confirm=p["tf_confirm"])
         self.label = topics.COMMAND_LABELS[self.system.name]
         self.rejections = Rejections(log)
         self.stats = {"solves": 0, "stale_states": 0, "solve_errors": 0, "warm_start_resets": 0, "fallbacks": 0,
@@ -235,7 +237,7 @@ class MpcNode:
         if backend is not None and backend not in list_backends():
             return False, f"unknown inference_backend '{backend}'; available: {', '.join(list_backends())}"
         settings = {k: changes[k] for k in ("max_iterations", "tolerance", "predictor_budget_ms", "tf_refresh_every",
-                                               "tf_refresh_iterations", "tf_recycle", "recycle_every")
+                                               "tf_refresh_iterations", "tf_recycle", "recycle_every", "tf_confirm")
                     if k in changes}
         try:
             new_settings = self.mpc.settings.replace(**settings) if settings else None

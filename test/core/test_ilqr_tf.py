@@ -412,6 +412,40 @@ def test_a_solve_at_the_optimum_stops_at_once_without_raising_mu(solver):
     assert away.converged and away.iterations > 1 and away.cost < away.initial_cost
 
 
+class TimidPredictor(OraclePredictor):
+    """The exact gains with the feed-forward term shrunk: every predicted step lowers the cost a little,
+    by less than the stopping test, far from the optimum."""
+
+    name = "timid"
+
+    def predict(self, x_err, prompt):
+        tokens = super().predict(x_err, prompt)
+        tokens[:, :self.problem.model.m] *= 1e-4
+        return tokens
+
+
+@pytest.mark.parametrize("confirm", [False, True])
+def test_tf_confirm_keeps_a_stalled_prediction_from_ending_the_solve(confirm):
+    system, prob = cartpole_problem()
+    exact = solve(prob, X0, np.zeros((30, 1)), SolverSettings(solver="ilqr"))
+    predictor = TimidPredictor(prob, 5)
+
+    def on_iteration(problem, X, U, mu):
+        prob.model_U = U                        # the oracle's nominal inputs
+
+    # Cover the whole horizon once (an exact first iteration), as an MPC solve that recycles does.
+    res = solve(prob, X0, np.zeros((30, 1)), SolverSettings(solver="ilqr_tf", tf_confirm=confirm, prompt_len=5,
+                                                             tf_max_predicted=10, max_iterations=30),
+                predictor, exact_first=1, on_iteration=on_iteration)
+    assert res.converged and res.predicted_iterations >= 1
+    if confirm:
+        assert res.cost <= exact.cost * (1 + 1e-4), (res.cost, exact.cost, res.reason)
+    else:
+        assert res.cost > exact.cost * 1.01, (res.cost, exact.cost)    # stalled where the prediction stopped
+    with pytest.raises(Exception, match="tf_confirm"):
+        SolverSettings(tf_confirm=1)
+
+
 def test_shifted_derivatives_move_one_step_per_elapsed_step_and_repeat_the_last():
     system = get_system("cartpole")
     A = np.random.default_rng(0).normal(size=(30, 4, 4))
