@@ -11,3 +11,4 @@
     solver: ilqr
     recycle_every: 1
     tf_refresh_every: 0
+    tf_confirm: true

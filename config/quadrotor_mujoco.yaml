@@ -13,3 +13,4 @@
     recycle_every: 1
     model_path: models/quadrotor_small       # for -p solver:=ilqr_tf: half the paper config's inference time
     tf_refresh_every: 0                      # iLQR-TF: recycling pulls the plan back instead
+    tf_confirm: true                         # iLQR-TF: a predicted stop is checked on the derivatives at hand
