@@ -19,6 +19,7 @@ import numpy as np
 from quattro_ros.control.predictor import PredictorError
 from quattro_ros.inference.base import PredictorBase, load_model
 from quattro_ros.inference.fpga_layout import FpgaError, dims_from_model, flatten_weights
+from quattro_ros.inference.fpga_params import DEFAULT_FIXED
 from quattro_ros.inference.fpga_transports import TRANSPORTS
 
 
@@ -31,7 +32,7 @@ class FpgaBackend(PredictorBase):
       fpga_transport   alias of ``transport`` (the ROS parameter's name)
       model            an in-memory ``GainTransformer`` instead of ``model_path``
       number_type      "float" (default) or "fixed": the kernel's arithmetic
-      fixed_width, fixed_int_bits   W and I of ap_fixed<W, I> (default 16, 6)
+      fixed_width, fixed_int_bits   W and I of ap_fixed<W, I> (default 12, 5, as the node's)
       threads          torch intra-op threads for the CPU part (default 1)
       cosim:  par, par_out (the kernel's parallelism: par input columns times
               par_out outputs per cycle in every linear layer; default 16 x 1),
@@ -49,7 +50,8 @@ class FpgaBackend(PredictorBase):
 
     def __init__(self, model_path=None, expect: dict | None = None, transport: str = "cosim", *,
                  fpga_transport: str | None = None, model=None, number_type: str = "float",
-                 fixed_width: int = 16, fixed_int_bits: int = 6, threads: int = 1, **transport_options):
+                 fixed_width: int = DEFAULT_FIXED[0], fixed_int_bits: int = DEFAULT_FIXED[1], threads: int = 1,
+                 **transport_options):
         import torch
 
         self._torch = torch

@@ -8,13 +8,17 @@ transport uses which option is the transport's business
 """
 from __future__ import annotations
 
+# ap_fixed<W, I> of the fixed-point kernel unless told: the narrowest width that keeps iLQR-TF's
+# quality (quattro bench fpga).
+DEFAULT_FIXED = (12, 5)
+
 # (ROS parameter, default, description, choices, value_range, FpgaBackend keyword)
 FPGA_PARAMETERS = (
     ("fpga_number_type", "float", "fpga kernel arithmetic: float, or fixed = ap_fixed<fpga_fixed_width, "
      "fpga_fixed_int_bits> (the emulate transport needs fixed)", ("float", "fixed"), None, "number_type"),
-    # 12, 5: the narrowest width that keeps iLQR-TF's quality (quattro bench fpga).
-    ("fpga_fixed_width", 12, "W of ap_fixed<W, I> (fpga_number_type fixed)", None, (2, 64, 1), "fixed_width"),
-    ("fpga_fixed_int_bits", 5, "I of ap_fixed<W, I>, 0 < I < W", None, (1, 63, 1), "fixed_int_bits"),
+    ("fpga_fixed_width", DEFAULT_FIXED[0], "W of ap_fixed<W, I> (fpga_number_type fixed)", None, (2, 64, 1),
+     "fixed_width"),
+    ("fpga_fixed_int_bits", DEFAULT_FIXED[1], "I of ap_fixed<W, I>, 0 < I < W", None, (1, 63, 1), "fixed_int_bits"),
     ("fpga_par", 16, "kernel parallelism (cosim build): input columns per cycle of every linear layer; "
      "must divide d_model and d_ff", None, (1, 1024, 1), "par"),
     ("fpga_par_out", 1, "kernel parallelism (cosim build): outputs per cycle of every linear layer; "

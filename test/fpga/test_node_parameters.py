@@ -131,3 +131,17 @@ def test_parameters_are_declared_with_ranges_and_choices():
     assert backend_options({"fpga_transport": "xrt", "fpga_xclbin": "/k.xclbin"}) == {
         "fpga_transport": "xrt", "number_type": "float", "fixed_width": 12, "fixed_int_bits": 5, "par": 16,
         "par_out": 1, "xclbin": "/k.xclbin"}
+
+
+def test_the_backend_and_the_node_default_to_the_same_fixed_point_width():
+    """``FpgaBackend(number_type="fixed")`` from Python and ``fpga_number_type:=fixed`` on the node run the
+    same ap_fixed<W, I> unless told otherwise."""
+    import inspect
+
+    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.nodes.mpc_node import PARAMETERS
+
+    declared = {p.name: p.default for p in PARAMETERS}
+    signature = inspect.signature(FpgaBackend.__init__).parameters
+    assert (signature["fixed_width"].default, signature["fixed_int_bits"].default) == (
+        declared["fpga_fixed_width"], declared["fpga_fixed_int_bits"]) == (12, 5)
