@@ -318,16 +318,20 @@ def exact_gains(problem: Problem, X, U, mu: float, settings: SolverSettings):
 
 
 def recycled_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K,
-                  settings: SolverSettings, timer: PhaseTimer) -> Step | None:
+                  settings: SolverSettings, timer: PhaseTimer, confirming: bool = False) -> Step | None:
     """The full backward pass on the newest derivatives of each step (``Jacobians.known``), no new
     linearization; None when there are none, the pass is not positive definite, or no step size of
-    at least ``tf_min_alpha`` lowers the cost (a tiny step of a stale model must not end a solve)."""
+    at least ``tf_min_alpha`` lowers the cost (a tiny step of a stale model must not end a solve).
+    ``confirming``: when the pass expects no decrease worth the stopping test, the plan is kept as
+    optimal (``at_optimum``) without a forward pass."""
     if not jac.known:
         return None
     with timer.phase("backward"):
         ok, dV1, dV2, _, _ = backward(problem, jac.A, jac.B, X, U, reg.mu, 0, k, K)
     if not ok:
         return None
+    if confirming and settings.converged(dV1 + dV2, J):
+        return Step(X, U, J, at_optimum=True)
     with timer.phase("forward"):
         accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
     return Step(Xn, Un, Jn) if accepted else unimproved(settings, X, U, J, dV1 + dV2, Jn)
@@ -408,9 +412,11 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
         predicted_now = use_tf and it >= exact_first
         step, predicted = None, False
         if (it == 0 and recycled_first) or confirm:
-            step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer)
+            step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer, confirming=confirm)
             result.recycled_first = result.recycled_first or (it == 0 and step is not None)
             if confirm and step is not None and step.at_optimum:
+                # A check, not an iteration: no step was taken (its backward pass is in the solve's time).
+                result.iterations = it
                 result.converged, result.reason = True, "converged (predicted, confirmed by the recycled pass)"
                 break
             confirm = False

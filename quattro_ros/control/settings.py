@@ -51,8 +51,8 @@ class SolverSettings:
     problems differ little, and a solve that recycles costs one backward and one forward pass.
     ``tf_confirm``: a predicted step that passes the stopping test ends the solve only if the
     full backward pass on the derivatives at hand (``ilqr.recycled_step``, nothing linearized)
-    expects no decrease worth the test either; otherwise its step is taken and the solve goes
-    on. Off, a predictor that stalls short of the optimum can end a solve there (what
+    expects no decrease worth the test either (then no forward pass runs); otherwise its step is
+    taken and the solve goes on. Off, a predictor that stalls short of the optimum can end a solve there (what
     ``tf_refresh_every`` repairs later, at the price of exact solves).
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
     the exact backward pass runs for that iteration (0 disables the budget).

@@ -446,6 +446,21 @@ def test_tf_confirm_keeps_a_stalled_prediction_from_ending_the_solve(confirm):
         SolverSettings(tf_confirm=1)
 
 
+def test_a_confirmed_stop_costs_one_backward_pass_and_no_iteration():
+    """At the goal the predicted step keeps the plan; with tf_confirm the full pass on the prior's
+    derivatives agrees, and the solve stops with nothing more linearized and no step counted."""
+    system, prob, counted = _counting_problem()
+    U0 = np.tile(system.u_goal, (30, 1))
+    exact = solve(prob, system.x_goal, U0, SolverSettings(solver="ilqr"))
+    rollouts = []
+    counted.model.rollout_feedback = lambda *a: rollouts.append(1) or prob.model.rollout_feedback(*a)
+    res = solve(counted, system.x_goal, U0, SolverSettings(solver="ilqr_tf", tf_confirm=True, prompt_len=5),
+                AtOptimumPredictor(), prior=exact.jacobians.shifted(0))
+    assert res.converged and res.reason == "converged (predicted, confirmed by the recycled pass)"
+    assert (res.iterations, res.predicted_iterations, counted.model.linearized) == (1, 1, 5)
+    assert len(rollouts) == len(SolverSettings().tf_alphas)     # the predicted step's line search only
+
+
 def test_shifted_derivatives_move_one_step_per_elapsed_step_and_repeat_the_last():
     system = get_system("cartpole")
     A = np.random.default_rng(0).normal(size=(30, 4, 4))
