@@ -441,7 +441,7 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
             continue
         # A predicted step that would end the solve may have stalled short of the optimum (the exact
         # tail says nothing of the front): with tf_confirm the full pass on the derivatives at hand
-        # decides, one backward and one forward pass, nothing linearized.
+        # decides, nothing linearized (a forward pass only if it expects more decrease).
         confirm = predicted and settings.tf_confirm and jac.known
         if step.at_optimum and not confirm:
             result.converged, result.reason = True, "converged (no step lowered the cost; all within tolerance_abs)"
