@@ -156,9 +156,9 @@ def _duration(args) -> float:
 
 
 PARTS = ("overhead", "sustained", "mujoco", "launch")
-# MuJoCo derivatives, per system at its own rate: the overlay's default (exact iLQR recycling derivatives at
-# every solve), iLQR-TF with its best recycling period for that system, and plain exact iLQR. Every row names
-# its solver and recycling itself, so a row stays what it says when the overlay changes.
+# MuJoCo derivatives, per system at its own rate: exact iLQR and iLQR-TF, each recycling derivatives at every
+# solve, and plain exact iLQR. Every row names its solver and recycling itself, so a row stays what it says
+# when the overlay's default solver changes.
 MUJOCO_RUNS = (("cartpole", "ilqr", ["recycle_every:=1"]), ("cartpole", "ilqr_tf", ["recycle_every:=1"]),
                ("cartpole", "ilqr", ["recycle_every:=0"]),
                ("quadrotor", "ilqr", ["recycle_every:=1"]), ("quadrotor", "ilqr_tf", ["recycle_every:=1"]),
@@ -284,8 +284,8 @@ def markdown(parts: dict, mws) -> str:
         p = parts["mujoco"]
         body += (f"\n\nMuJoCo finite-difference derivatives (`-p derivatives:=mujoco`, which reads "
                  f"`config/<system>_mujoco.yaml`), realtime at each system's own rate, {p[0]['duration_s']:g} s "
-                 "each: the overlay's default (exact iLQR recycling the last solve's derivatives at every solve), "
-                 "iLQR-TF with its best recycling period for the system, and plain exact iLQR (`-p` gives each "
+                 "each: exact iLQR and iLQR-TF, each recycling the last solve's derivatives at every solve "
+                 "(iLQR-TF with the overlay's `tf_confirm: true`), and plain exact iLQR (`-p` gives each "
                  "row's settings):\n\n" + sustained_table(p)
                  + "\n\n" + stamp_line(p))
     if "launch" in parts:

@@ -22,13 +22,15 @@ def test_no_overlay_for_analytic_derivatives_or_without_a_params_file():
     assert params_files(g.argv("mpc_node")) == []
 
 
-def test_the_quadrotor_overlay_recycles_and_keeps_the_fast_model_for_ilqr_tf():
+def test_the_overlays_run_ilqr_tf_recycling_and_confirming_and_the_quadrotor_its_fast_model():
     from quattro_ros.middleware.ros_args import load_params_file
     from quattro_ros.paths import data_dir
-    values = {}
-    for _pattern, params in load_params_file(str(data_dir("config") / "quadrotor_mujoco.yaml")):
-        values.update(params)
-    assert values["solver"] == "ilqr" and values["derivatives"] == "mujoco" and values["recycle_every"] == 1
+    for system in ("cartpole", "quadrotor"):
+        values = {}
+        for _pattern, params in load_params_file(str(data_dir("config") / f"{system}_mujoco.yaml")):
+            values.update(params)
+        assert values["solver"] == "ilqr_tf" and values["derivatives"] == "mujoco", system
+        assert values["recycle_every"] == 1 and values["tf_confirm"] is True and values["tf_refresh_every"] == 0
     assert values["model_path"] == "models/quadrotor_small"
 
 
