@@ -19,10 +19,17 @@ identical results.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import re
+import sys
 from typing import Callable, Iterable, Iterator
 
 EXECUTORS = ("local", "ray")
+LOOPBACK = "127.0.0.1"
+# Ray's own switch for a single-machine Ray: off, Ray binds and talks on 127.0.0.1, where by default it
+# uses the host's network address even for a Ray of one process tree. Ray reads it when it is imported,
+# and the processes it starts inherit it.
+RAY_LOCAL_ONLY = ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 RAY_INSTALL = "pip install -e '.[ray]' (or pip install 'ray[default]')"
 _ADDRESS = re.compile(r"(?:ray://)?(?:[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\]):(\d{1,5})")
 
@@ -86,6 +93,8 @@ class RayExecutor(_Executor):
     name = "ray"
 
     def __init__(self, workers: int, address: str | None = None, cpus_per_job: float = 1):
+        if address is None and "ray" not in sys.modules:
+            os.environ.setdefault(*RAY_LOCAL_ONLY)      # the local Ray stays on loopback
         try:
             import ray
         except ImportError as exc:

@@ -6,7 +6,7 @@ import pytest
 
 from quattro_ros.cli import main
 from quattro_ros.tools.collect import collect_jobs, make_starts, run_jobs
-from quattro_ros.tools.executors import ExecutorError, check_address, make_executor
+from quattro_ros.tools.executors import LOOPBACK, ExecutorError, check_address, make_executor
 
 
 def tiny_jobs():
@@ -49,6 +49,24 @@ def test_unknown_executor_and_misplaced_address():
 def test_bad_addresses_are_refused_before_ray_is_asked(address):
     with pytest.raises(ExecutorError, match="expected auto, host:port"):
         check_address(address)
+
+
+def test_the_ray_an_executor_starts_for_itself_stays_on_loopback():
+    """Left to itself Ray's processes talk to each other over the host's network address; this one must
+    not send a byte anywhere but 127.0.0.1."""
+    ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
+    with make_executor("ray", 1):
+        assert {node["NodeManagerAddress"] for node in ray.nodes()} == {LOOPBACK}
+    assert not ray.is_initialized()
+
+
+def test_the_tests_ray_stays_on_loopback_too():
+    ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
+    ray.init(address="local", num_cpus=1, include_dashboard=False, logging_level="warning")
+    try:
+        assert {node["NodeManagerAddress"] for node in ray.nodes()} == {LOOPBACK}
+    finally:
+        ray.shutdown()
 
 
 @pytest.mark.parametrize("address", [None, "auto", "127.0.0.1:6379", "ray://head-node.lab:10001", "[::1]:6379"])
