@@ -99,6 +99,9 @@ PARAMETERS = (
 
 DIAGNOSTIC_WINDOW = 1000      # solves the diagnostics' percentiles are over
 RECORD_LIMIT = 1_000_000      # solves kept for record_path (about 3 h at 100 Hz): a node must not grow
+# What record_path holds per solve, one column each, in this order.
+RECORD_FIELDS = ("t", "solve_ms", "callback_ms", "iterations", "predicted_iterations", "fallbacks",
+                 "recycled_first", "cost")
 DELAY_WINDOW = 1000           # states over which the smallest publication -> take delay is tracked
 
 
@@ -132,8 +135,7 @@ class MpcNode:
                       "reference_updates": 0}
         self.solve_ms, self.callback_ms = Ring(DIAGNOSTIC_WINDOW), Ring(DIAGNOSTIC_WINDOW)
         self.iterations = RunningMean()
-        # t, solve ms, callback ms, iterations, predicted iterations, fallbacks, recycled first step, cost
-        self.record = Ring(RECORD_LIMIT, (8,)) if p["record_path"] else None
+        self.record = Ring(RECORD_LIMIT, (len(RECORD_FIELDS),)) if p["record_path"] else None
         self.phase_sum = {}
         self.last = None
         self.last_solved = None            # (stamp, perf_counter) of the last state solved
@@ -334,7 +336,7 @@ class MpcNode:
         self.solve_ms.append(report.solve_ms)
         self.callback_ms.append(callback_ms)
         self.iterations.add(report.iterations)
-        if self.record is not None:
+        if self.record is not None:        # in RECORD_FIELDS' order
             self.record.append((t, report.solve_ms, callback_ms, report.iterations, report.predicted_iterations,
                                 report.fallbacks, report.recycled_first, report.cost))
         for k, v in report.timings_ms.items():
@@ -398,9 +400,7 @@ class MpcNode:
         path = self.node.get_parameter("record_path")
         if path and self.record is not None:
             rows = self.record.values()
-            np.savez(path, t=rows[:, 0], solve_ms=rows[:, 1], callback_ms=rows[:, 2], iterations=rows[:, 3],
-                     predicted_iterations=rows[:, 4], fallbacks=rows[:, 5], recycled_first=rows[:, 6], cost=rows[:, 7],
-                     dropped=self.record.dropped)
+            np.savez(path, **{name: rows[:, i] for i, name in enumerate(RECORD_FIELDS)}, dropped=self.record.dropped)
         self.diag.publish_final(self.diagnostic_values)
         self.node.destroy()
 

@@ -25,7 +25,6 @@ import sys
 from typing import Callable, Iterable, Iterator
 
 EXECUTORS = ("local", "ray")
-LOOPBACK = "127.0.0.1"
 # Ray's own switch for a single-machine Ray: off, Ray binds and talks on 127.0.0.1, where by default it
 # uses the host's network address even for a Ray of one process tree. Ray reads it when it is imported,
 # and the processes it starts inherit it.

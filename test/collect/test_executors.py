@@ -6,7 +6,9 @@ import pytest
 
 from quattro_ros.cli import main
 from quattro_ros.tools.collect import collect_jobs, make_starts, run_jobs
-from quattro_ros.tools.executors import LOOPBACK, ExecutorError, check_address, make_executor
+from quattro_ros.tools.executors import ExecutorError, check_address, make_executor
+
+LOOPBACK = "127.0.0.1"
 
 
 def tiny_jobs():
