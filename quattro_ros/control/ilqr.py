@@ -369,7 +369,7 @@ def tf_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularizatio
 
 def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSettings,
           predictor=None, on_backward=None, exact_first: int = 0, prior=None,
-          recycled_first: bool = False, on_iteration=None) -> ILQRResult:
+          recycled_first: bool = False, on_iteration=None, X0=None) -> ILQRResult:
     """Run iLQR (``predictor is None`` or ``settings.solver == 'ilqr'``) or iLQR-TF from (x0, U0).
 
     ``exact_first``: with iLQR-TF, the first ``exact_first`` iterations are exact (a partial
@@ -385,13 +385,15 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
     ``prior``: (A, B) of an earlier solve for this horizon (``ILQRResult.jacobians.shifted``), which
     ``recycled_step`` may use after a rejected prediction, and, with ``recycled_first``, as the
     solve's first iteration (either solver). Otherwise exact iLQR never uses it.
+
+    ``X0``: the rollout of U0 from x0, when the caller already has it.
     """
     T, m = U0.shape
     n = x0.shape[0]
     timer = PhaseTimer()
     with timer.phase("forward"):
         U = np.ascontiguousarray(U0, dtype=np.float64).copy()
-        X = problem.model.rollout(x0, U)
+        X = problem.model.rollout(x0, U) if X0 is None else np.array(X0, dtype=np.float64)
         J = evaluate(problem, X, U)
     use_tf = predictor is not None and settings.solver == "ilqr_tf"
     jac = Jacobians(problem.model, T, prior if use_tf or recycled_first else None)

@@ -97,11 +97,18 @@ PARAMETERS = (
           "('' = off; the newest RECORD_LIMIT solves are kept)", read_only=True),
 )
 
+# The parameters that are SolverSettings fields of the same name (settable while running).
+SOLVER_PARAMETERS = ("max_iterations", "tolerance", "predictor_budget_ms", "tf_refresh_every", "tf_refresh_iterations",
+                     "tf_recycle", "recycle_every", "tf_confirm")
 DIAGNOSTIC_WINDOW = 1000      # solves the diagnostics' percentiles are over
+# More than this share of the window's solves over the control period is a warning: in realtime those answers
+# come a period or more late, and on the quadrotor's figure-eight with MuJoCo derivatives such runs were the ones
+# that lost the reference, or the vehicle (BENCHMARKS.md, ROS graph).
+LATE_SHARE_WARN = 0.05
 RECORD_LIMIT = 1_000_000      # solves kept for record_path (about 3 h at 100 Hz): a node must not grow
 # What record_path holds per solve, one column each, in this order.
 RECORD_FIELDS = ("t", "solve_ms", "callback_ms", "iterations", "predicted_iterations", "fallbacks",
-                 "recycled_first", "cost")
+                 "recycled_first", "lqr_start", "cost")
 DELAY_WINDOW = 1000           # states over which the smallest publication -> take delay is tracked
 
 
@@ -122,16 +129,12 @@ class MpcNode:
         self.derivatives = p["derivatives"]
         self.mpc, notes = make_mpc(self.system, "ilqr", self.derivatives, horizon=p["horizon"] or None,
                                    prompt_len=p["prompt_len"] or None, reference=make_reference(
-                                       self.system, p["reference"]),
-                                   max_iterations=p["max_iterations"], tolerance=p["tolerance"],
-                                   predictor_budget_ms=p["predictor_budget_ms"], threads=p["threads"],
-                                   tf_refresh_every=p["tf_refresh_every"],
-                                   tf_refresh_iterations=p["tf_refresh_iterations"], tf_recycle=p["tf_recycle"],
-                                   recycle_every=p["recycle_every"], tf_confirm=p["tf_confirm"])
+                                       self.system, p["reference"]), threads=p["threads"],
+                                   **{name: p[name] for name in SOLVER_PARAMETERS})
         self.label = topics.COMMAND_LABELS[self.system.name]
         self.rejections = Rejections(log)
         self.stats = {"solves": 0, "stale_states": 0, "solve_errors": 0, "warm_start_resets": 0, "fallbacks": 0,
-                      "recycled_steps": 0, "recycled_first": 0, "predicted_iterations": 0, "swaps": 0, "load_failures": 0,
+                      "recycled_steps": 0, "recycled_first": 0, "lqr_starts": 0, "predicted_iterations": 0, "swaps": 0, "load_failures": 0,
                       "reference_updates": 0}
         self.solve_ms, self.callback_ms = Ring(DIAGNOSTIC_WINDOW), Ring(DIAGNOSTIC_WINDOW)
         self.iterations = RunningMean()
@@ -168,6 +171,7 @@ class MpcNode:
         self.reset_pending = False
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, input_qos(qos.RESET))
         rate = p["rate_hz"]
+        self.period_ms = 1e3 / rate if rate > 0 else 1e3 * self.system.control_period
         if rate > 0:
             self.node.create_timer(1.0 / rate, self.on_timer)
         # Subscribing to state last: a matched state subscription means "warmed up and ready".
@@ -238,9 +242,7 @@ class MpcNode:
         backend = changes.get("inference_backend")
         if backend is not None and backend not in list_backends():
             return False, f"unknown inference_backend '{backend}'; available: {', '.join(list_backends())}"
-        settings = {k: changes[k] for k in ("max_iterations", "tolerance", "predictor_budget_ms", "tf_refresh_every",
-                                               "tf_refresh_iterations", "tf_recycle", "recycle_every", "tf_confirm")
-                    if k in changes}
+        settings = {k: changes[k] for k in SOLVER_PARAMETERS if k in changes}
         try:
             new_settings = self.mpc.settings.replace(**settings) if settings else None
             reference = make_reference(self.system, changes["reference"]) if "reference" in changes else None
@@ -332,13 +334,14 @@ class MpcNode:
         self.stats["fallbacks"] += report.fallbacks
         self.stats["recycled_steps"] += report.recycled_steps
         self.stats["recycled_first"] += report.recycled_first
+        self.stats["lqr_starts"] += report.lqr_start
         self.stats["predicted_iterations"] += report.predicted_iterations
         self.solve_ms.append(report.solve_ms)
         self.callback_ms.append(callback_ms)
         self.iterations.add(report.iterations)
         if self.record is not None:        # in RECORD_FIELDS' order
             self.record.append((t, report.solve_ms, callback_ms, report.iterations, report.predicted_iterations,
-                                report.fallbacks, report.recycled_first, report.cost))
+                                report.fallbacks, report.recycled_first, report.lqr_start, report.cost))
         for k, v in report.timings_ms.items():
             self.phase_sum[k] = self.phase_sum.get(k, 0.0) + v
 
@@ -367,8 +370,11 @@ class MpcNode:
             values["backend_error"] = self.backend_error
         if self.notes:
             values["notes"] = "; ".join(self.notes)
-        for k, v in percentiles(self.solve_ms.values()).items():
+        solve_ms = self.solve_ms.values()
+        for k, v in percentiles(solve_ms).items():
             values[f"solve_ms_{k}"] = f"{v:.4f}"
+        late = int(np.count_nonzero(solve_ms > self.period_ms))
+        values["solves_over_period"] = late
         for k, v in percentiles(self.callback_ms.values()).items():
             values[f"callback_ms_{k}"] = f"{v:.4f}"
         if self.iterations.count:
@@ -385,6 +391,10 @@ class MpcNode:
         elif self.stats["stale_states"] or self.stats["solve_errors"]:
             level, message = cv.WARN, (f"{self.stats['stale_states']} stale states and {self.stats['solve_errors']} "
                                        f"failed solves left unanswered (the blender's LQR acted)")
+        elif late > LATE_SHARE_WARN * solve_ms.size:
+            level, message = cv.WARN, (f"{late} of the last {solve_ms.size} solves took longer than the "
+                                       f"{self.period_ms:g} ms control period: in realtime their answers come late "
+                                       "(lower max_iterations, add threads, or run lockstep)")
         return values, level, message
 
     def run(self) -> None:

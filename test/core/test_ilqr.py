@@ -166,6 +166,59 @@ def test_bad_settings_are_refused_with_the_reason(kwargs, match):
         SolverSettings(**kwargs)
 
 
+def test_an_unfinished_plan_worse_than_the_lqr_plan_is_dropped_for_it():
+    """After an unconverged solve the next starts from the cheaper of the shifted plan and the LQR plan, so
+    one-iteration solves cannot drift from a bad plan (all rotors off) that the plant has left behind."""
+    from quattro_ros.control import ilqr
+    system = get_system("quadrotor")
+    x = system.x_goal.copy()
+    x[0] += 0.3
+    results = {}
+    for guard in (True, False):
+        mpc = MPCController(system, make_model(system), SolverSettings(horizon=50, prompt_len=1, max_iterations=1))
+        first = mpc.solve(x, 0.0)
+        assert not first.converged and first.lqr_start      # a cold start: the LQR plan beats hover thrust here
+        mpc._U = np.zeros_like(mpc._U)                        # an unfinished plan gone bad: rotors off
+        if not guard:
+            mpc._finished = True                              # pretend it finished: the old behaviour
+        report = mpc.solve(x, system.dt)
+        Xref = mpc.reference.sample(system.dt, system.dt, 51)
+        prob = Problem(mpc.model, mpc.cost, Xref, np.tile(system.u_goal, (50, 1)), system.u_min, system.u_max)
+        X_lqr, U_lqr = mpc.lqr_plan(x, Xref)
+        np.testing.assert_allclose(X_lqr, mpc.model.rollout(x, U_lqr), rtol=1e-12, atol=1e-12)
+        results[guard] = (report, ilqr.evaluate(prob, X_lqr, U_lqr))
+    report, J_lqr = results[True]
+    assert report.lqr_start and report.cost <= J_lqr
+    stale, _ = results[False]
+    assert not stale.lqr_start and stale.cost > 2 * J_lqr
+
+
+def test_a_finished_plan_is_kept_without_looking_at_the_lqr_plan():
+    system = get_system("cartpole")
+    mpc = MPCController(system, make_model(system), SolverSettings(max_iterations=50))
+    calls = []
+    plan = mpc.lqr_plan
+    mpc.lqr_plan = lambda *a: calls.append(1) or plan(*a)
+    first = mpc.solve(np.array([0.1, 0.0, 0.2, 0.0]), 0.0)
+    assert first.converged and calls == [1]                # the cold start compares
+    second = mpc.solve(first.X[1], system.dt)
+    assert not second.lqr_start and calls == [1]           # a finished plan is trusted as it is
+
+
+def test_lqr_plan_is_the_lqr_controller_rolled_out():
+    from quattro_ros.control import LQRController
+    system = get_system("cartpole")
+    model = make_model(system)
+    mpc = MPCController(system, model, SolverSettings())
+    lqr = LQRController(model, system.lqr_cost, system.x_goal, system.u_goal, system.u_min, system.u_max)
+    x = np.array([0.1, 0.0, 0.3, 0.0])
+    Xref = np.tile(system.x_goal, (31, 1))
+    _, U = mpc.lqr_plan(x, Xref)
+    for t in range(30):
+        np.testing.assert_allclose(U[t], lqr.command(x, Xref[t]), rtol=1e-12, atol=1e-12)
+        x = model.step(x, U[t])
+
+
 def test_mpc_refuses_bad_states():
     system = get_system("quadrotor")
     mpc = MPCController(system, make_model(system), SolverSettings(horizon=50, prompt_len=1))

@@ -28,6 +28,7 @@ def test_graph_overhead_pairs_every_period(tmp_path, monkeypatch, monitor, middl
     assert len(rec["t"]) == len(rec["cost"]) >= 75
     assert np.all(rec["iterations"] >= 1) and not rec["predicted_iterations"].any() and not rec["fallbacks"].any()
     assert set(np.unique(rec["recycled_first"])) <= {0.0} and np.all(np.isfinite(rec["cost"]) & (rec["cost"] >= 0))
+    assert rec["lqr_start"][0] in (0.0, 1.0) and set(np.unique(rec["lqr_start"])) <= {0.0, 1.0}
     # Without a monitor the simulator must not wait for a third subscriber (5 s start timeout).
     assert (tmp_path / "logs").is_dir()
     assert "starting anyway" not in "".join(p.read_text() for p in (tmp_path / "logs").glob("sim_node.*.log"))

@@ -49,7 +49,8 @@ def run_summary(system, t, X, X_ref, reference: str, diagnostics: dict, exit_cod
                     "solves": num(mpc, "solves", int), "ms_p50": num(mpc, "solve_ms_p50"),
                     "ms_p99": num(mpc, "solve_ms_p99"), "ms_mean": num(mpc, "solve_ms_mean"),
                     "iterations_mean": num(mpc, "iterations_mean"), "fallbacks": num(mpc, "fallbacks", int),
-                    "stale_states": num(mpc, "stale_states", int), "notes": mpc.get("notes")}
+                    "stale_states": num(mpc, "stale_states", int),
+                    "solves_over_period": num(mpc, "solves_over_period", int), "notes": mpc.get("notes")}
     out["blender"] = {"mode": blender.get("mode"), "to_lqr": num(blender, "to_lqr", int),
                       "to_blend": num(blender, "to_blend", int),
                       "blend_weight_mean": num(blender, "blend_weight_mean")}

@@ -1,0 +1,42 @@
+"""mpc_node's diagnostics warn when solves outlast the control period (DDS middleware, in process)."""
+import random
+
+import pytest
+
+from quattro_msgs_py import conversions as cv
+
+
+@pytest.fixture()
+def mpc_node(monkeypatch):
+    pytest.importorskip("cyclonedds")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.randint(150, 232)))  # nothing else to talk to
+    monkeypatch.setenv("QUATTRO_MIDDLEWARE", "dds")
+    from quattro_ros.nodes.mpc_node import MpcNode
+
+    nodes = []
+
+    def start(*params):
+        node = MpcNode(argv=["--ros-args", "-p", "solver:=ilqr", *[a for p in params for a in ("-p", p)]])
+        nodes.append(node)
+        return node
+
+    yield start
+    for node in nodes:
+        node.node.destroy()
+
+
+@pytest.mark.parametrize("params,period_ms", [((), 10.0), (("rate_hz:=40.0",), 25.0)])
+def test_solves_over_the_control_period_raise_a_warning_naming_the_share(mpc_node, params, period_ms):
+    node = mpc_node(*params)
+    for _ in range(96):
+        node.solve_ms.append(0.5 * period_ms)
+    for _ in range(4):                              # 4 % over the period: still fine
+        node.solve_ms.append(1.5 * period_ms)
+    values, level, message = node.diagnostic_values()
+    assert level == cv.OK and values["solves_over_period"] == 4, message
+    node.solve_ms.append(period_ms * 1.01)
+    node.solve_ms.append(period_ms * 1.01)          # 6 of 102: over 5 %
+    node.solve_ms.append(period_ms * 0.99)          # under the period: not counted
+    values, level, message = node.diagnostic_values()
+    assert level == cv.WARN and values["solves_over_period"] == 6
+    assert f"6 of the last 103 solves took longer than the {period_ms:g} ms control period" in message
