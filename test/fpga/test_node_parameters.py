@@ -4,7 +4,6 @@ The board drivers (pynq, pyxrt) are not installed here: their transports must
 refuse clearly, leave exact iLQR in charge and say why in the diagnostics.
 """
 import importlib.util
-import random
 
 import pytest
 
@@ -16,25 +15,10 @@ pytestmark = pytest.mark.skipif(not (MODEL / "model_card.json").is_file(), reaso
 
 
 @pytest.fixture()
-def start_node(monkeypatch):
+def start_node(mpc_node):
     """``start(**params)`` -> an MpcNode with those ROS parameters (iLQR-TF on the fpga backend)."""
-    pytest.importorskip("cyclonedds")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.randint(150, 232)))  # nothing else to talk to
-    monkeypatch.setenv("QUATTRO_MIDDLEWARE", "dds")
-    from quattro_ros.nodes.mpc_node import MpcNode
-
-    nodes = []
-
-    def start(**params):
-        params = {"solver": "ilqr_tf", "inference_backend": "fpga", "model_path": str(MODEL), **params}
-        argv = ["--ros-args"] + [a for k, v in params.items() for a in ("-p", f"{k}:={v}")]
-        node = MpcNode(argv=argv)
-        nodes.append(node)
-        return node
-
-    yield start
-    for node in nodes:
-        node.node.destroy()
+    return lambda **params: mpc_node(**{"solver": "ilqr_tf", "inference_backend": "fpga", "model_path": str(MODEL),
+                                        **params})
 
 
 def diagnostics(node):

@@ -1,33 +1,12 @@
 """mpc_node's diagnostics warn when solves outlast the control period (DDS middleware, in process)."""
-import random
-
 import pytest
 
 from quattro_msgs_py import conversions as cv
 
 
-@pytest.fixture()
-def mpc_node(monkeypatch):
-    pytest.importorskip("cyclonedds")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.randint(150, 232)))  # nothing else to talk to
-    monkeypatch.setenv("QUATTRO_MIDDLEWARE", "dds")
-    from quattro_ros.nodes.mpc_node import MpcNode
-
-    nodes = []
-
-    def start(*params):
-        node = MpcNode(argv=["--ros-args", "-p", "solver:=ilqr", *[a for p in params for a in ("-p", p)]])
-        nodes.append(node)
-        return node
-
-    yield start
-    for node in nodes:
-        node.node.destroy()
-
-
-@pytest.mark.parametrize("params,period_ms", [((), 10.0), (("rate_hz:=40.0",), 25.0)])
+@pytest.mark.parametrize("params,period_ms", [({}, 10.0), ({"rate_hz": 40.0}, 25.0)])
 def test_solves_over_the_control_period_raise_a_warning_naming_the_share(mpc_node, params, period_ms):
-    node = mpc_node(*params)
+    node = mpc_node(solver="ilqr", **params)
     for _ in range(96):
         node.solve_ms.append(0.5 * period_ms)
     for _ in range(4):                              # 4 % over the period: still fine
