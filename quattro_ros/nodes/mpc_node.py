@@ -7,7 +7,8 @@ each solve it publishes ``mpc/cost``, ``mpc/solution`` (the first control, stamp
 with the stamp of the state it answers), ``mpc/command`` (the same control,
 unstamped, for clients that want a plain array) and, for the quadrotor,
 ``mpc/predicted_path``; ``/diagnostics`` has solve time and phases, iterations,
-fallbacks, stale states, rejected messages, active backend and solver.
+fallbacks, stale states, rejected messages, active backend and solver, and how
+many recent solves outlasted the control period (a warning past 5 %).
 
 Solves the newest valid state (``rate_hz`` = 0: once per spin, after every
 sample at hand was taken and validated, so a burst or a backlog after a freeze
