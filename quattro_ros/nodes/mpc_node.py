@@ -106,6 +106,7 @@ DIAGNOSTIC_WINDOW = 1000      # solves the diagnostics' percentiles are over
 # come a period or more late, and on the quadrotor's figure-eight with MuJoCo derivatives such runs were the ones
 # that lost the reference, or the vehicle (BENCHMARKS.md, ROS graph).
 LATE_SHARE_WARN = 0.05
+LATE_MIN_SOLVES = 100         # ... once that many are in the window: not for the first (cold, slow) solves alone
 RECORD_LIMIT = 1_000_000      # solves kept for record_path (about 3 h at 100 Hz): a node must not grow
 # What record_path holds per solve, one column each, in this order.
 RECORD_FIELDS = ("t", "solve_ms", "callback_ms", "iterations", "predicted_iterations", "fallbacks",
@@ -392,7 +393,7 @@ class MpcNode:
         elif self.stats["stale_states"] or self.stats["solve_errors"]:
             level, message = cv.WARN, (f"{self.stats['stale_states']} stale states and {self.stats['solve_errors']} "
                                        f"failed solves left unanswered (the blender's LQR acted)")
-        elif late > LATE_SHARE_WARN * solve_ms.size:
+        elif solve_ms.size >= LATE_MIN_SOLVES and late > LATE_SHARE_WARN * solve_ms.size:
             level, message = cv.WARN, (f"{late} of the last {solve_ms.size} solves took longer than the "
                                        f"{self.period_ms:g} ms control period: in realtime their answers come late "
                                        "(lower max_iterations, add threads, or run lockstep)")
