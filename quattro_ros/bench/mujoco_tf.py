@@ -10,7 +10,9 @@ refreshes at their full cost):
 
 - mean ms per iteration = all solve time / all iterations, and its ratio to exact iLQR
   with the same threads;
-- total solve time, median and p99 of the solve time;
+- total solve time, median and p99 of the solve time, and the p99 once settled: the solves
+  after each start's first ``--settle`` (the start's transient, which a node running on
+  meets only at a start, a reset or a disturbance);
 - fallbacks (rejected predictions) per iteration, how many of them the recycled derivatives
   answered and how many paid for an exact iteration, and how often each fallback reason came;
 - closed-loop cost per start against exact iLQR with the same threads (worst ratio).
@@ -28,6 +30,8 @@ import numpy as np
 from quattro_ros.systems import get_system
 from quattro_ros.bench.benchmarks_md import load_average
 from quattro_ros.assembly.factory import make_mpc, make_reference
+
+SETTLE_SOLVES = 10   # a start's first solves, its transient (about 0.2 s at 50 Hz)
 
 
 def parse_value(text: str):
@@ -89,7 +93,7 @@ def run_one(system, mpc, x0, duration, reference):
 
 
 def compare(system_name: str, configs, starts, duration: float, derivatives: str = "mujoco",
-            reference: str = "hover") -> dict:
+            reference: str = "hover", settle: int = SETTLE_SOLVES) -> dict:
     system = get_system(system_name)
     mpcs = {}
     for label, kw in configs:
@@ -102,13 +106,15 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
         mpc.warmup()
         mpcs[label] = mpc
     ref_obj = None if reference == "hover" else make_reference(system, reference)
-    logs = {label: {"solve_ms": [], "iters": 0, "phase_ms": Counter(), "fallbacks": 0, "recycled": 0, "recycled_first": 0,
+    logs = {label: {"solve_ms": [], "settled_ms": [], "iters": 0, "phase_ms": Counter(), "fallbacks": 0,
+                    "recycled": 0, "recycled_first": 0,
                     "reasons": Counter(), "refreshes": 0, "predicted": 0, "costs": [], "success": 0, "tracking_rms": []}
             for label, _ in configs}
     for i, x0 in enumerate(starts):
         for label, _ in configs:
             records, metrics, cost = run_one(system, mpcs[label], x0, duration, ref_obj)
             log = logs[label]
+            log["settled_ms"] += [r.solve_ms for r in records[settle:]]
             for r in records:
                 log["solve_ms"].append(r.solve_ms)
                 log["iters"] += r.iterations
@@ -135,7 +141,9 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
             "mean_ms_per_iteration": float(sum(log["phase_ms"].values()) / log["iters"]),
             "phase_ms_per_iteration": {k: v / log["iters"] for k, v in log["phase_ms"].items()},
             "solve_s_total": float(ms.sum() / 1e3), "solve_ms_median": float(np.median(ms)),
-            "solve_ms_p99": float(np.percentile(ms, 99)), "fallbacks": int(log["fallbacks"]),
+            "solve_ms_p99": float(np.percentile(ms, 99)),
+            "solve_ms_p99_settled": float(np.percentile(log["settled_ms"], 99)) if log["settled_ms"] else float("nan"),
+            "fallbacks": int(log["fallbacks"]),
             "fallbacks_per_iteration": log["fallbacks"] / log["iters"], "recycled_steps": int(log["recycled"]),
             "recycled_first_solves": int(log["recycled_first"]),
             "exact_fallbacks_per_iteration": (log["fallbacks"] - log["recycled"]) / log["iters"],
@@ -160,12 +168,13 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
 
 def summary_lines(out: dict) -> list:
     lines = [f"{'config':26s} {'ms/iter':>8s} {'x':>6s} {'total s':>8s} {'x':>6s} {'p50':>7s} {'p99':>7s} "
-             f"{'p99/p50':>7s} {'it/sol':>6s} {'fb/it':>7s} {'exfb/it':>7s} {'refr':>5s} {'cost worst':>10s} "
+             f"{'p99/p50':>7s} {'settled':>7s} {'it/sol':>6s} {'fb/it':>7s} {'exfb/it':>7s} {'refr':>5s} {'cost worst':>10s} "
              f"{'cost tot':>9s} ok"]
     for label, r in out.items():
         lines.append(f"{label:26s} {r['mean_ms_per_iteration']:8.3f} {r.get('speedup_per_iteration', 1):6.2f} "
                      f"{r['solve_s_total']:8.3f} {r.get('speedup_total', 1):6.2f} {r['solve_ms_median']:7.2f} "
                      f"{r['solve_ms_p99']:7.2f} {r['solve_ms_p99'] / r['solve_ms_median']:7.2f} "
+                     f"{r['solve_ms_p99_settled'] / r['solve_ms_median']:7.2f} "
                      f"{r['iterations_per_solve']:6.3f} {r['fallbacks_per_iteration']:7.4f} "
                      f"{r['exact_fallbacks_per_iteration']:7.4f} {r['refreshes']:5d} "
                      f"{r.get('cost_ratio_worst', 1):10.5f} {r.get('cost_ratio_total', 1):9.5f} "
@@ -193,6 +202,8 @@ def main(argv=None) -> int:
                     help="iLQR-TF configurations by name (instead of --refresh), e.g. r0:tf_refresh_every=0")
     ap.add_argument("--exact-variant", nargs="*", default=[], metavar="NAME:KEY=VALUE,...",
                     help="exact-iLQR configurations beside the plain one, e.g. rec2:recycle_every=2")
+    ap.add_argument("--settle", type=int, default=SETTLE_SOLVES,
+                    help="solves of each start left out of the settled p99")
     ap.add_argument("--json", default=None, help="write the results here")
     args = ap.parse_args(argv)
     from quattro_ros.bench.tf import closed_loop_starts
@@ -202,9 +213,11 @@ def main(argv=None) -> int:
     tf_settings = {k: parse_value(v) for k, v in (s.split("=", 1) for s in args.set)}
     configs = configurations(args.threads, args.refresh, args.model_path, tf_settings, args.solvers,
                              [parse_variant(v) for v in args.variant], [parse_variant(v) for v in args.exact_variant])
+    if args.settle < 0:
+        ap.error(f"--settle must be >= 0, got {args.settle}")
     load0, t0 = load_average(), time.time()
     out = compare(args.system, configs, starts, args.duration or system.scenario_s, args.derivatives,
-                  args.reference)
+                  args.reference, args.settle)
     print(f"# {args.system} {args.derivatives} {args.reference}, {len(starts)} starts x "
           f"{args.duration or system.scenario_s} s; load {load0} -> {load_average()}; {time.time() - t0:.0f} s wall")
     print("\n".join(summary_lines(out)))

@@ -25,7 +25,7 @@ from quattro_ros.control.metrics import closed_loop_cost
 from quattro_ros.control.policies import MPCPolicy
 from quattro_ros.peers import PEERS, missing
 from quattro_ros.peers.problem import OCP
-from quattro_ros.systems import get_system
+from quattro_ros.systems import InputError, get_system
 from quattro_ros.bench.benchmarks_md import table
 from quattro_ros.assembly.factory import make_mpc, make_reference
 
@@ -278,6 +278,33 @@ def markdown(match, results, skipped, count) -> str:
             "![solve time per period vs closed-loop cost](bench_results/peers.png)")
 
 
+def merge(paths) -> dict:
+    """One run's JSON from runs over different systems (``--systems`` split across processes, which
+    then share the machine: the load line keeps the highest of their loads). InputError when two
+    runs hold the same case or were measured on different machines."""
+    runs = [json.loads(Path(p).read_text()) for p in paths]
+    seen = {}
+    for path, run in zip(paths, runs):
+        for case in {r["case"] for r in run["results"]}:
+            if case in seen:
+                raise InputError(f"case {case!r} is in both {seen[case]} and {path}")
+            seen[case] = path
+    machines = [run.get("machine") or {} for run in runs]
+    hardware = [{k: v for k, v in m.items() if not k.startswith("load_")} for m in machines]
+    if any(h != hardware[0] for h in hardware[1:]):
+        raise InputError(f"the runs were measured on different machines: {hardware}")
+    machine = dict(machines[0])
+    for key in ("load_start", "load_end"):
+        loads = [m[key] for m in machines if m.get(key) is not None]
+        machine[key] = max(loads) if loads else None
+    return {"match": [m for run in runs for m in run["match"]],
+            "results": [r for run in runs for r in run["results"]],
+            "skipped": {k: v for run in runs for k, v in run.get("skipped", {}).items()},
+            "match_failures": sum(run.get("match_failures", 0) for run in runs),
+            "machine": machine, "wall_s": max(run.get("wall_s", 0.0) for run in runs),
+            "command": " & ".join(run.get("command", "?") for run in runs)}
+
+
 def render(path: Path = Path("bench_results/peers.json")) -> str:
     """The BENCHMARKS.md section again from a saved run (no solving); a run cut short leaves
     ``peers_partial.json`` (no machine line of its own: this machine's is used)."""
@@ -326,6 +353,8 @@ def configure(p):
     bench_configure(p)
     p.add_argument("--peers", nargs="+", default=None, choices=list(PEERS) + ["osqp-rti"])
     p.add_argument("--render", action="store_true", help="rewrite the BENCHMARKS.md section from bench_results/peers.json")
+    p.add_argument("--merge", nargs="+", default=None, metavar="JSON",
+                   help="write <out-dir>/peers.json from runs over different --systems, then --render")
 
 
 def main(argv=None) -> int:
@@ -335,8 +364,15 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="bench_peers")
     configure(p)
     args = p.parse_args(["peers"] + (sys.argv[1:] if argv is None else argv))
-    if args.render:
-        print(render(Path(args.out_dir) / "peers.json"))
+    target = Path(args.out_dir) / "peers.json"
+    if args.merge:
+        try:
+            merged = merge(args.merge)
+        except (InputError, OSError, ValueError, KeyError) as exc:
+            p.error(f"--merge: {exc}")
+        target.write_text(json.dumps(merged, indent=2, default=float))
+    if args.render or args.merge:
+        print(render(target))
         return 0
     return run(args)
 

@@ -1,9 +1,13 @@
-"""The bench's bookkeeping: missing peers are named, shifted warm starts keep the horizon."""
+"""The bench's bookkeeping: missing peers are named, shifted warm starts keep the horizon, split runs merge."""
+import json
+
 import numpy as np
+import pytest
 
 from quattro_ros import peers
 from quattro_ros.peers.problem import shift_stages
 from quattro_ros.bench import peers as bench_peers
+from quattro_ros.systems import InputError
 
 
 def test_missing_packages_are_named(monkeypatch):
@@ -26,3 +30,34 @@ def test_starts_are_the_correctness_sets_first():
     from quattro_ros.tools.collect import cartpole_grid_starts
     np.testing.assert_array_equal(bench_peers.starts("cartpole", 3), cartpole_grid_starts()[:3])
     assert bench_peers.starts("quadrotor", 20).shape == (20, 12)
+
+
+def _run(tmp_path, name, cases, load, cpu="cpu A"):
+    run = {"match": [{"system": c, "state": 0} for c in cases],
+           "results": [{"case": c, "solver": "ilqr", "runs": 2} for c in cases],
+           "skipped": {}, "match_failures": 0, "wall_s": 10.0 * len(cases), "command": f"bench {name}",
+           "machine": {"cpu": cpu, "cores": 2, "load_start": load, "load_end": load + 1}}
+    path = tmp_path / f"{name}.json"
+    path.write_text(json.dumps(run))
+    return path
+
+
+def test_merge_joins_runs_over_different_systems(tmp_path):
+    a = _run(tmp_path, "q", ["quadrotor", "figure8"], 1.5)
+    b = _run(tmp_path, "c", ["cartpole"], 2.0)
+    out = bench_peers.merge([a, b])
+    assert [r["case"] for r in out["results"]] == ["quadrotor", "figure8", "cartpole"]
+    assert len(out["match"]) == 3
+    assert out["machine"]["load_start"] == 2.0 and out["machine"]["load_end"] == 3.0  # the busier run's
+    assert out["wall_s"] == 20.0
+    assert out["command"] == "bench q & bench c"
+
+
+def test_merge_refuses_a_case_twice_or_another_machine(tmp_path):
+    a = _run(tmp_path, "c1", ["cartpole"], 1.0)
+    b = _run(tmp_path, "c2", ["cartpole"], 1.0)
+    with pytest.raises(InputError, match="'cartpole' is in both"):
+        bench_peers.merge([a, b])
+    c = _run(tmp_path, "q", ["quadrotor"], 1.0, cpu="cpu B")
+    with pytest.raises(InputError, match="different machines"):
+        bench_peers.merge([a, c])
