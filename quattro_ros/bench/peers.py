@@ -247,7 +247,8 @@ def summary(match, results) -> str:
     return "\n".join(lines)
 
 
-def markdown(match, results, skipped, count) -> str:
+def markdown(match, results, skipped, count, command=None) -> str:
+    """The section; ``command``: the run's command line(s), when not ``quattro bench peers --starts count``."""
     mrows = [(r["system"], r["state"], r["solver"], f"{r['cost']:.6f}", f"{r['own_cost']:.6f}",
               f"{100 * r['gap']:+.4f} %", r["iterations"]) for r in match]
     bases = [b for b, _, _ in OURS]
@@ -257,7 +258,8 @@ def markdown(match, results, skipped, count) -> str:
               " / ".join(f"{r[f'time_vs {b}']:.2f}" if f"time_vs {b}" in r else "-" for b in bases))
              for r in results]
     skip = "".join(f"\n- {k}: {v}" for k, v in skipped.items()) or " none"
-    return (f"## Peers on the same problems\n\n`quattro bench peers --starts {count}`: the cart-pole (T=30) and "
+    command = command or f"quattro bench peers --starts {count}"
+    return (f"## Peers on the same problems\n\n`{command}`: the cart-pole (T=30) and "
             "quadrotor (T=50) MPC problems of our controllers (same RK4 model, dt, weights, LQR terminal cost, "
             "input limits, reference) given to other solvers.\n\n"
             + summary(match, results) + "\n\n"
@@ -311,7 +313,7 @@ def render(path: Path = Path("bench_results/peers.json")) -> str:
     from quattro_ros.bench.benchmarks_md import machine, machine_line, write_section
     out = json.loads(path.read_text())
     count = max(r["runs"] for r in out["results"] if r["case"] != "figure8")
-    md = markdown(out["match"], out["results"], out.get("skipped", {}), count)
+    md = markdown(out["match"], out["results"], out.get("skipped", {}), count, out.get("command"))
     plot(out["results"], path.with_name("peers.png"))
     write_section("peers", md + "\n\n" + machine_line(out.get("machine") or machine()))
     return md

@@ -28,7 +28,8 @@ linearization. Only when that step is not accepted with a step size of at least
 ``recycled_first`` (``SolverSettings.recycle_every``) starts a solve of either solver with
 ``recycled_step`` on the ``prior``: consecutive MPC problems differ little, and with costly
 derivatives one backward and one forward pass on the last solve's derivatives often lands
-where a freshly linearized iteration would.
+where a freshly linearized iteration would. Up to ``SolverSettings.recycle_steps`` such steps
+run in a row (a chord method) before the first that is not taken hands over.
 
 ``solve`` stops when the cost change passes ``SolverSettings.converged``
 (after an iLQR-TF step, only if the exact prompt's expected decrease passes
@@ -384,7 +385,8 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
 
     ``prior``: (A, B) of an earlier solve for this horizon (``ILQRResult.jacobians.shifted``), which
     ``recycled_step`` may use after a rejected prediction, and, with ``recycled_first``, as the
-    solve's first iteration (either solver). Otherwise exact iLQR never uses it.
+    solve's first iteration(s) (either solver; ``settings.recycle_steps`` of them at most). Otherwise
+    exact iLQR never uses it.
 
     ``X0``: the rollout of U0 from x0, when the caller already has it.
     """
@@ -402,6 +404,7 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
     result = ILQRResult(X, U, k, K, J, J, 0, False, "max_iterations", timings_ms=timer.ms, jacobians=jac)
 
     confirm = False       # a predicted step passed the stopping test: the recycled pass must agree
+    recycling = recycled_first   # the solve's first steps run on the prior, until one is not taken
     for it in range(settings.max_iterations):
         result.iterations = it + 1
         if use_tf and result.predicted_iterations >= settings.tf_max_predicted:
@@ -413,9 +416,10 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
             on_iteration(problem, X, U, reg.mu)
         predicted_now = use_tf and it >= exact_first
         step, predicted = None, False
-        if (it == 0 and recycled_first) or confirm:
+        if (recycling and it < settings.recycle_steps) or confirm:
             step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer, confirming=confirm)
             result.recycled_first = result.recycled_first or (it == 0 and step is not None)
+            recycling = recycling and step is not None
             if confirm and step is not None and step.at_optimum:
                 # A check, not an iteration: no step was taken (its backward pass is in the solve's time).
                 result.iterations = it

@@ -49,6 +49,11 @@ class SolverSettings:
     was dropped) begins with one exact iteration, so that the next has every step's derivatives.
     For either solver: with costly derivatives (MuJoCo finite differences) consecutive MPC
     problems differ little, and a solve that recycles costs one backward and one forward pass.
+    ``recycle_steps``: how many iterations of a recycling solve may run on those derivatives
+    (a chord method: each a full backward pass on the same derivatives along the new
+    trajectory, and a forward pass); the first that is not taken, or the ``recycle_steps``-th,
+    hands over to the solver's usual iteration. A second recycled step is what a solve whose
+    first step fell just short of the stopping test needs, at a fraction of a linearization.
     ``tf_confirm``: a predicted step that passes the stopping test ends the solve only if the
     full backward pass on the derivatives at hand (``ilqr.recycled_step``, nothing linearized)
     expects no decrease worth the test either (then no forward pass runs); otherwise its step is
@@ -77,6 +82,7 @@ class SolverSettings:
     tf_refresh_iterations: int = 0
     tf_recycle: bool = True
     recycle_every: int = 0
+    recycle_steps: int = 1
     tf_confirm: bool = False
     alphas: tuple = field(init=False, repr=False)
 
@@ -123,6 +129,9 @@ class SolverSettings:
         if not isinstance(self.recycle_every, int) or isinstance(self.recycle_every, bool) \
                 or self.recycle_every < 0:
             raise InputError(f"recycle_every must be an integer >= 0, got {self.recycle_every!r}")
+        if not isinstance(self.recycle_steps, int) or isinstance(self.recycle_steps, bool) \
+                or self.recycle_steps < 1:
+            raise InputError(f"recycle_steps must be an integer >= 1, got {self.recycle_steps!r}")
         for name in ("tf_recycle", "tf_confirm"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}")

@@ -344,6 +344,36 @@ def test_a_recycled_first_iteration_that_fails_linearizes_as_usual(case):
     np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("steps", [1, 2, 3])
+def test_recycle_steps_runs_that_many_chord_steps_before_linearizing(steps):
+    """The prior answers the first ``recycle_steps`` iterations (each a step that lowers the cost),
+    nothing linearized; the iteration after them linearizes the whole horizon."""
+    system, prob, counted = _counting_problem()
+    settings = SolverSettings(max_iterations=steps + 1, solver="ilqr", recycle_steps=steps, tolerance=1e-12,
+                              tolerance_abs=0.0)
+    prior = solve(prob, X0, np.zeros((30, 1)), settings.replace(max_iterations=1)).jacobians.shifted(0)
+    costs = []
+    res = solve(counted, X0, np.zeros((30, 1)), settings, prior=prior, recycled_first=True,
+                on_iteration=lambda problem, X, U, mu: costs.append((counted.model.linearized, U.copy())))
+    assert res.recycled_first and res.iterations == steps + 1
+    assert [n for n, _ in costs] == [0] * (steps + 1)          # no linearization before iteration steps + 1
+    assert counted.model.linearized == 30
+    assert all(not np.allclose(a, b) for (_, a), (_, b) in zip(costs, costs[1:]))   # every recycled step was taken
+
+
+def test_recycling_stops_at_the_first_step_it_cannot_take():
+    system, prob, counted = _counting_problem()
+    settings = SolverSettings(max_iterations=2, solver="ilqr", recycle_steps=5, tolerance=1e-12, tolerance_abs=0.0)
+    A, B = solve(prob, X0, np.zeros((30, 1)), settings.replace(max_iterations=1)).jacobians.shifted(0)
+    res = solve(counted, X0, np.zeros((30, 1)), settings, prior=(A, -B), recycled_first=True)
+    # The misleading prior fails at once: both iterations linearize (none falls back on the
+    # first iteration's derivatives as if they were the prior's).
+    assert not res.recycled_first and counted.model.linearized == 60
+    for bad in (0, True, 1.5):
+        with pytest.raises(Exception, match="recycle_steps"):
+            SolverSettings(recycle_steps=bad)
+
+
 def test_the_mpc_recycles_at_the_start_of_every_nth_solve_only():
     system = get_system("cartpole")
     model = CountingModel(make_model(system))

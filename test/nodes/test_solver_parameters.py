@@ -1,0 +1,20 @@
+"""mpc_node's solver parameters reach the running controller, at start and while it runs (DDS, in process)."""
+from quattro_ros.nodes.mpc_node import PARAMETERS, SOLVER_PARAMETERS
+
+
+def test_every_solver_parameter_is_declared_with_the_solver_default():
+    from quattro_ros.control.settings import SolverSettings
+    declared = {p.name: p.default for p in PARAMETERS}
+    for name in SOLVER_PARAMETERS:
+        assert declared[name] == getattr(SolverSettings(), name), name
+
+
+def test_recycle_steps_at_start_and_while_running(mpc_node):
+    node = mpc_node(solver="ilqr", recycle_every=1, recycle_steps=3)
+    assert node.mpc.settings.recycle_steps == 3 and node.mpc.settings.recycle_every == 1
+    ok, why = node.on_set_parameters({"recycle_steps": 2})
+    assert ok, why
+    assert node.mpc.settings.recycle_steps == 2
+    ok, why = node.on_set_parameters({"recycle_steps": 0})
+    assert not ok and "recycle_steps" in why
+    assert node.mpc.settings.recycle_steps == 2             # a refused change leaves the controller as it was
