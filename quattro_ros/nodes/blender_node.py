@@ -267,6 +267,7 @@ class BlenderNode:
                   "mpc_cost_last": f"{self.J:.6g}",
                   "mpc_solution_age_s": "none" if self.solution is None or self.stamp is None
                   else f"{self.stamp - self.solution[0]:.4f}",
+                  "mpc_solution_t": "none" if self.solution is None else f"{self.solution[0]:.4f}",
                   "last_transition_t": "none" if self.transition_t is None else f"{self.transition_t:.4f}",
                   **self.rejections.values()}
         level, message = cv.OK, f"mode {self.mode}"

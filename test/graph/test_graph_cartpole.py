@@ -280,8 +280,11 @@ def test_killed_mpc_falls_back_to_lqr_then_blends_again(tf_graph):
     g.wait_for(lambda: diag_int(g, "blender_node", "to_lqr") > to_lqr and
                g.diag("blender_node")["mode"] == "lqr", 60, "the fallback to LQR")
     d = g.diag("blender_node")
-    # In state time: LQR alone from the first state more than stale_timeout newer than the last solved one.
-    assert t_kill < float(d["last_transition_t"]) <= t_kill + stale + 0.011
+    # In state time: LQR alone from the first state more than stale_timeout newer than the last solved one
+    # (the MPC may still have solved states this process had not seen when it read t_kill).
+    t_switch, t_solved = float(d["last_transition_t"]), float(d["mpc_solution_t"])
+    assert t_kill < t_switch and t_kill - 0.5 < t_solved
+    assert stale < t_switch - t_solved <= stale + 0.011      # one control period (10 ms) + the diagnostics' rounding
     g.wait_sim_time(g.sim_time() + 2.0, 60)
     # Up to stale_timeout the blender still mixes in the last (held) MPC command; the pole stays up.
     assert theta_max(g, t_kill) < 0.2
