@@ -7,6 +7,9 @@ from ..systems.base import InputError
 
 SOLVERS = ("ilqr", "ilqr_tf")
 TERMINAL_COSTS = ("lqr", "paper")
+# The settings that count something (iterations, solves, steps), with the least value each may take.
+COUNTS = (("max_iterations", 1), ("tf_max_predicted", 1), ("tf_refresh_every", 0), ("tf_refresh_iterations", 0),
+          ("recycle_every", 0), ("recycle_steps", 1))
 
 
 @dataclass
@@ -108,8 +111,10 @@ class SolverSettings:
                              f"got {self.prompt_len!r}")
         if self.terminal_cost not in TERMINAL_COSTS:
             raise InputError(f"terminal_cost must be one of {', '.join(TERMINAL_COSTS)}, got {self.terminal_cost!r}")
-        if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
-            raise InputError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
+        for name, least in COUNTS:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < least:
+                raise InputError(f"{name} must be an integer >= {least}, got {value!r}")
         if not self.tolerance > 0:
             raise InputError(f"tolerance must be > 0, got {self.tolerance!r}")
         if not self.tolerance_abs >= 0:
@@ -120,18 +125,6 @@ class SolverSettings:
             raise InputError("regularization needs 0 < mu_min <= mu_init <= mu_max and mu_factor > 1")
         if self.predictor_budget_ms < 0:
             raise InputError(f"predictor_budget_ms must be >= 0, got {self.predictor_budget_ms!r}")
-        if not isinstance(self.tf_max_predicted, int) or self.tf_max_predicted < 1:
-            raise InputError(f"tf_max_predicted must be an integer >= 1, got {self.tf_max_predicted!r}")
-        if not isinstance(self.tf_refresh_every, int) or self.tf_refresh_every < 0:
-            raise InputError(f"tf_refresh_every must be an integer >= 0, got {self.tf_refresh_every!r}")
-        if not isinstance(self.tf_refresh_iterations, int) or self.tf_refresh_iterations < 0:
-            raise InputError(f"tf_refresh_iterations must be an integer >= 0, got {self.tf_refresh_iterations!r}")
-        if not isinstance(self.recycle_every, int) or isinstance(self.recycle_every, bool) \
-                or self.recycle_every < 0:
-            raise InputError(f"recycle_every must be an integer >= 0, got {self.recycle_every!r}")
-        if not isinstance(self.recycle_steps, int) or isinstance(self.recycle_steps, bool) \
-                or self.recycle_steps < 1:
-            raise InputError(f"recycle_steps must be an integer >= 1, got {self.recycle_steps!r}")
         for name in ("tf_recycle", "tf_confirm"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}")
