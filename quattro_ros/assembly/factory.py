@@ -10,7 +10,7 @@ from quattro_ros.control import LQRController, MPCController, SolverSettings
 from quattro_ros.control.policies import BlendPolicy, LQRPolicy, MPCPolicy
 from quattro_ros.control.reference import ConstantReference, FigureEight
 from quattro_ros.paths import models_dir
-from quattro_ros.systems import DERIVATIVES as CORE_DERIVATIVES, InputError, System, get_system
+from quattro_ros.systems import DERIVATIVES as CORE_DERIVATIVES, InputError, System, check_fd_scheme, get_system
 from quattro_ros.systems import make_model as core_model
 
 log = logging.getLogger("quattro")
@@ -20,25 +20,29 @@ REFERENCES = ("hover", "figure8")
 DERIVATIVES = CORE_DERIVATIVES + ("mujoco",)
 
 
-def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None, threads: int = 1):
+def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None, threads: int = 1,
+               fd_scheme: str = "centered"):
     """The dynamics model for ``derivatives`` in ``DERIVATIVES``: the systems' own
     (``analytic``, ``fd``) or ``mujoco``, MuJoCo's derivatives of its own plant
     (``sim_bridge.mujoco_model``), which only this floor may choose.
 
     ``threads``: threads for MuJoCo's batched finite differences (``mujoco`` only; 1 = the
     calling thread). The other providers are single-threaded and ignore it.
+    ``fd_scheme``: ``centered`` or ``forward`` differences (``fd`` and ``mujoco``; ``analytic``
+    ignores it).
     """
     if not isinstance(threads, int) or threads < 1:
         raise InputError(f"threads must be an integer >= 1, got {threads!r}")
+    centered = check_fd_scheme(fd_scheme)
     if derivatives == "mujoco":
         try:
             from sim_bridge.mujoco_model import MujocoModel
         except ImportError as exc:
             raise InputError(f"derivatives 'mujoco' need MuJoCo and sim_bridge: {exc}") from exc
-        return MujocoModel(system, nthread=threads if threads > 1 else 0)
+        return MujocoModel(system, nthread=threads if threads > 1 else 0, centered=centered)
     if derivatives not in CORE_DERIVATIVES:
         raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)}")
-    return core_model(system, derivatives, integrator)
+    return core_model(system, derivatives, integrator, fd_scheme)
 
 
 def default_model_path(system_name: str) -> Path:
@@ -70,10 +74,11 @@ def make_predictor(system: System, settings: SolverSettings, backend: str = "tor
 
 def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic", horizon=None, prompt_len=None,
              backend: str = "torch", model_path=None, reference=None, backend_options=None, threads: int = 1,
-             **settings):
+             fd_scheme: str = "centered", **settings):
     """An MPC controller; for ``ilqr_tf`` a predictor that fails to load leaves exact iLQR running.
 
-    ``threads``: threads of the derivative provider (MuJoCo's batched finite differences).
+    ``threads``: threads of the derivative provider (MuJoCo's batched finite differences);
+    ``fd_scheme``: its finite differences, ``centered`` or ``forward`` (``make_model``).
 
     Returns (mpc, notes) where notes lists what degraded, for the caller to report.
     """
@@ -87,7 +92,8 @@ def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic"
         except Exception as exc:  # any failure to load leaves the exact solver in charge
             notes.append(f"inference backend '{backend}' unavailable, running exact iLQR: {exc}")
             log.warning(notes[-1])
-    mpc = MPCController(system, make_model(system, derivatives, threads=threads), s, predictor, reference)
+    mpc = MPCController(system, make_model(system, derivatives, threads=threads, fd_scheme=fd_scheme), s, predictor,
+                        reference)
     return mpc, notes
 
 

@@ -46,7 +46,7 @@ from quattro_ros.inference import fpga_params
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
 from quattro_ros.control.settings import SolverSettings
 from quattro_ros.nodes.records import Ring, RunningMean, percentiles
-from quattro_ros.systems import SYSTEMS
+from quattro_ros.systems import FD_SCHEMES, SYSTEMS
 
 BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
 TRANSPORTS = ("cosim", "pynq", "xrt", "emulate")
@@ -89,6 +89,8 @@ PARAMETERS = (
           "before it linearizes (either solver)", value_range=(1, 1000, 1)),
     Param("threads", 1, "threads of the MuJoCo finite differences (derivatives:=mujoco)", read_only=True,
           value_range=(1, 64, 1)),
+    Param("fd_scheme", "centered", "finite differences of derivatives:=fd and mujoco: centered (2 steps per "
+          "column) or forward (1, about half the linearization time)", read_only=True, choices=FD_SCHEMES),
     Param("rate_hz", 0.0, "solve rate on the node clock, simulated time with use_sim_time:=true (0 = solve on each state message)", read_only=True,
           value_range=(0.0, 10000.0)),
     Param("stale_timeout", 0.2, "wall s a state may wait before it is solved; an older one is not solved, "
@@ -134,6 +136,7 @@ class MpcNode:
         self.mpc, notes = make_mpc(self.system, "ilqr", self.derivatives, horizon=p["horizon"] or None,
                                    prompt_len=p["prompt_len"] or None, reference=make_reference(
                                        self.system, p["reference"]), threads=p["threads"],
+                                   fd_scheme=p["fd_scheme"],
                                    **{name: p[name] for name in SOLVER_PARAMETERS})
         self.label = topics.COMMAND_LABELS[self.system.name]
         self.rejections = Rejections(log)

@@ -17,7 +17,7 @@ from importlib import import_module
 
 from .analytic import AnalyticModel
 from .base import DynamicsModel, InputError, QuadraticCost, System, check_vector
-from .finite_difference import FiniteDifferenceModel
+from .finite_difference import FD_SCHEMES, FiniteDifferenceModel, check_fd_scheme
 
 SYSTEMS = ("cartpole", "quadrotor")
 DERIVATIVES = ("analytic", "fd")
@@ -35,15 +35,19 @@ def analytic_model(system: System, integrator: str | None = None) -> AnalyticMod
                          integrator or system.integrator)
 
 
-def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None) -> DynamicsModel:
-    """The dynamics model for ``derivatives`` in ``DERIVATIVES`` (``analytic``, ``fd``)."""
+def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None,
+               fd_scheme: str = "centered") -> DynamicsModel:
+    """The dynamics model for ``derivatives`` in ``DERIVATIVES`` (``analytic``, ``fd``);
+    ``fd_scheme`` (``FD_SCHEMES``) is how ``fd`` differentiates."""
+    centered = check_fd_scheme(fd_scheme)
     if derivatives == "analytic":
         return analytic_model(system, integrator)
     if derivatives == "fd":
-        return FiniteDifferenceModel(analytic_model(system, integrator).step, system.n, system.m, system.dt)
+        return FiniteDifferenceModel(analytic_model(system, integrator).step, system.n, system.m, system.dt,
+                                     centered=centered)
     raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)} "
                      "(MuJoCo's derivatives: quattro_ros.assembly.make_model(system, 'mujoco'))")
 
 
 __all__ = ["AnalyticModel", "DynamicsModel", "FiniteDifferenceModel", "InputError", "QuadraticCost", "System",
-           "check_vector", "get_system", "make_model", "analytic_model", "SYSTEMS", "DERIVATIVES"]
+           "check_vector", "check_fd_scheme", "get_system", "make_model", "analytic_model", "SYSTEMS", "DERIVATIVES", "FD_SCHEMES"]

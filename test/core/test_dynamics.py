@@ -91,6 +91,31 @@ def test_fd_provider_fits_the_same_interface():
     np.testing.assert_allclose(fd.rollout(X[0], U), exact.rollout(X[0], U))
 
 
+@pytest.mark.parametrize("name", ["cartpole", "quadrotor"])
+def test_forward_differences_are_close_and_take_fewer_steps(name):
+    """``fd_scheme="forward"``: one step per column (plus the nominal one) instead of two, and
+    Jacobians still within 1e-5 of the analytic ones (an O(eps) error instead of O(eps^2))."""
+    system = get_system(name)
+    exact = make_model(system)
+    calls = []
+
+    def counted(x, u):
+        calls.append(1)
+        return exact.step(x, u)
+
+    X = np.tile(system.x_goal, (4, 1)) + 0.1
+    U = np.tile(system.u_goal, (4, 1)) + 0.05
+    A, B = exact.linearize(X, U)
+    for centered, per_step in ((True, 2 * (system.n + system.m)), (False, system.n + system.m + 1)):
+        calls.clear()
+        Af, Bf = FiniteDifferenceModel(counted, system.n, system.m, system.dt, centered=centered).linearize(X, U)
+        assert len(calls) == 4 * per_step
+        assert np.abs(A - Af).max() < 1e-5 and np.abs(B - Bf).max() < 1e-5
+    assert not make_model(system, "fd", fd_scheme="forward").centered
+    with pytest.raises(InputError, match="fd_scheme must be one of centered, forward"):
+        make_model(system, "fd", fd_scheme="backward")
+
+
 def test_quadrotor_parameters_come_from_the_mjcf(tmp_path):
     body = read_mjcf()
     system = get_system("quadrotor")

@@ -1,4 +1,6 @@
 """mpc_node's solver parameters reach the running controller, at start and while it runs (DDS, in process)."""
+import pytest
+
 from quattro_ros.nodes.mpc_node import PARAMETERS, SOLVER_PARAMETERS
 
 
@@ -18,3 +20,12 @@ def test_recycle_steps_at_start_and_while_running(mpc_node):
     ok, why = node.on_set_parameters({"recycle_steps": 0})
     assert not ok and "recycle_steps" in why
     assert node.mpc.settings.recycle_steps == 2             # a refused change leaves the controller as it was
+
+
+def test_fd_scheme_reaches_the_derivative_provider(mpc_node):
+    node = mpc_node(solver="ilqr", derivatives="fd", fd_scheme="forward")
+    assert node.mpc.model.centered is False
+    assert mpc_node(solver="ilqr", derivatives="fd").mpc.model.centered is True
+    from quattro_ros.middleware.params import ParameterError
+    with pytest.raises(ParameterError, match="'fd_scheme' = 'backward' is not one of"):
+        mpc_node(solver="ilqr", fd_scheme="backward")

@@ -213,3 +213,23 @@ def test_threaded_differences_equal_single_threaded(name):
     np.testing.assert_array_equal(B1, B2)
     with pytest.raises(InputError, match="threads"):
         make_model(system, "mujoco", threads=0)
+
+
+@pytest.mark.parametrize("name", ["cartpole", "quadrotor"])
+def test_forward_scheme_reaches_mujoco_and_stays_close(name):
+    """``make_model(..., fd_scheme="forward")`` gives MuJoCo forward differences, whose Jacobians
+    meet the analytic ones as closely as test_linearize_matches_analytic_jacobians asks of the
+    centred ones, and differ from those by under 1e-6 (relative) on aggressive states."""
+    system = get_system(name)
+    X, U = sample(system, np.random.default_rng(3), 12)
+    centred, forward = make_model(system, "mujoco"), make_model(system, "mujoco", fd_scheme="forward")
+    assert centred.centered and not forward.centered
+    A0, B0 = make_model(system).linearize(X, U)
+    A1, B1 = centred.linearize(X, U)
+    A2, B2 = forward.linearize(X, U)
+    tol = 1e-6 if name == "cartpole" else 1e-5
+    assert np.abs(A2 - A0).max() < tol * np.abs(A0).max() and np.abs(B2 - B0).max() < tol * np.abs(B0).max()
+    assert np.abs(A1 - A2).max() < 1e-6 * np.abs(A1).max()
+    assert np.abs(B1 - B2).max() < 1e-6 * np.abs(B1).max()
+    with pytest.raises(InputError, match="fd_scheme"):
+        make_model(system, "mujoco", fd_scheme="central")
