@@ -22,21 +22,23 @@ def test_no_overlay_for_analytic_derivatives_or_without_a_params_file():
     assert params_files(g.argv("mpc_node")) == []
 
 
-def test_the_overlays_recycle_and_confirm_and_the_quadrotor_runs_ilqr_tf_with_its_fast_model():
-    """The measured winners (BENCHMARKS.md): iLQR-TF on the quadrotor, exact iLQR on the cart-pole, both
-    recycling; iLQR-TF's settings hold for -p solver:=ilqr_tf on either."""
+def test_the_overlays_recycle_and_run_exact_ilqr_with_ilqr_tf_settings_ready():
+    """The measured winners (BENCHMARKS.md): exact iLQR on both, recycling, and on the quadrotor with
+    chord steps and forward differences; iLQR-TF's settings hold for -p solver:=ilqr_tf on either."""
     from quattro_ros.middleware.ros_args import load_params_file
     from quattro_ros.paths import data_dir
-    solvers = {}
+    overlays = {}
     for system in ("cartpole", "quadrotor"):
         values = {}
         for _pattern, params in load_params_file(str(data_dir("config") / f"{system}_mujoco.yaml")):
             values.update(params)
-        solvers[system] = values["solver"]
+        overlays[system] = values
         assert values["derivatives"] == "mujoco" and values["recycle_every"] == 1, system
+        assert values["solver"] == "ilqr", system
         assert values["tf_confirm"] is True and values["tf_refresh_every"] == 0, system
-    assert solvers == {"cartpole": "ilqr", "quadrotor": "ilqr_tf"}
-    assert values["model_path"] == "models/quadrotor_small"
+    quad = overlays["quadrotor"]
+    assert quad["recycle_steps"] == 3 and quad["fd_scheme"] == "forward"
+    assert quad["model_path"] == "models/quadrotor_small"
 
 
 def test_the_cartpole_has_its_mujoco_overlay_too():
