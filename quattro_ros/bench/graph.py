@@ -284,9 +284,10 @@ def markdown(parts: dict, mws) -> str:
         p = parts["mujoco"]
         body += (f"\n\nMuJoCo finite-difference derivatives (`-p derivatives:=mujoco`, which reads "
                  f"`config/<system>_mujoco.yaml`), realtime at each system's own rate, {p[0]['duration_s']:g} s "
-                 "each: exact iLQR and iLQR-TF, each recycling the last solve's derivatives at every solve "
-                 "(iLQR-TF with the overlay's `tf_confirm: true`), and plain exact iLQR (`-p` gives each "
-                 "row's settings):\n\n" + sustained_table(p)
+                 "each: exact iLQR and iLQR-TF, each recycling the last solve's derivatives at every solve, "
+                 "and plain exact iLQR (`-p` gives each row's settings over the overlay's: both solvers with "
+                 "`tf_confirm: true` for iLQR-TF, and on the quadrotor up to 3 chord steps, `recycle_steps: 3`, "
+                 "and forward differences, `fd_scheme: forward`):\n\n" + sustained_table(p)
                  + "\n\n" + stamp_line(p))
     if "launch" in parts:
         c = parts["launch"][-1]
