@@ -35,8 +35,8 @@ def test_graph_overhead_pairs_every_period(tmp_path, monkeypatch, monitor, middl
 
 
 def test_mujoco_part_runs_the_overlay_at_the_systems_rate(monkeypatch):
-    """The MuJoCo-derivatives part: ``-p derivatives:=mujoco`` reads the overlay (iLQR-TF) and the quadrotor
-    keeps its own 50 Hz; exact iLQR beside it is the same graph with ``-p solver:=ilqr``."""
+    """The MuJoCo-derivatives part: ``-p derivatives:=mujoco`` reads the overlay (exact iLQR) and the quadrotor
+    keeps its own 50 Hz; iLQR-TF beside it is the same graph with ``-p solver:=ilqr_tf``."""
     from quattro_ros.bench.graph import sustained
 
     monkeypatch.setenv("ROS_DOMAIN_ID", str(fresh_domain()))
