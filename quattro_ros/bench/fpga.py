@@ -210,6 +210,13 @@ def merge_saved(out: list, search: dict | None, runs: dict, saved_path: Path, sy
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
+def run_key(run: dict, systems) -> str:
+    """The name rows give their run: code version, UTC start and the systems. The systems keep apart the
+    runs of one suite split by ``--systems`` (as two processes, one per system): started in the same
+    second, with the code and time alone the later merge would keep only one of the two run records."""
+    return f"{run['code']} {run['utc_start']} {'+'.join(systems)}"
+
+
 def run_suite(args) -> dict:
     from quattro_ros.network.checkpoint import code_version
 
@@ -217,7 +224,7 @@ def run_suite(args) -> dict:
     run = {"code": code_version(), "command": "quattro bench " + " ".join(sys.argv[2:]), **machine(),
            "thread_env": {k: os.environ[k] for k in THREAD_ENV if k in os.environ},
            "utc_start": utc_now(), "load_start": load_average()}
-    key = f"{run['code']} {run['utc_start']}"
+    key = run_key(run, args.systems)
     out = []
     for name in args.systems:
         for path in shipped_models(name):

@@ -152,6 +152,27 @@ def test_a_run_of_some_widths_replaces_only_those_sets_and_keeps_the_runs_rows_n
     assert set(runs) == {"M"}
 
 
+def test_runs_split_by_system_and_started_in_the_same_second_keep_both_records(tmp_path):
+    """Two processes, one per system, started in the same second: the second to finish merges the
+    first's file, and each system's rows still name their own run (its own command)."""
+    start = {"code": "v+git.abc", "utc_start": "2026-01-01 00:00:00", "utc_end": "x", "cpu": "cpu", "cores": 2,
+             "python": "3"}
+    cart = {**start, "command": "quattro bench fpga --systems cartpole"}
+    quad = {**start, "command": "quattro bench fpga --systems quadrotor"}
+    kc, kq = bench_fpga.run_key(cart, ["cartpole"]), bench_fpga.run_key(quad, ["quadrotor"])
+    assert kc != kq
+    path = tmp_path / "fpga.json"
+    first = _search({"ap_fixed<8,4>": {"cartpole": _row(3, 3, kc)}})
+    path.write_text(json.dumps({"results": [{"system": "cartpole", "model_name": "cartpole", "run": kc}],
+                                "width_search": first, "runs": {kc: cart}}))
+    second = _search({"ap_fixed<8,4>": {"quadrotor": _row(2, 2, kq)}})
+    out, search, runs = bench_fpga.merge_saved([{"system": "quadrotor", "model_name": "quadrotor", "run": kq}],
+                                               second, {kq: quad}, path, ["quadrotor"])
+    assert runs[kc]["command"].endswith("cartpole") and runs[kq]["command"].endswith("quadrotor")
+    assert {r["system"]: r["run"] for r in out} == {"cartpole": kc, "quadrotor": kq}
+    assert search["per_width"]["ap_fixed<8,4>"]["cartpole"]["run"] == kc
+
+
 def test_each_row_shows_its_code_version_utc_time_and_load():
     runs = {"v+git.abc 2026-01-01 10:00:00": {"code": "v+git.abc", "command": "quattro bench fpga --systems quadrotor",
                                               "utc_start": "2026-01-01 10:00:00", "utc_end": "2026-01-02 00:10:00",
