@@ -56,6 +56,8 @@ def configure(p):
     p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic")
     p.add_argument("--fd-scheme", choices=FD_SCHEMES, default="centered",
                    help="finite differences of --derivatives fd and mujoco (forward: about half the linearization time)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="threads of MuJoCo's finite differences (--derivatives mujoco), as mpc_node's threads")
     p.add_argument("--backend", default="torch", help="inference backend for ilqr_tf / blend")
     p.add_argument("--fpga-transport", default=None, help="transport of the fpga backend (cosim, pynq, xrt, emulate)")
     p.add_argument("--fpga-fixed", default=None, metavar="W,I",
@@ -94,6 +96,7 @@ def summarize(system, run, infos, controller: str, args, notes) -> dict:
     out = {
         "system": system.name, "controller": controller, "derivatives": args.derivatives,
         "fd_scheme": args.fd_scheme if args.derivatives != "analytic" else None,
+        "threads": args.threads if args.derivatives == "mujoco" else None,
         "backend": args.backend if controller in ("ilqr_tf", "blend") else None,
         "x0": [float(v) for v in run.X[0]], "duration_s": run.t_final, "reference": args.reference,
         "final_state": [float(v) for v in run.x_final],
@@ -164,7 +167,7 @@ def run(args) -> int:
         policy, mpc, notes = make_policy(
             system.name, args.controller, derivatives=args.derivatives, backend=args.backend,
             model_path=args.model, reference=args.reference, eps_low=args.eps_low, eps_high=args.eps_high,
-            backend_options=options, fd_scheme=args.fd_scheme, horizon=args.horizon, prompt_len=args.prompt_len,
+            backend_options=options, fd_scheme=args.fd_scheme, threads=args.threads, horizon=args.horizon, prompt_len=args.prompt_len,
             max_iterations=args.max_iterations, tolerance=args.tolerance, terminal_cost=args.terminal_cost)
         ref = mpc.reference if mpc is not None else policy.reference
         run_ = run_closed_loop(system, policy, x0, args.duration, reference=ref)

@@ -32,12 +32,24 @@ def test_sim_json_and_plot(tmp_path):
     (["--system", "cartpole", "--x0", "a,b,c,d"], "comma-separated numbers"),
     (["--system", "cartpole", "--horizon", "1"], "horizon must be an integer >= 2"),
     (["--system", "cartpole", "--duration", "0"], "--duration must be > 0"),
+    (["--system", "cartpole", "--derivatives", "mujoco", "--threads", "0"], "threads must be an integer >= 1"),
+    (["--system", "cartpole", "--fd-scheme", "central"], "invalid choice: 'central'"),
 ])
 def test_sim_bad_input_is_named(args, needle):
     r = quattro("sim", *args)
     assert r.returncode == 2
     assert needle in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_sim_forward_differences_and_threads_reach_mujoco():
+    """--fd-scheme forward and --threads 2 with MuJoCo's derivatives: reported, and the pole still goes up."""
+    r = quattro("sim", "--system", "cartpole", "--derivatives", "mujoco", "--fd-scheme", "forward", "--threads", "2",
+                "--duration", "3", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["fd_scheme"] == "forward" and out["threads"] == 2 and out["derivatives"] == "mujoco"
+    assert out["success"] is True
 
 
 def test_unknown_system_and_command():
