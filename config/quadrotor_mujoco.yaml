@@ -4,10 +4,9 @@
 # iLQR that begins every solve with the last solve's derivatives, shifted (recycle_every: 1), takes
 # up to 3 steps on them before it linearizes (recycle_steps: 3), and linearizes by forward
 # differences (fd_scheme: forward, half the steps of centred ones) is the best solver measured here:
-# offline at hover about 10x plain exact iLQR, as fast as iLQR-TF with the same levers, at exact
-# iLQR's cost and with a solve p99 2.7x its median; in realtime on the figure-eight it tracked at
-# 0.017-0.031 m with fewer late solves than iLQR-TF (BENCHMARKS.md, "Forward differences and
-# chord steps"). `-p solver:=ilqr_tf` runs iLQR-TF with the same levers and the settings below.
+# offline at hover about 10x plain exact iLQR, level with iLQR-TF with the same levers, at exact
+# iLQR's cost (iLQR-TF +0.95 %); in realtime on the figure-eight it tracked at 0.017-0.031 m with
+# fewer late solves than iLQR-TF (BENCHMARKS.md, "Forward differences and chord steps"). `-p solver:=ilqr_tf` runs iLQR-TF with the same levers and the settings below.
 /**/mpc_node:
   ros__parameters:
     derivatives: mujoco
