@@ -6,7 +6,8 @@
 # differences (fd_scheme: forward, half the steps of centred ones) is the best solver measured here:
 # offline at hover about 10x plain exact iLQR, level with iLQR-TF with the same levers, at exact
 # iLQR's cost (iLQR-TF +0.95 %); in realtime on the figure-eight it tracked at 0.017-0.031 m with
-# fewer late solves than iLQR-TF (BENCHMARKS.md, "Forward differences and chord steps"). `-p solver:=ilqr_tf` runs iLQR-TF with the same levers and the settings below.
+# fewer late solves than iLQR-TF (BENCHMARKS.md, "Forward differences and chord steps").
+# `-p solver:=ilqr_tf` runs iLQR-TF with the same levers and the settings below.
 /**/mpc_node:
   ros__parameters:
     derivatives: mujoco

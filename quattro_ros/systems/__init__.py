@@ -50,4 +50,5 @@ def make_model(system: System, derivatives: str = "analytic", integrator: str | 
 
 
 __all__ = ["AnalyticModel", "DynamicsModel", "FiniteDifferenceModel", "InputError", "QuadraticCost", "System",
-           "check_vector", "check_fd_scheme", "get_system", "make_model", "analytic_model", "SYSTEMS", "DERIVATIVES", "FD_SCHEMES"]
+           "check_vector", "check_fd_scheme", "get_system", "make_model", "analytic_model", "SYSTEMS", "DERIVATIVES",
+           "FD_SCHEMES"]

@@ -8,7 +8,7 @@ from .base import DynamicsModel, InputError
 # How a finite-difference provider (``fd`` here, ``mujoco`` in sim_bridge) differentiates a step:
 # centred differences cost 2 steps per column, forward ones 1 (plus one nominal step per time step)
 # for a truncation error of O(eps) instead of O(eps^2); at eps = 1e-6 both are far below what an
-# iLQR step can resolve (BENCHMARKS.md, "Forward differences").
+# iLQR step can resolve (BENCHMARKS.md, "Forward differences and chord steps").
 FD_SCHEMES = ("centered", "forward")
 
 

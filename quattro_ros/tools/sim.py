@@ -55,7 +55,8 @@ def configure(p):
     p.add_argument("--controller", choices=CONTROLLERS, default="ilqr")
     p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic")
     p.add_argument("--fd-scheme", choices=FD_SCHEMES, default="centered",
-                   help="finite differences of --derivatives fd and mujoco (forward: about half the linearization time)")
+                   help="finite differences of --derivatives fd and mujoco "
+                        "(forward: about half the linearization time)")
     p.add_argument("--threads", type=int, default=1,
                    help="threads of MuJoCo's finite differences (--derivatives mujoco), as mpc_node's threads")
     p.add_argument("--backend", default="torch", help="inference backend for ilqr_tf / blend")
@@ -167,8 +168,8 @@ def run(args) -> int:
         policy, mpc, notes = make_policy(
             system.name, args.controller, derivatives=args.derivatives, backend=args.backend,
             model_path=args.model, reference=args.reference, eps_low=args.eps_low, eps_high=args.eps_high,
-            backend_options=options, fd_scheme=args.fd_scheme, threads=args.threads, horizon=args.horizon, prompt_len=args.prompt_len,
-            max_iterations=args.max_iterations, tolerance=args.tolerance, terminal_cost=args.terminal_cost)
+            backend_options=options, fd_scheme=args.fd_scheme, threads=args.threads, horizon=args.horizon,
+            prompt_len=args.prompt_len, max_iterations=args.max_iterations, tolerance=args.tolerance, terminal_cost=args.terminal_cost)
         ref = mpc.reference if mpc is not None else policy.reference
         run_ = run_closed_loop(system, policy, x0, args.duration, reference=ref)
     except InputError as exc:
