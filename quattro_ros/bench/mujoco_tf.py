@@ -190,7 +190,8 @@ def main(argv=None) -> int:
     ap.add_argument("--system", default="quadrotor", choices=("cartpole", "quadrotor"))
     ap.add_argument("--derivatives", default="mujoco")
     ap.add_argument("--starts", type=int, default=4, help="closed-loop starts: the scenario start, then held-out ones")
-    ap.add_argument("--seed", type=int, default=12345, help="held-out quadrotor starts' seed (bench tf's)")
+    ap.add_argument("--seed", type=int, default=12345,
+                    help="seed of the held-out quadrotor starts (training data uses seed 0; bench tf defaults to 1)")
     ap.add_argument("--duration", type=float, default=0.0, help="s per run (0: the system's scenario length)")
     ap.add_argument("--threads", type=int, nargs="+", default=[1])
     ap.add_argument("--refresh", type=int, nargs="+", default=[5], help="tf_refresh_every values for iLQR-TF")
