@@ -7,7 +7,8 @@ import re
 import time
 from pathlib import Path
 
-HEADER = "# Benchmarks\n\nEvery table here is written by `quattro bench ...` (the command is above each table).\n"
+HEADER = ("# Benchmarks\n\nEvery table here is written by one of the project's commands (`quattro bench ...`, "
+          "`quattro sweep`,\n`python -m quattro_ros.bench.mujoco_tf`); the command is above each table.\n")
 
 
 def machine() -> dict:
