@@ -38,8 +38,10 @@ def declare_all(node, params) -> dict:
 # reader's depth is not part of QoS matching, so the writers keep the quattro_msgs_py.qos profiles. Each
 # sample taken is validated and counted (a flood of malformed messages is rejected one by one, not overwritten unseen
 # in a keep-last 10 cache while the node is busy or descheduled); the MPC solves only the newest
-# valid state of what it took, so a deep queue never turns into a backlog of stale solves.
-INPUT_DEPTH = 200
+# valid state of what it took, so a deep queue never turns into a backlog of stale solves. 1000 samples hold
+# about 3 s of a 100 Hz state stream beside a 250 Hz flood: 200 (0.6 s) once lost samples in a full test run
+# on 2 busy cores.
+INPUT_DEPTH = 1000
 
 
 def input_qos(profile):
