@@ -169,7 +169,8 @@ def run(args) -> int:
             system.name, args.controller, derivatives=args.derivatives, backend=args.backend,
             model_path=args.model, reference=args.reference, eps_low=args.eps_low, eps_high=args.eps_high,
             backend_options=options, fd_scheme=args.fd_scheme, threads=args.threads, horizon=args.horizon,
-            prompt_len=args.prompt_len, max_iterations=args.max_iterations, tolerance=args.tolerance, terminal_cost=args.terminal_cost)
+            prompt_len=args.prompt_len, max_iterations=args.max_iterations, tolerance=args.tolerance,
+            terminal_cost=args.terminal_cost)
         ref = mpc.reference if mpc is not None else policy.reference
         run_ = run_closed_loop(system, policy, x0, args.duration, reference=ref)
     except InputError as exc:
