@@ -18,8 +18,8 @@
    ``/proc/<pid>/stat`` (utime + stime over the run's wall time, % of one core).
 3. MuJoCo finite-difference derivatives (``-p derivatives:=mujoco``, each system's
    ``config/*_mujoco.yaml``) in realtime for ``duration`` s at the systems' own rates (cart-pole
-   100 Hz, quadrotor 50 Hz): the configuration's default solver (iLQR-TF) and exact iLQR beside it,
-   with missed periods, solve p50 / p99, exact fallbacks and the final state error.
+   100 Hz, quadrotor 50 Hz): exact iLQR and iLQR-TF, each recycling derivatives at every solve, and
+   plain exact iLQR, with missed periods, solve p50 / p99, exact fallbacks and the final state error.
 4. The launch check: ``quattro launch cartpole --json`` with its defaults
    (realtime, 10 s) as a subprocess: did its JSON say the pole came up within 5 s.
 
@@ -161,7 +161,8 @@ PARTS = ("overhead", "sustained", "mujoco", "launch")
 # when the overlay's default solver changes.
 MUJOCO_RUNS = (("cartpole", "ilqr", ["recycle_every:=1"]), ("cartpole", "ilqr_tf", ["recycle_every:=1"]),
                ("cartpole", "ilqr", ["recycle_every:=0"]),
-               ("quadrotor", "ilqr", ["recycle_every:=1"]), ("quadrotor", "ilqr_tf", ["recycle_every:=1"]),
+               ("quadrotor", "ilqr", ["recycle_every:=1"]),
+               ("quadrotor", "ilqr_tf", ["recycle_every:=1", "recycle_steps:=2"]),   # as the README runs it
                ("quadrotor", "ilqr", ["recycle_every:=0"]))
 
 
@@ -286,7 +287,7 @@ def markdown(parts: dict, mws) -> str:
                  f"`config/<system>_mujoco.yaml`), realtime at each system's own rate, {p[0]['duration_s']:g} s "
                  "each: exact iLQR and iLQR-TF, each recycling the last solve's derivatives at every solve, "
                  "and plain exact iLQR (`-p` gives each row's settings over the overlay's: both solvers with "
-                 "`tf_confirm: true` for iLQR-TF, and on the quadrotor up to 3 chord steps, `recycle_steps: 3`, "
+                 "`tf_confirm: true` for iLQR-TF, and on the quadrotor chord steps, `recycle_steps: 3` (iLQR-TF 2), "
                  "and forward differences, `fd_scheme: forward`):\n\n" + sustained_table(p)
                  + "\n\n" + stamp_line(p))
     if "launch" in parts:

@@ -29,7 +29,11 @@ linearization. Only when that step is not accepted with a step size of at least
 ``recycled_step`` on the ``prior``: consecutive MPC problems differ little, and with costly
 derivatives one backward and one forward pass on the last solve's derivatives often lands
 where a freshly linearized iteration would. Up to ``SolverSettings.recycle_steps`` such steps
-run in a row (a chord method) before the first that is not taken hands over.
+run in a row (a chord method) before the first that is not taken hands over; with
+``recycle_check`` a later one whose backward pass expects no decrease worth the stopping test
+ends the solve before its forward pass. After a rejected prediction in an iteration whose
+recycled step already failed, the exact pass answers at once (the recycled pass would run on
+the same derivatives again).
 
 ``solve`` stops when the cost change passes ``SolverSettings.converged``
 (after an iLQR-TF step, only if the exact prompt's expected decrease passes
@@ -192,6 +196,8 @@ class Step:
     tail_converged: bool = True
     # No step size lowered the cost, which changed by less than tolerance_abs: keep the plan, stop.
     at_optimum: bool = False
+    # at_optimum from the backward pass alone (its expected decrease), no forward pass run.
+    checked: bool = False
 
 
 class Fallback(NamedTuple):
@@ -332,7 +338,7 @@ def recycled_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regular
     if not ok:
         return None
     if confirming and settings.converged(dV1 + dV2, J):
-        return Step(X, U, J, at_optimum=True)
+        return Step(X, U, J, at_optimum=True, checked=True)
     with timer.phase("forward"):
         accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
     return Step(Xn, Un, Jn) if accepted else unimproved(settings, X, U, J, dV1 + dV2, Jn)
@@ -415,15 +421,22 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
         if on_iteration is not None:
             on_iteration(problem, X, U, reg.mu)
         predicted_now = use_tf and it >= exact_first
-        step, predicted = None, False
-        if (recycling and it < settings.recycle_steps) or confirm:
-            step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer, confirming=confirm)
+        step, predicted, recycled_failed = None, False, False
+        chord = recycling and it < settings.recycle_steps
+        if chord or confirm:
+            # A chord step after a taken one (recycle_check), like a predicted stop (tf_confirm), first asks
+            # the backward pass: when it expects no decrease worth the stopping test, no forward pass runs.
+            check = confirm or (chord and it > 0 and settings.recycle_check)
+            step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer, confirming=check)
             result.recycled_first = result.recycled_first or (it == 0 and step is not None)
             recycling = recycling and step is not None
-            if confirm and step is not None and step.at_optimum:
+            recycled_failed = step is None
+            if step is not None and step.checked:
                 # A check, not an iteration: no step was taken (its backward pass is in the solve's time).
                 result.iterations = it
-                result.converged, result.reason = True, "converged (predicted, confirmed by the recycled pass)"
+                result.converged, result.reason = True, ("converged (predicted, confirmed by the recycled pass)"
+                                                         if confirm else "converged (the recycled pass expects "
+                                                         "no decrease worth the test)")
                 break
             confirm = False
         if step is None and predicted_now:
@@ -431,8 +444,9 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
             if isinstance(step, Fallback):
                 result.fallbacks += 1
                 result.fallback_reasons.append(step.reason)
-                step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer) if settings.tf_recycle \
-                    else None
+                # The same pass failed a moment ago on the same derivatives (only the prompt's are newer).
+                step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer) \
+                    if settings.tf_recycle and not recycled_failed else None
                 result.recycled_steps += step is not None
             else:
                 result.predicted_iterations += 1

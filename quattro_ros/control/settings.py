@@ -57,6 +57,9 @@ class SolverSettings:
     trajectory, and a forward pass); the first that is not taken, or the ``recycle_steps``-th,
     hands over to the solver's usual iteration. A second recycled step is what a solve whose
     first step fell just short of the stopping test needs, at a fraction of a linearization.
+    ``recycle_check``: each of those steps after the first begins with its backward pass alone, and
+    when that pass expects no decrease worth the stopping test the solve ends there, without the
+    forward pass (the line search would find nothing worth a step; it is most of a chord step's time).
     ``tf_confirm``: a predicted step that passes the stopping test ends the solve only if the
     full backward pass on the derivatives at hand (``ilqr.recycled_step``, nothing linearized)
     expects no decrease worth the test either (then no forward pass runs); otherwise its step is
@@ -87,6 +90,7 @@ class SolverSettings:
     recycle_every: int = 0
     recycle_steps: int = 1
     tf_confirm: bool = False
+    recycle_check: bool = True
     alphas: tuple = field(init=False, repr=False)
 
     def converged(self, dJ: float, J: float) -> bool:
@@ -125,7 +129,7 @@ class SolverSettings:
             raise InputError("regularization needs 0 < mu_min <= mu_init <= mu_max and mu_factor > 1")
         if self.predictor_budget_ms < 0:
             raise InputError(f"predictor_budget_ms must be >= 0, got {self.predictor_budget_ms!r}")
-        for name in ("tf_recycle", "tf_confirm"):
+        for name in ("tf_recycle", "tf_confirm", "recycle_check"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not 0 < self.tf_min_alpha <= 1:

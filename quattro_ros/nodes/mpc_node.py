@@ -87,6 +87,8 @@ PARAMETERS = (
           "shifted, instead of a linearization (0 = never; either solver)", value_range=(0, 1000000, 1)),
     Param("recycle_steps", _SOLVER.recycle_steps, "iterations a recycling solve may run on those derivatives "
           "before it linearizes (either solver)", value_range=(1, 1000, 1)),
+    Param("recycle_check", _SOLVER.recycle_check, "a recycling solve's second and later steps end it when their "
+          "backward pass expects no decrease worth the stopping test (no forward pass; either solver)"),
     Param("threads", 1, "threads of the MuJoCo finite differences (derivatives:=mujoco)", read_only=True,
           value_range=(1, 64, 1)),
     Param("fd_scheme", "centered", "finite differences of derivatives:=fd and mujoco: centered (2 steps per "
@@ -104,7 +106,7 @@ PARAMETERS = (
 
 # The parameters that are SolverSettings fields of the same name (settable while running).
 SOLVER_PARAMETERS = ("max_iterations", "tolerance", "predictor_budget_ms", "tf_refresh_every", "tf_refresh_iterations",
-                     "tf_recycle", "recycle_every", "recycle_steps", "tf_confirm")
+                     "tf_recycle", "recycle_every", "recycle_steps", "recycle_check", "tf_confirm")
 DIAGNOSTIC_WINDOW = 1000      # solves the diagnostics' percentiles are over
 # More than this share of the window's solves over the control period is a warning: in realtime those answers
 # come a period or more late, and on the quadrotor's figure-eight with MuJoCo derivatives such runs were the ones

@@ -239,14 +239,19 @@ def test_a_partial_refresh_runs_its_first_iterations_exact_then_predicts():
 
 
 class CountingModel:
-    """A model that counts the steps it linearizes (the cost recycling saves)."""
+    """A model that counts the steps it linearizes (the cost recycling saves) and the line search's
+    closed-loop rollouts."""
 
     def __init__(self, model):
-        self.model, self.linearized = model, 0
+        self.model, self.linearized, self.rollouts = model, 0, 0
 
     def linearize(self, X, U):
         self.linearized += len(U)
         return self.model.linearize(X, U)
+
+    def rollout_feedback(self, *args):
+        self.rollouts += 1
+        return self.model.rollout_feedback(*args)
 
     def __getattr__(self, name):
         return getattr(self.model, name)
@@ -372,6 +377,57 @@ def test_recycling_stops_at_the_first_step_it_cannot_take():
     for bad in (0, True, 1.5):
         with pytest.raises(Exception, match="recycle_steps"):
             SolverSettings(recycle_steps=bad)
+
+
+def test_recycle_check_ends_a_chord_solve_whose_pass_expects_no_decrease_worth_the_test():
+    """Near the optimum the first chord step leaves a gap the stopping test sees in dJ, but the
+    second one's backward pass expects too little to try: the solve ends without its forward pass,
+    at a cost within the stopping test of the solve that runs it."""
+    x0 = np.array([0.01, 0.0, 0.01, 0.0])
+    settings = SolverSettings(max_iterations=4, solver="ilqr", recycle_steps=3)
+    runs = {}
+    for check in (True, False):
+        system, prob, counted = _counting_problem()
+        prior = solve(prob, x0, np.zeros((30, 1)), settings.replace(max_iterations=1)).jacobians.shifted(0)
+        res = solve(counted, x0, np.zeros((30, 1)), settings.replace(recycle_check=check), prior=prior,
+                    recycled_first=True)
+        assert res.converged and counted.model.linearized == 0
+        runs[check] = res, counted.model.rollouts
+    (checked, rollouts_checked), (unchecked, rollouts_unchecked) = runs[True], runs[False]
+    assert "expects no decrease" in checked.reason and unchecked.reason == "converged"
+    assert checked.iterations == unchecked.iterations - 1 and rollouts_checked < rollouts_unchecked
+    assert abs(checked.cost - unchecked.cost) <= max(settings.tolerance * unchecked.cost, settings.tolerance_abs)
+    with pytest.raises(Exception, match="recycle_check"):
+        SolverSettings(recycle_check="yes")
+
+
+def test_recycle_check_leaves_chord_steps_that_expect_a_decrease_alone():
+    system, prob = cartpole_problem()
+    settings = SolverSettings(max_iterations=4, solver="ilqr", recycle_steps=3)
+    prior = solve(prob, X0, np.zeros((30, 1)), settings.replace(max_iterations=1)).jacobians.shifted(0)
+    a, b = (solve(prob, X0, np.zeros((30, 1)), settings.replace(recycle_check=c), prior=prior, recycled_first=True)
+            for c in (True, False))
+    assert a.iterations == b.iterations == 4
+    np.testing.assert_array_equal(a.U, b.U)
+
+
+def test_a_rejected_prediction_after_a_failed_chord_step_linearizes_without_retrying_the_same_pass():
+    """The chord step on a misleading prior fails, then the prediction: the recycled pass on those
+    same derivatives is not tried again (only the prompt's are newer); the exact pass answers."""
+    system, prob, counted = _counting_problem()
+    settings = SolverSettings(max_iterations=1, solver="ilqr_tf", prompt_len=5)
+    first_exact = solve(prob, X0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
+    exact_rollouts = counted.model.rollouts
+    solve(counted, X0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
+    exact_rollouts = counted.model.rollouts - exact_rollouts
+    counted.model.rollouts = counted.model.linearized = 0
+    A, B = first_exact.jacobians.shifted(0)
+    res = solve(counted, X0, np.zeros((30, 1)), settings, BrokenPredictor("raise", 30, 5, 5), prior=(A, -B),
+                recycled_first=True)
+    assert not res.recycled_first and (res.fallbacks, res.recycled_steps) == (1, 0)
+    assert counted.model.linearized == 30
+    assert counted.model.rollouts == len(settings.tf_alphas) + exact_rollouts   # the chord step's, then the exact one's
+    np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)
 
 
 def test_the_mpc_recycles_at_the_start_of_every_nth_solve_only():

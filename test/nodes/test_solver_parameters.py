@@ -22,6 +22,17 @@ def test_recycle_steps_at_start_and_while_running(mpc_node):
     assert node.mpc.settings.recycle_steps == 2             # a refused change leaves the controller as it was
 
 
+def test_recycle_check_at_start_and_while_running(mpc_node):
+    node = mpc_node(solver="ilqr", recycle_every=1, recycle_steps=3, recycle_check=False)
+    assert node.mpc.settings.recycle_check is False
+    ok, why = node.on_set_parameters({"recycle_check": True})
+    assert ok, why
+    assert node.mpc.settings.recycle_check is True
+    ok, why = node.on_set_parameters({"recycle_check": "no"})
+    assert not ok and "recycle_check" in why
+    assert node.mpc.settings.recycle_check is True
+
+
 def test_fd_scheme_reaches_the_derivative_provider(mpc_node):
     node = mpc_node(solver="ilqr", derivatives="fd", fd_scheme="forward")
     assert node.mpc.model.centered is False
