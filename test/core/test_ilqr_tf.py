@@ -417,9 +417,8 @@ def test_a_rejected_prediction_after_a_failed_chord_step_linearizes_without_retr
     system, prob, counted = _counting_problem()
     settings = SolverSettings(max_iterations=1, solver="ilqr_tf", prompt_len=5)
     first_exact = solve(prob, X0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
+    solve(counted, X0, np.zeros((30, 1)), settings.replace(solver="ilqr"))    # the exact iteration alone
     exact_rollouts = counted.model.rollouts
-    solve(counted, X0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
-    exact_rollouts = counted.model.rollouts - exact_rollouts
     counted.model.rollouts = counted.model.linearized = 0
     A, B = first_exact.jacobians.shifted(0)
     res = solve(counted, X0, np.zeros((30, 1)), settings, BrokenPredictor("raise", 30, 5, 5), prior=(A, -B),
