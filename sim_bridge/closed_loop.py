@@ -45,15 +45,16 @@ class ClosedLoopRun:
     infos: list = field(default_factory=list)
     wall_s: float = 0.0
 
-    def evaluate(self, system_name: str, tracking: bool = False) -> dict:
-        """``control.metrics.evaluate_run`` over the samples plus the final state."""
-        return evaluate_run(system_name, np.append(self.t, self.t_final), np.vstack([self.X, self.x_final]),
+    def evaluate(self, system, tracking: bool = False) -> dict:
+        """``control.metrics.evaluate_run`` over the samples plus the final state (``system``: a
+        ``System`` or a built-in system's name)."""
+        return evaluate_run(system, np.append(self.t, self.t_final), np.vstack([self.X, self.x_final]),
                             np.vstack([self.Xref, self.Xref[-1:]]), tracking=tracking)
 
 
 def run_closed_loop(system: System, policy, x0, duration: float, reference=None,
                     control_every: int | None = None, physics: Physics | None = None) -> ClosedLoopRun:
-    sim = physics or Physics(system.name)
+    sim = physics or Physics(system)
     x0 = system.check_state(x0, "initial state")
     sim.reset(x0)
     every = control_every or steps_per_period(system, sim.timestep)

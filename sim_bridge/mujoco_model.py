@@ -42,8 +42,7 @@ from quattro_ros.systems.base import DynamicsModel, InputError, System
 from quattro_ros.systems.integrators import feedback_control
 from quattro_ros.systems.rotations import quat_conj, quat_log, quat_mul
 
-from .physics import ctrl_limits, load_model
-from .state_maps import state_map
+from .physics import ctrl_limits, model_and_map
 
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -121,8 +120,7 @@ class MujocoModel(DynamicsModel):
             from quattro_ros.systems import get_system
             system = get_system(system)
         self.system = system
-        self.map = state_map(system.name)
-        self.model = load_model(system.name)   # our own copy: the plant's model is untouched
+        self.model, self.map = model_and_map(system)   # our own copy: the plant's model is untouched
         self.model.opt.timestep = float(system.dt)
         if integrator is not None:
             key = str(integrator).lower()

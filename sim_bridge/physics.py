@@ -21,6 +21,16 @@ from quattro_ros.paths import mjcf_path
 from quattro_ros.systems.base import InputError, check_vector
 
 from .state_maps import state_map
+from .task import TaskSystem
+
+
+def model_and_map(system):
+    """(a fresh ``MjModel``, its state map) for a shipped system's name or ``System``, or a task robot."""
+    if isinstance(system, TaskSystem):
+        model = system.compile()
+        return model, system.state_map(model)
+    name = system if isinstance(system, str) else system.name
+    return load_model(name), state_map(name)
 
 
 def load_model(system_name: str) -> mujoco.MjModel:
@@ -42,17 +52,17 @@ def ctrl_limits(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
 
 
 class Physics:
-    """A MuJoCo simulation of ``cartpole`` or ``quadrotor`` with our state and command vectors.
+    """A MuJoCo simulation of ``cartpole``, ``quadrotor`` (a name or ``System``) or a task robot
+    (``TaskSystem``) with our state and command vectors.
 
     Attributes: ``model``, ``data`` (MuJoCo's), ``n``, ``m`` (state and command sizes),
     ``u_min``, ``u_max`` [m] (the ctrlrange), ``last_clipped`` (whether the last
     ``apply`` had to clip).
     """
 
-    def __init__(self, system_name: str, timestep: float | None = None):
-        self.system_name = system_name
-        self.map = state_map(system_name)
-        self.model = load_model(system_name)
+    def __init__(self, system, timestep: float | None = None):
+        self.system_name = system if isinstance(system, str) else system.name
+        self.model, self.map = model_and_map(system)
         if timestep is not None:
             if not (isinstance(timestep, (int, float)) and math.isfinite(timestep) and timestep > 0):
                 raise InputError(f"timestep must be a positive number of seconds, got {timestep!r}")

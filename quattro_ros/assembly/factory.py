@@ -20,6 +20,23 @@ REFERENCES = ("hover", "figure8")
 DERIVATIVES = CORE_DERIVATIVES + ("mujoco",)
 
 
+def resolve_system(system) -> System:
+    """A ``System`` from a built-in system's name, the path of a task file (``*.yaml``: a robot from
+    its MJCF or URDF, ``sim_bridge.task``), or a ``System`` as it is."""
+    if isinstance(system, System):
+        return system
+    from sim_bridge.task import is_task_path, load_task
+    if is_task_path(system):
+        return load_task(system)
+    return get_system(str(system))
+
+
+def is_task(system: System) -> bool:
+    """Whether ``system`` is a task robot (MuJoCo is its only model)."""
+    from sim_bridge.task import TaskSystem
+    return isinstance(system, TaskSystem)
+
+
 def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None, threads: int = 1,
                fd_scheme: str = "centered"):
     """The dynamics model for ``derivatives`` in ``DERIVATIVES``: the systems' own
@@ -30,18 +47,21 @@ def make_model(system: System, derivatives: str = "analytic", integrator: str | 
     calling thread). The other providers are single-threaded and ignore it.
     ``fd_scheme``: ``centered`` or ``forward`` differences (``fd`` and ``mujoco``; ``analytic``
     ignores it).
+
+    A task robot has no hand-written model: MuJoCo steps it and ``mjd_transitionFD`` (or the same
+    differences batched) linearizes it, whichever ``derivatives`` is asked for.
     """
     if not isinstance(threads, int) or threads < 1:
         raise InputError(f"threads must be an integer >= 1, got {threads!r}")
     centered = check_fd_scheme(fd_scheme)
-    if derivatives == "mujoco":
+    if derivatives not in DERIVATIVES:
+        raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)}")
+    if derivatives == "mujoco" or is_task(system):
         try:
             from sim_bridge.mujoco_model import MujocoModel
         except ImportError as exc:
             raise InputError(f"derivatives 'mujoco' need MuJoCo and sim_bridge: {exc}") from exc
         return MujocoModel(system, nthread=threads if threads > 1 else 0, centered=centered)
-    if derivatives not in CORE_DERIVATIVES:
-        raise InputError(f"unknown derivative provider {derivatives!r}; choose one of {', '.join(DERIVATIVES)}")
     return core_model(system, derivatives, integrator, fd_scheme)
 
 
@@ -97,13 +117,14 @@ def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic"
     return mpc, notes
 
 
-def make_policy(system_name: str, controller: str, derivatives: str = "analytic", backend: str = "torch",
+def make_policy(system_name, controller: str, derivatives: str = "analytic", backend: str = "torch",
                 model_path=None, reference: str = "hover", eps_low=None, eps_high=None, warmup=True,
                 backend_options=None, **settings):
-    """(policy, mpc_or_None, notes) for ``controller`` in ``CONTROLLERS``."""
+    """(policy, mpc_or_None, notes) for ``controller`` in ``CONTROLLERS``; ``system_name``: anything
+    ``resolve_system`` takes."""
     if controller not in CONTROLLERS:
         raise InputError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
-    system = get_system(system_name)
+    system = resolve_system(system_name)
     ref = make_reference(system, reference)
     lqr = LQRController(make_model(system), system.lqr_cost, system.x_goal, system.u_goal, system.u_min,
                         system.u_max)

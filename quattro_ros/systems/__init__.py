@@ -26,7 +26,8 @@ DERIVATIVES = ("analytic", "fd")
 def get_system(name: str) -> System:
     """A fresh description of the registered system ``name``."""
     if name not in SYSTEMS:
-        raise InputError(f"unknown system {name!r}; choose one of {', '.join(SYSTEMS)}")
+        raise InputError(f"unknown system {name!r}; choose one of {', '.join(SYSTEMS)} "
+                         "or give the path of a task file (*.yaml)")
     return import_module(f"{__name__}.{name}").make_system()
 
 

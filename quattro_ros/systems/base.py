@@ -124,6 +124,10 @@ class System:
     blend_thresholds: tuple[float, float]  # (eps_low, eps_high) on the MPC's optimized cost J
     lqr_cost: QuadraticCost | None = None  # the LQR fallback's weights; None: those of ``cost``
     integrator: str = "rk4"
+    # A generic success rule (task robots): the state's distance to the goal below ``success_tol``
+    # over the last ``success_hold_s`` seconds. None: the system's own rule (``control.metrics``).
+    success_tol: float | None = None
+    success_hold_s: float = 1.0
 
     def __post_init__(self):
         if self.lqr_cost is None:

@@ -7,8 +7,8 @@ import sys
 import numpy as np
 
 from quattro_ros.control.metrics import closed_loop_cost
-from quattro_ros.systems import FD_SCHEMES, SYSTEMS, InputError, get_system
-from quattro_ros.assembly.factory import CONTROLLERS, DERIVATIVES, REFERENCES, make_policy
+from quattro_ros.systems import FD_SCHEMES, SYSTEMS, InputError
+from quattro_ros.assembly.factory import CONTROLLERS, DERIVATIVES, REFERENCES, is_task, make_policy, resolve_system
 
 VECTOR_OPTIONS = ("--x0", "--fpga-fixed", "--fpga-par")  # values may start with '-'
 
@@ -25,6 +25,15 @@ def parse_vector(text: str, size: int, what: str) -> np.ndarray:
     if not np.all(np.isfinite(values)):
         raise InputError(f"{what} must be finite, got {text!r}")
     return values
+
+
+def parse_x0(system, text: str) -> np.ndarray:
+    """``--x0`` as the controller's state: n values, or for a task robot qpos then qvel (nq + nv)."""
+    if not is_task(system):
+        return parse_vector(text, system.n, "--x0")
+    smap = system.state_map()
+    values = parse_vector(text, smap.nq + smap.nv, "--x0 (qpos, then qvel)")
+    return system.state_from_mj(values[:smap.nq], values[smap.nq:])
 
 
 def fpga_options(args) -> dict | None:
@@ -51,7 +60,8 @@ def fpga_options(args) -> dict | None:
 
 
 def configure(p):
-    p.add_argument("--system", choices=SYSTEMS, default="cartpole")
+    p.add_argument("--system", default="cartpole", metavar="SYSTEM",
+                   help=f"{' or '.join(SYSTEMS)}, or the path of a task file (a robot from its MJCF or URDF)")
     p.add_argument("--controller", choices=CONTROLLERS, default="ilqr")
     p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic")
     p.add_argument("--fd-scheme", choices=FD_SCHEMES, default="centered",
@@ -71,8 +81,8 @@ def configure(p):
                    help="fpga backend (pynq, xrt): the quattro_config.h the image was built from "
                         "(default: the one beside the image)")
     p.add_argument("--model", default=None, help="checkpoint (default: the shipped model for the system)")
-    p.add_argument("--x0", default=None, help="initial state, comma-separated, n values in the system's state order "
-                   "(default: the system's start state)")
+    p.add_argument("--x0", default=None, help="initial state, comma-separated: n values in the system's state order, "
+                   "for a task robot nq + nv (qpos, then qvel) (default: the system's start state)")
     p.add_argument("--duration", type=float, default=5.0, help="simulated seconds")
     p.add_argument("--reference", choices=REFERENCES, default="hover")
     p.add_argument("--horizon", type=int, default=None)
@@ -90,7 +100,7 @@ def configure(p):
 
 def summarize(system, run, infos, controller: str, args, notes) -> dict:
     tracking = args.reference != "hover"
-    metrics = run.evaluate(system.name, tracking=tracking)
+    metrics = run.evaluate(system, tracking=tracking)
     solves = [i for i in infos if "solve_ms" in i]
     solve_ms = np.array([i["solve_ms"] for i in solves]) if solves else np.zeros(0)
     iters = np.array([i["iterations"] for i in solves]) if solves else np.zeros(0)
@@ -160,13 +170,13 @@ def plot_run(system, run, path: str, tracking: bool = False, label: str = "flown
 def run(args) -> int:
     from sim_bridge.closed_loop import run_closed_loop
     try:
-        system = get_system(args.system)
-        x0 = parse_vector(args.x0, system.n, "--x0") if args.x0 else system.start.copy()
+        system = resolve_system(args.system)
+        x0 = parse_x0(system, args.x0) if args.x0 else system.start.copy()
         if not args.duration > 0:
             raise InputError(f"--duration must be > 0 s, got {args.duration}")
         options = fpga_options(args)
         policy, mpc, notes = make_policy(
-            system.name, args.controller, derivatives=args.derivatives, backend=args.backend,
+            system, args.controller, derivatives=args.derivatives, backend=args.backend,
             model_path=args.model, reference=args.reference, eps_low=args.eps_low, eps_high=args.eps_high,
             backend_options=options, fd_scheme=args.fd_scheme, threads=args.threads, horizon=args.horizon,
             prompt_len=args.prompt_len, max_iterations=args.max_iterations, tolerance=args.tolerance,
