@@ -17,6 +17,8 @@ from quattro_ros.systems import SYSTEMS, get_system
 from quattro_ros.systems.base import InputError, System
 
 from .physics import Physics, load_model
+from .residuals import task_metrics
+from .task import TaskSystem
 
 
 def steps_per_period(system: System, timestep: float) -> int:
@@ -48,6 +50,9 @@ class ClosedLoopRun:
     def evaluate(self, system, tracking: bool = False) -> dict:
         """``control.metrics.evaluate_run`` over the samples plus the final state (``system``: a
         ``System`` or a built-in system's name)."""
+        if isinstance(system, TaskSystem):
+            return task_metrics(system, np.append(self.t, self.t_final), np.vstack([self.X, self.x_final]),
+                                np.vstack([self.Xref, self.Xref[-1:]]))
         return evaluate_run(system, np.append(self.t, self.t_final), np.vstack([self.X, self.x_final]),
                             np.vstack([self.Xref, self.Xref[-1:]]), tracking=tracking)
 

@@ -16,7 +16,7 @@ keyframe names. The task file (YAML) says only what to do with it::
       terminal: lqr                     # or a number: Qf = number x Q (terminal_cost: paper)
     residuals:                   # Gauss-Newton terms on the MJCF's own sensors
       - {sensor: tip_pos, weight: 100, target: [0, 0, 1]}
-    success: {state_error: 0.05, hold_s: 1.0}
+    success: {residual: 0.02, hold_s: 1.0}   # or state_error: the distance to the goal
 
 Every key and its default is in ``docs/adding_a_robot.md``. Every mistake is a ``TaskError``
 that names the file and the key, raised before anything runs.
@@ -84,6 +84,7 @@ class TaskSystem(System):
     joint_names: tuple[str, ...] = ()      # every joint in qpos order
     actuator_names: tuple[str, ...] = ()
     residuals: tuple[Residual, ...] = ()
+    residual_tol: float | None = None      # success: every residual's norm below this over the hold
     path_site: str | None = None           # the predicted path is published for this site (or body)
     fingerprint: str = ""                  # sha256 of the compiled model and the task: model cards name it
     spec: dict = field(default_factory=dict, repr=False)
@@ -416,8 +417,16 @@ def _system(path: Path, spec: dict, model: mujoco.MjModel, mjcf: Path) -> TaskSy
     residuals = _residuals(path, spec.get("residuals"), model)
     success = spec.get("success") or {}
     if not isinstance(success, dict):
-        raise TaskError(path, "success", "a map: {state_error: TOL, hold_s: S}")
-    tol = _positive(path, success, "state_error", 0.05, prefix="success.")
+        raise TaskError(path, "success", "a map: {state_error: TOL, residual: TOL, hold_s: S}")
+    bad = sorted(set(success) - {"state_error", "residual", "hold_s"})
+    if bad:
+        raise TaskError(path, f"success.{bad[0]}", "unknown key; use state_error, residual, hold_s")
+    # Judged by the state's distance to the goal, the residuals' norms, or both (whichever are given).
+    tol = None if residuals and "state_error" not in success else \
+        _positive(path, success, "state_error", 0.05, prefix="success.")
+    residual_tol = _positive(path, success, "residual", 0.02, prefix="success.") if residuals else None
+    if "residual" in success and not residuals:
+        raise TaskError(path, "success.residual", "the task has no residuals")
     hold = _positive(path, success, "hold_s", 1.0, prefix="success.")
     blend = spec.get("blend") or {}
     eps = (_positive(path, blend, "eps_low", 0.05, prefix="blend."), _positive(path, blend, "eps_high", 1.0, prefix="blend."))
@@ -440,7 +449,7 @@ def _system(path: Path, spec: dict, model: mujoco.MjModel, mjcf: Path) -> TaskSy
         control_period=every * dt, scenario_s=_positive(path, spec, "duration", 10.0),
         default_horizon=horizon, default_prompt_len=prompt_len, blend_thresholds=eps, integrator=integrator,
         task_path=str(path), mjcf=str(mjcf), origin=goal_q, joint_names=tuple(joints), actuator_names=actuators,
-        residuals=residuals, success_tol=tol, success_hold_s=hold, path_site=None if site is None else str(site),
+        residuals=residuals, success_tol=tol, residual_tol=residual_tol, success_hold_s=hold, path_site=None if site is None else str(site),
         fingerprint=digest.hexdigest(), spec=spec, _model=model)
 
 

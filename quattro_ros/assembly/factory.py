@@ -65,6 +65,14 @@ def make_model(system: System, derivatives: str = "analytic", integrator: str | 
     return core_model(system, derivatives, integrator, fd_scheme)
 
 
+def make_residuals(system: System):
+    """A task robot's residuals on its sensors (``sim_bridge.residuals``), or None."""
+    if not is_task(system) or not system.residuals:
+        return None
+    from sim_bridge.residuals import SensorResiduals
+    return SensorResiduals(system)
+
+
 def default_model_path(system_name: str) -> Path:
     """The shipped checkpoint for a system: ``models/<system>``."""
     return models_dir() / system_name
@@ -113,7 +121,7 @@ def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic"
             notes.append(f"inference backend '{backend}' unavailable, running exact iLQR: {exc}")
             log.warning(notes[-1])
     mpc = MPCController(system, make_model(system, derivatives, threads=threads, fd_scheme=fd_scheme), s, predictor,
-                        reference)
+                        reference, make_residuals(system))
     return mpc, notes
 
 

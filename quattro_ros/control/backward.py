@@ -240,12 +240,24 @@ def _quad_expansion(At, Bt, S, s, Q, R, dx, du, SA, Qx, Qu, Qxx, Quu, Qux):
 
 
 @nb.njit(cache=True)
-def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k, K, s, S):
+def _add_terms(g, G, v, M):
+    """v += g, M += G: a step's further cost terms into the expansion."""
+    n = v.shape[0]
+    for i in range(n):
+        v[i] += g[i]
+        for j in range(n):
+            M[i, j] += G[i, j]
+
+
+@nb.njit(cache=True)
+def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k, K, s, S, Gx=None, Gxx=None):
     """Run the recursion from t = T-1 down to ``t_stop`` (0 for a full pass).
 
     A [T, n, n], B [T, n, m] (only rows >= t_stop are read), X [T+1, n],
     U [T, m], Xref [T+1, n], Uref [T, m]. Writes k [T, m], K [T, m, n] for
     those rows and the value function at ``t_stop`` into s [n], S [n, n].
+    ``Gx [T+1, n]``, ``Gxx [T+1, n, n]`` (optional): gradient and (Gauss-Newton) Hessian of
+    further state costs at each step of X, added to the quadratic cost's (residuals on sensors).
     Returns (ok, dV1, dV2): ok is False when Quu + mu I is not positive
     definite; the expected cost change of a step alpha is alpha dV1 + alpha^2 dV2.
     """
@@ -261,6 +273,8 @@ def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k,
             acc += Qf[i, j] * dx[j]
             S[i, j] = Qf[i, j]
         s[i] = acc
+    if Gx is not None:
+        _add_terms(Gx[T], Gxx[T], s, S)
     SA = np.empty((n, n))
     Qx = np.empty(n)
     Qu = np.empty(m)
@@ -288,6 +302,8 @@ def backward_pass(A, B, X, U, Xref, Uref, Q, R, Qf, u_min, u_max, mu, t_stop, k,
         for i in range(m):
             du[i] = U[t, i] - Uref[t, i]
         _quad_expansion(A[t], B[t], S, s, Q, R, dx, du, SA, Qx, Qu, Qxx, Quu, Qux)
+        if Gx is not None:
+            _add_terms(Gx[t], Gxx[t], Qx, Qxx)
         for i in range(m):
             for j in range(m):
                 H[i, j] = Quu[i, j]

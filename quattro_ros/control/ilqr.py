@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -60,9 +60,22 @@ from .settings import SolverSettings
 PHASES = ("linearize", "backward", "predict", "forward")
 
 
+class StateCost(Protocol):
+    """Further state costs beside the quadratic one, e.g. residuals on a MuJoCo model's sensors.
+
+    ``value(X)``: their sum over the states ``X [T+1, n]``; ``expand(X)``: their gradient
+    ``[T+1, n]`` and (Gauss-Newton) Hessian ``[T+1, n, n]`` at each state.
+    """
+
+    def value(self, X: np.ndarray) -> float: ...
+
+    def expand(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 @dataclass
 class Problem:
-    """A horizon's worth of optimal control: model, cost, references and limits."""
+    """A horizon's worth of optimal control: model, cost, references and limits, and optionally
+    further state costs (``StateCost``)."""
 
     model: DynamicsModel
     cost: QuadraticCost
@@ -70,10 +83,20 @@ class Problem:
     Uref: np.ndarray  # [T, m]
     u_min: np.ndarray  # [m]
     u_max: np.ndarray  # [m]
+    extra: StateCost | None = None
+    _expanded: tuple = field(default=(None, None, None), repr=False)  # (X, Gx, Gxx) of the last expand
 
     @property
     def horizon(self) -> int:
         return self.Uref.shape[0]
+
+    def extra_terms(self, X: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``extra.expand(X)``, computed once per nominal trajectory (a solve's passes share it)."""
+        if self.extra is None:
+            return None, None
+        if self._expanded[0] is not X:
+            self._expanded = (X, *self.extra.expand(X))
+        return self._expanded[1], self._expanded[2]
 
 
 @dataclass
@@ -208,7 +231,11 @@ class Fallback(NamedTuple):
 
 def evaluate(problem: Problem, X: np.ndarray, U: np.ndarray) -> float:
     c = problem.cost
-    return trajectory_cost(X, U, problem.Xref, problem.Uref, c.Q, c.R, c.Qf)
+    J = trajectory_cost(X, U, problem.Xref, problem.Uref, c.Q, c.R, c.Qf)
+    if problem.extra is not None and np.isfinite(J):
+        J += problem.extra.value(X)
+        return J if np.isfinite(J) else np.inf
+    return J
 
 
 def backward(problem: Problem, A, B, X, U, mu: float, t_stop: int, k, K):
@@ -219,8 +246,9 @@ def backward(problem: Problem, A, B, X, U, mu: float, t_stop: int, k, K):
     n = X.shape[1]
     s, S = np.empty(n), np.empty((n, n))
     c = problem.cost
+    Gx, Gxx = problem.extra_terms(X)
     ok, dV1, dV2 = backward_pass(A, B, X, U, problem.Xref, problem.Uref, c.Q, c.R, c.Qf,
-                                 problem.u_min, problem.u_max, mu, t_stop, k, K, s, S)
+                                 problem.u_min, problem.u_max, mu, t_stop, k, K, s, S, Gx, Gxx)
     return ok, dV1, dV2, s, S
 
 

@@ -7,9 +7,25 @@ from scipy.linalg import solve_discrete_are
 from ..systems.base import DynamicsModel, QuadraticCost, check_vector
 
 
+# The discount of the fallback DARE: modes that no input reaches and that do not decay (a robot's
+# unactuated, undamped-in-position parts, such as a free puck beside an arm) make the plain DARE
+# unsolvable; discounted, they count as decaying at 1 - LQR_DISCOUNT per step.
+LQR_DISCOUNT = 1e-3
+
+
+def riccati(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """P of the discrete algebraic Riccati equation; the discounted one (``LQR_DISCOUNT``) where the
+    plain one has no finite solution (the pair is not stabilizable)."""
+    try:
+        return solve_discrete_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError):
+        g = np.sqrt(1.0 - LQR_DISCOUNT)
+        return solve_discrete_are(g * A, g * B, Q, R)
+
+
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
     """K [m, n] minimizing sum x^T Q x + u^T R u for x' = A x + B u, with u = -K x."""
-    P = solve_discrete_are(A, B, Q, R)
+    P = riccati(A, B, Q, R)
     return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
 
 
@@ -20,7 +36,7 @@ def lqr_terminal_cost(model: DynamicsModel, cost: QuadraticCost, x_goal, u_goal)
     (Q, R) is the matching terminal weight as it is.
     """
     A, B = model.linearize(np.asarray(x_goal, dtype=np.float64)[None], np.asarray(u_goal, dtype=np.float64)[None])
-    P = solve_discrete_are(A[0], B[0], cost.Q, cost.R)
+    P = riccati(A[0], B[0], cost.Q, cost.R)
     return QuadraticCost(Q=cost.Q, R=cost.R, Qf=0.5 * (P + P.T))
 
 

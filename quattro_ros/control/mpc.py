@@ -59,13 +59,16 @@ class SolveReport:
 
 class MPCController:
     def __init__(self, system: System, model: DynamicsModel, settings: SolverSettings, predictor=None,
-                 reference=None):
+                 reference=None, extra_cost=None):
+        """``extra_cost``: further state costs of every solve (``ilqr.StateCost``: a task robot's
+        residuals on its sensors), or None."""
         if (model.n, model.m) != (system.n, system.m):
             raise InputError(f"model sizes (n={model.n}, m={model.m}) do not match {system.name} "
                              f"(n={system.n}, m={system.m})")
         self.system, self.model = system, model
         self.settings = None
         self.predictor = predictor
+        self.extra_cost = extra_cost
         self.reference = reference or ConstantReference(system.x_goal)
         self._lqr = LQRController(model, system.lqr_cost, system.x_goal, system.u_goal, system.u_min, system.u_max)
         self._costs = {"paper": system.cost}
@@ -142,7 +145,7 @@ class MPCController:
         start = time.perf_counter()
         Xref = np.ascontiguousarray(self.reference.sample(t, self.system.dt, T + 1), dtype=np.float64)
         problem = ilqr.Problem(self.model, self.cost, Xref, np.tile(self.system.u_goal, (T, 1)),
-                               self.system.u_min, self.system.u_max)
+                               self.system.u_min, self.system.u_max, self.extra_cost)
         predictor = self.predictor if s.solver == "ilqr_tf" else None
         self._solves += 1
         refresh = predictor is not None and s.tf_refresh_every > 0 and self._solves % s.tf_refresh_every == 0
