@@ -13,3 +13,6 @@ weights:
 success: {state_error: 0.05, hold_s: 1.0}
 duration: 5.0
 path_site: tip
+# Forward differences halve the linearization; each solve starts with one step on the last solve's
+# derivatives (recycling), so most solves linearize nothing.
+mpc: {fd_scheme: forward, recycle_every: 1, recycle_steps: 2}

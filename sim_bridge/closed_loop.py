@@ -13,10 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quattro_ros.control.metrics import evaluate_run
-from quattro_ros.systems import SYSTEMS, get_system
 from quattro_ros.systems.base import InputError, System
 
-from .physics import Physics, load_model
+from .physics import Physics
 from .residuals import task_metrics
 from .task import TaskSystem
 
@@ -28,10 +27,6 @@ def steps_per_period(system: System, timestep: float) -> int:
         raise InputError(f"{system.name}: the control period {system.control_period} s is not a whole "
                          f"number of {timestep} s MuJoCo steps")
     return every
-
-
-# By name, for the simulator node (the shipped MJCFs' timesteps).
-CONTROL_EVERY = {name: steps_per_period(get_system(name), load_model(name).opt.timestep) for name in SYSTEMS}
 
 
 @dataclass
@@ -50,11 +45,16 @@ class ClosedLoopRun:
     def evaluate(self, system, tracking: bool = False) -> dict:
         """``control.metrics.evaluate_run`` over the samples plus the final state (``system``: a
         ``System`` or a built-in system's name)."""
-        if isinstance(system, TaskSystem):
-            return task_metrics(system, np.append(self.t, self.t_final), np.vstack([self.X, self.x_final]),
-                                np.vstack([self.Xref, self.Xref[-1:]]))
-        return evaluate_run(system, np.append(self.t, self.t_final), np.vstack([self.X, self.x_final]),
-                            np.vstack([self.Xref, self.Xref[-1:]]), tracking=tracking)
+        return run_metrics(system, np.append(self.t, self.t_final), np.vstack([self.X, self.x_final]),
+                           np.vstack([self.Xref, self.Xref[-1:]]), tracking=tracking)
+
+
+def run_metrics(system, t, X, Xref, tracking: bool = False) -> dict:
+    """How a run sampled at ``t [N]`` with states ``X [N, n]`` did: ``control.metrics.evaluate_run`` for a
+    built-in system (a ``System`` or its name), ``residuals.task_metrics`` for a task robot."""
+    if isinstance(system, TaskSystem):
+        return task_metrics(system, t, X, Xref)
+    return evaluate_run(system, t, X, Xref, tracking=tracking)
 
 
 def run_closed_loop(system: System, policy, x0, duration: float, reference=None,

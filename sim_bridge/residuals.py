@@ -58,6 +58,15 @@ class SensorResiduals:
             raise InputError(f"no residual on sensor {name!r}; residuals: {', '.join(self.names) or 'none'}")
         self.targets[name] = check_vector(f"target of residual {name}", value, self.targets[name].size)
 
+    def set_targets(self, values) -> None:
+        """Move every residual's target at once: ``values`` concatenated in the task's order."""
+        values = check_vector("residual targets", values, self.target_vector().size)
+        at = 0
+        for name in self.names:
+            k = self.targets[name].size
+            self.targets[name] = values[at:at + k].copy()
+            at += k
+
     def target_vector(self) -> np.ndarray:
         return np.concatenate([self.targets[n] for n in self.names]) if self.names else np.zeros(0)
 

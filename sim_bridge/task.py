@@ -17,6 +17,7 @@ keyframe names. The task file (YAML) says only what to do with it::
     residuals:                   # Gauss-Newton terms on the MJCF's own sensors
       - {sensor: tip_pos, weight: 100, target: [0, 0, 1]}
     success: {residual: 0.02, hold_s: 1.0}   # or state_error: the distance to the goal
+    mpc: {fd_scheme: forward, recycle_every: 1}   # defaults of mpc_node's parameters for this robot
 
 Every key and its default is in ``docs/adding_a_robot.md``. Every mistake is a ``TaskError``
 that names the file and the key, raised before anything runs.
@@ -40,7 +41,7 @@ from .chart import ChartMap
 
 TASK_SUFFIXES = (".yaml", ".yml")
 KEYS = {"name", "mjcf", "actuators", "goal", "start", "horizon", "control_period", "prompt_len", "weights",
-        "residuals", "success", "blend", "duration", "path_site", "sensors"}
+        "residuals", "success", "blend", "duration", "path_site", "sensors", "mpc"}
 INTEGRATOR_NAMES = {int(mujoco.mjtIntegrator.mjINT_EULER): "euler", int(mujoco.mjtIntegrator.mjINT_RK4): "rk4",
                     int(mujoco.mjtIntegrator.mjINT_IMPLICIT): "implicit",
                     int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): "implicitfast"}
@@ -87,6 +88,7 @@ class TaskSystem(System):
     residual_tol: float | None = None      # success: every residual's norm below this over the hold
     path_site: str | None = None           # the predicted path is published for this site (or body)
     fingerprint: str = ""                  # sha256 of the compiled model and the task: model cards name it
+    mpc_params: dict = field(default_factory=dict)   # the task's mpc: defaults of mpc_node's (and quattro sim's)
     spec: dict = field(default_factory=dict, repr=False)
     _model: mujoco.MjModel | None = field(default=None, repr=False, compare=False)
 
@@ -436,6 +438,9 @@ def _system(path: Path, spec: dict, model: mujoco.MjModel, mjcf: Path) -> TaskSy
     if site is not None and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, str(site)) < 0 \
             and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, str(site)) < 0:
         raise TaskError(path, "path_site", f"no site or body {site!r} in the model")
+    mpc = spec.get("mpc") or {}
+    if not isinstance(mpc, dict) or not all(isinstance(k, str) for k in mpc):
+        raise TaskError(path, "mpc", "a map from mpc_node parameter names to values (fd_scheme: forward, ...)")
     name = str(spec.get("name") or path.stem)
     digest = hashlib.sha256()
     buf = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
@@ -450,7 +455,7 @@ def _system(path: Path, spec: dict, model: mujoco.MjModel, mjcf: Path) -> TaskSy
         default_horizon=horizon, default_prompt_len=prompt_len, blend_thresholds=eps, integrator=integrator,
         task_path=str(path), mjcf=str(mjcf), origin=goal_q, joint_names=tuple(joints), actuator_names=actuators,
         residuals=residuals, success_tol=tol, residual_tol=residual_tol, success_hold_s=hold, path_site=None if site is None else str(site),
-        fingerprint=digest.hexdigest(), spec=spec, _model=model)
+        fingerprint=digest.hexdigest(), mpc_params=dict(mpc), spec=spec, _model=model)
 
 
 def _ndof(model, j) -> int:

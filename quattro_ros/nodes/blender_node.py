@@ -47,9 +47,14 @@ from quattro_ros.systems import SYSTEMS
 STALE_PERIODS = 2
 
 PARAMETERS = (
-    Param("system", "cartpole", "system to control", read_only=True, choices=SYSTEMS),
-    Param("eps_low", 0.05, "MPC cost J at or below which only LQR acts", value_range=(0.0, 1e9)),
-    Param("eps_high", 1.0, "MPC cost J at or above which only the MPC acts", value_range=(0.0, 1e9)),
+    Param("system", "cartpole", f"system to control: {' or '.join(SYSTEMS)}, or the path of a task file",
+          read_only=True),
+    Param("eps_low", -1.0, "MPC cost J at or below which only LQR acts (-1 = the system's threshold)",
+          value_range=(-1.0, 1e9)),
+    Param("eps_high", -1.0, "MPC cost J at or above which only the MPC acts (-1 = the system's threshold)",
+          value_range=(-1.0, 1e9)),
+    Param("command_joints", [""], "the order of the command array: actuator (or joint) names, e.g. a "
+          "forward_command_controller's joints ([''] = the system's actuator order)", read_only=True),
     Param("stale_timeout", 0.0, "s of state time: a solution for an older state is ignored and LQR acts alone "
           f"(0 = {STALE_PERIODS} control periods of the system)", value_range=(0.0, 3600.0)),
     Param("mpc_wait", 0.0, "wall s to wait for the MPC's answer to each state (lockstep; 0 = do not wait)",
@@ -67,19 +72,23 @@ STAMP_TOLERANCE_S = 1e-6
 class BlenderNode:
     def __init__(self, argv=None):
         from quattro_ros import middleware
+        from quattro_msgs_py.robot import contract_for
         from quattro_ros.control import LQRController
-        from quattro_ros.systems import get_system, make_model
-        from quattro_ros.assembly.factory import make_reference
+        from quattro_ros.assembly.factory import make_model, make_reference, resolve_system
 
         self.node = middleware.create_node("blender_node", argv=argv)
         p = declare_all(self.node, PARAMETERS)
-        self._check_eps(p["eps_low"], p["eps_high"])
-        s = self.system = get_system(p["system"])
+        s = self.system = resolve_system(p["system"])
+        self.eps = self._thresholds(p["eps_low"], p["eps_high"])
+        self.contract = contract_for(s)
+        names = [n for n in p["command_joints"] if n]
+        self.command_order = names or None
+        if names:
+            self.contract.order(names)                       # every actuator once, or a clear error now
         self.lqr = LQRController(make_model(s), s.lqr_cost, s.x_goal, s.u_goal, s.u_min, s.u_max)
         self.lqr.command(s.x_goal)                           # first call outside the control loop
         self.reference = make_reference(s, p["reference"])
-        self.label = topics.COMMAND_LABELS[s.name]
-        self.actuators = topics.ACTUATORS[s.name]
+        self.actuators = self.contract.actuators
         self.rejections = Rejections(self.node.get_logger())
         self.stale_timeout = p["stale_timeout"] or STALE_PERIODS * s.control_period
         self.counts = {"outputs": 0, "lqr_outputs": 0, "to_lqr": 0, "to_blend": 0, "mpc_wait_timeouts": 0,
@@ -104,30 +113,37 @@ class BlenderNode:
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
                                       input_qos(qos.REFERENCE))
         # The MPC's subscriptions exist before the state one: ready when state matches.
-        self.node.create_subscription(topics.STATE_TYPES[s.name], topics.STATE, self.on_state, input_qos(qos.STATE))
+        self.reader = self.contract.reader()
+        for topic, kind in self.contract.state_topics:
+            self.node.create_subscription(kind, topic, self.on_state, input_qos(qos.STATE))
         # Also before the first state: rclpy's first log line takes 40 to 90 ms (its logging set-up), which
         # inside the control loop holds the plant on an old command for several periods.
-        self.node.get_logger().info(f"{s.name}: LQR blended with the MPC by cost (eps {p['eps_low']:g} to "
-                                    f"{p['eps_high']:g}), stale_timeout {self.stale_timeout:.3f} s of state time")
+        self.node.get_logger().info(f"{s.name}: LQR blended with the MPC by cost (eps {self.eps[0]:g} to "
+                                    f"{self.eps[1]:g}), stale_timeout {self.stale_timeout:.3f} s of state time")
         self.realtime_priority = scheduling.apply_realtime_priority(p["realtime_priority"], self.node.get_logger())
 
-    @staticmethod
-    def _check_eps(lo, hi):
+    def _thresholds(self, lo, hi) -> tuple[float, float]:
+        """(eps_low, eps_high) with -1 standing for the system's own; ValueError unless 0 <= low < high."""
+        own_lo, own_hi = self.system.blend_thresholds
+        lo, hi = (own_lo if lo < 0 else lo), (own_hi if hi < 0 else hi)
         if not hi > lo >= 0:
             raise ValueError(f"need 0 <= eps_low < eps_high, got eps_low={lo}, eps_high={hi}")
+        return lo, hi
 
     # ------------------------------------------------------------ callbacks
     def on_set_parameters(self, changes: dict):
         from quattro_ros.assembly.factory import make_reference
-        if "stale_timeout" in changes:
-            self.stale_timeout = changes["stale_timeout"] or STALE_PERIODS * self.system.control_period
         lo = changes.get("eps_low", self.node.get_parameter("eps_low"))
         hi = changes.get("eps_high", self.node.get_parameter("eps_high"))
         try:
-            self._check_eps(lo, hi)
+            eps = self._thresholds(lo, hi)
             reference = make_reference(self.system, changes["reference"]) if "reference" in changes else None
         except ValueError as exc:
             return False, str(exc)
+        # Applied only once every check passed: a refused set changes nothing.
+        self.eps = eps
+        if "stale_timeout" in changes:
+            self.stale_timeout = changes["stale_timeout"] or STALE_PERIODS * self.system.control_period
         if reference is not None:
             self.reference = reference
         return True, ""
@@ -135,11 +151,12 @@ class BlenderNode:
     def on_reference(self, msg) -> None:
         from quattro_ros.control import ConstantReference
         try:
-            x = cv.multiarray_to_array(msg, self.system.n, "reference", what="reference")
+            kind, values = self.contract.read_reference(msg)
         except MessageError as exc:
             self.rejections.reject(topics.REFERENCE, exc)
             return
-        self.reference = ConstantReference(x)
+        if kind == "state":          # residual targets are the MPC's: LQR holds the goal
+            self.reference = ConstantReference(values)
 
     def on_cost(self, msg) -> None:
         try:
@@ -168,9 +185,11 @@ class BlenderNode:
 
     def on_state(self, msg) -> None:
         try:
-            x = cv.msg_to_state(self.system.name, msg)
+            x = self.reader.read(msg)
         except MessageError as exc:
             self.rejections.reject(topics.STATE, exc)
+            return
+        if x is None:        # half a state (a free base's Odometry): its JointState completes it
             return
         stamp = stamp_of(msg)
         self.x, self.stamp = x, stamp
@@ -234,7 +253,7 @@ class BlenderNode:
             self.counts["lqr_outputs"] += 1
         self.w_last, self.w_sum = w, self.w_sum + w
         self.counts["outputs"] += 1
-        self.pub.publish(cv.command_to_msg(self.node.types, u, self.label))
+        self.pub.publish(self.contract.command_message(self.node.types, u, self.command_order))
 
     def _solution_age(self) -> str:
         if self.solution is None:
@@ -243,7 +262,7 @@ class BlenderNode:
 
     def _weight(self) -> float:
         from quattro_ros.control import blend_weight
-        return blend_weight(self.J, self.node.get_parameter("eps_low"), self.node.get_parameter("eps_high"))
+        return blend_weight(self.J, *self.eps)
 
     # ------------------------------------------------------------ loop, diagnostics
     def run(self) -> None:

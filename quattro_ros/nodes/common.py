@@ -26,12 +26,31 @@ class Param:
     value_range: tuple | None = None
 
 
-def declare_all(node, params) -> dict:
-    """Declare every :class:`Param` on ``node``; returns ``{name: value}`` after overrides."""
-    return {p.name: node.declare_parameter(p.name, p.default, p.description, read_only=p.read_only,
-                                           choices=list(p.choices) if p.choices else None,
+def declare_all(node, params, defaults: dict | None = None) -> dict:
+    """Declare every :class:`Param` on ``node``; returns ``{name: value}`` after overrides.
+
+    ``defaults``: declared defaults in place of the table's (a task file's ``mpc:`` settings); the
+    command line and params files still override them. A name the table lacks is an error.
+    """
+    defaults = dict(defaults or {})
+    unknown = sorted(set(defaults) - {p.name for p in params})
+    if unknown:
+        raise ValueError(f"{node.name} has no parameter {unknown[0]!r} (named in the task file's mpc:); "
+                         f"its parameters: {', '.join(p.name for p in params)}")
+    return {p.name: node.declare_parameter(p.name, _typed(p, defaults.get(p.name, p.default)), p.description,
+                                           read_only=p.read_only, choices=list(p.choices) if p.choices else None,
                                            value_range=p.value_range)
             for p in params}
+
+
+def _typed(param: Param, value):
+    """A default from a task file as the parameter's type (YAML's 1 for a float parameter is 1.0)."""
+    if isinstance(param.default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if type(value) is not type(param.default) and not (isinstance(param.default, list) and isinstance(value, list)):
+        raise ValueError(f"parameter {param.name} is a {type(param.default).__name__}, the task file gives "
+                         f"{value!r}")
+    return value
 
 
 # Reader-side history of the nodes' input topics (state, command, mpc/solution, reference, reset). The

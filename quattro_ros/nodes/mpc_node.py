@@ -55,10 +55,11 @@ RELOAD_ON = ("solver", "inference_backend", "model_path", "fpga_transport", *fpg
 _SOLVER = SolverSettings()    # the solver parameters' defaults are the solver's own
 
 PARAMETERS = (
-    Param("system", "cartpole", "system to control", read_only=True, choices=SYSTEMS),
+    Param("system", "cartpole", f"system to control: {' or '.join(SYSTEMS)}, or the path of a task file",
+          read_only=True),
     Param("horizon", 0, "MPC horizon in model steps (0 = the system's default)", read_only=True,
           value_range=(0, 1000, 1)),
-    Param("dt", 0.01, "model step in s; must equal the system's model dt", read_only=True),
+    Param("dt", 0.0, "model step in s; must equal the system's model dt (0 = the system's)", read_only=True),
     Param("solver", "ilqr_tf", "ilqr (exact) or ilqr_tf (transformer-predicted backward pass)",
           choices=("ilqr", "ilqr_tf")),
     Param("prompt_len", 0, "exact final steps prompting the predictor (0 = the system's default)",
@@ -123,15 +124,18 @@ DELAY_WINDOW = 1000           # states over which the smallest publication -> ta
 class MpcNode:
     def __init__(self, argv=None):
         from quattro_ros import middleware
-        from quattro_ros.systems import get_system
+        from quattro_msgs_py.robot import contract_for
         from quattro_ros.inference.swap import BackgroundLoader
-        from quattro_ros.assembly.factory import make_mpc, make_reference
+        from quattro_ros.assembly.factory import make_mpc, make_reference, resolve_system
 
         self.node = middleware.create_node("mpc_node", argv=argv)
         log = self.node.get_logger()
-        p = declare_all(self.node, PARAMETERS)
-        self.system = get_system(p["system"])
-        if abs(p["dt"] - self.system.dt) > 1e-12:
+        system = declare_all(self.node, PARAMETERS[:1])["system"]
+        self.system = resolve_system(system)
+        # A task file's mpc: settings are this robot's defaults; the command line still wins.
+        p = {"system": system, **declare_all(self.node, PARAMETERS[1:], getattr(self.system, "mpc_params", None))}
+        self.contract = contract_for(self.system)
+        if p["dt"] and abs(p["dt"] - self.system.dt) > 1e-12:
             raise ValueError(f"dt={p['dt']} s but the {self.system.name} model steps dt={self.system.dt} s; "
                              f"the MPC's model dt is fixed by the system: set dt:={self.system.dt} or leave it out")
         self.derivatives = p["derivatives"]
@@ -140,7 +144,6 @@ class MpcNode:
                                        self.system, p["reference"]), threads=p["threads"],
                                    fd_scheme=p["fd_scheme"],
                                    **{name: p[name] for name in SOLVER_PARAMETERS})
-        self.label = topics.COMMAND_LABELS[self.system.name]
         self.rejections = Rejections(log)
         self.stats = {"solves": 0, "stale_states": 0, "solve_errors": 0, "warm_start_resets": 0, "fallbacks": 0,
                       "recycled_steps": 0, "recycled_first": 0, "lqr_starts": 0, "predicted_iterations": 0, "swaps": 0, "load_failures": 0,
@@ -168,10 +171,10 @@ class MpcNode:
 
         self.cost_pub = self.node.create_publisher(topics.FLOAT64, topics.MPC_COST, qos.COST)
         self.solution_pub = self.node.create_publisher(topics.JOINT_STATE, topics.MPC_SOLUTION, qos.COMMAND)
-        self.actuators = topics.ACTUATORS[self.system.name]
+        self.actuators = self.contract.actuators
         self.cmd_pub = self.node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.MPC_COMMAND, qos.COMMAND)
         self.path_pub = (self.node.create_publisher(topics.PATH, topics.PREDICTED_PATH, qos.PATH)
-                         if self.system.name == "quadrotor" else None)
+                         if self.contract.path(self.system.x_goal[None]) is not None else None)
         self.diag = Diagnostics(self.node)
         self.node.add_on_set_parameters_callback(self.on_set_parameters)
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
@@ -184,8 +187,9 @@ class MpcNode:
         if rate > 0:
             self.node.create_timer(1.0 / rate, self.on_timer)
         # Subscribing to state last: a matched state subscription means "warmed up and ready".
-        self.node.create_subscription(topics.STATE_TYPES[self.system.name], topics.STATE, self.on_state,
-                                      input_qos(qos.STATE), with_source_time=True)
+        self.reader = self.contract.reader()
+        for topic, kind in self.contract.state_topics:
+            self.node.create_subscription(kind, topic, self.on_state, input_qos(qos.STATE), with_source_time=True)
 
     # ------------------------------------------------------------ predictor loading
     def _config(self, changes: dict) -> dict:
@@ -271,16 +275,19 @@ class MpcNode:
     def on_reference(self, msg) -> None:
         from quattro_ros.control import ConstantReference
         try:
-            x = cv.multiarray_to_array(msg, self.system.n, "reference", what="reference")
-        except MessageError as exc:
+            kind, values = self.contract.read_reference(msg)
+            if kind == "targets":
+                self.mpc.extra_cost.set_targets(values)
+        except (MessageError, ValueError) as exc:
             self.rejections.reject(topics.REFERENCE, exc)
             return
-        self.mpc.set_reference(ConstantReference(x))
+        if kind == "state":
+            self.mpc.set_reference(ConstantReference(values))
         self.stats["reference_updates"] += 1
 
     def on_reset(self, msg) -> None:
         try:
-            cv.msg_to_reset(msg, self.system.n)       # what the simulator rejects does not reset the plan
+            self.contract.read_reset(msg)       # what the simulator rejects does not reset the plan
         except MessageError as exc:
             self.rejections.reject(topics.RESET, exc)
             return
@@ -289,9 +296,11 @@ class MpcNode:
     def on_state(self, msg, sent: float) -> None:
         taken = time.perf_counter()
         try:
-            x = cv.msg_to_state(self.system.name, msg)
+            x = self.reader.read(msg)
         except MessageError as exc:
             self.rejections.reject(topics.STATE, exc)
+            return
+        if x is None:        # half a state (a free base's Odometry): its JointState completes it
             return
         # How long this sample waited: publication -> now on the wall clock, less the smallest delay seen
         # lately (transport latency and any clock offset between the hosts).
@@ -334,10 +343,10 @@ class MpcNode:
         types = self.node.types
         self.cost_pub.publish(cv.cost_to_msg(types, report.cost))
         self.solution_pub.publish(cv.solution_to_msg(types, report.u, stamp, self.actuators))
-        self.cmd_pub.publish(cv.command_to_msg(types, report.u, self.label))
+        self.cmd_pub.publish(self.contract.command_message(types, report.u))
         callback_ms = (time.perf_counter() - taken) * 1e3
         if self.path_pub is not None:
-            self.path_pub.publish(cv.path_from_positions(types, report.X[:, :3], stamp=t))
+            self.path_pub.publish(cv.path_from_positions(types, self.contract.path(report.X), stamp=t))
         self.last = report
         self.stats["solves"] += 1
         self.stats["fallbacks"] += report.fallbacks

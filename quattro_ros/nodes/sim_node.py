@@ -1,8 +1,9 @@
 """``sim_node``: the MuJoCo plant on the graph.
 
-Publishes ``/clock`` then ``state`` (JointState for the cart-pole, Odometry for
-the quadrotor) once per control period (``control_every`` MuJoCo steps,
-default ``sim_bridge.closed_loop.CONTROL_EVERY``), applies the latest valid
+Publishes ``/clock`` then ``state`` (JointState for the cart-pole and for a task
+robot's joints, with its free base on ``odom``; Odometry for the quadrotor; the
+messages of ``quattro_msgs_py.robot``) once per control period (``control_every``
+MuJoCo steps, default the system's control period), applies the latest valid
 ``command`` (clipped to the actuators' range), and resets to a state sent on
 ``reset``. Malformed commands / resets are rejected and counted, never fatal.
 
@@ -40,14 +41,15 @@ from quattro_ros.middleware import ros_args
 from quattro_ros.nodes import scheduling
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main
 from quattro_ros.nodes.records import Ring
-from quattro_ros.systems import SYSTEMS, get_system
+from quattro_ros.systems import SYSTEMS
 
 MODES = ("realtime", "lockstep")
 
 PARAMETERS = (
-    Param("system", "cartpole", "plant to simulate", read_only=True, choices=SYSTEMS),
-    Param("initial_state", [], "start state in our state order ([] = the system's default start)",
+    Param("system", "cartpole", f"plant to simulate: {' or '.join(SYSTEMS)}, or the path of a task file",
           read_only=True),
+    Param("initial_state", [], "start state in our state order, for a task robot qpos then qvel "
+          "([] = the system's default start)", read_only=True),
     Param("sim_mode", "realtime", "realtime (wall-clock paced) or lockstep (one command per state)",
           read_only=True, choices=MODES),
     Param("lockstep_timeout", 1.0, "lockstep: wall seconds to wait for a command before holding the last one",
@@ -69,37 +71,31 @@ RECORD_LIMIT = 1_000_000      # periods kept for record_path (about 3 h at 100 H
 WAIT_LOG_S = 5.0              # while waiting for the controllers, say so this often
 LATENCY_WINDOW = 2000         # round trips the diagnostics' percentiles are over
 
-DEFAULT_START = {name: get_system(name).start.tolist() for name in SYSTEMS}
-
-
 class SimNode:
     def __init__(self, argv=None):
         from quattro_ros import middleware
-        from sim_bridge.closed_loop import CONTROL_EVERY
+        from quattro_ros.assembly.factory import resolve_system
+        from quattro_msgs_py.robot import contract_for
+        from sim_bridge.closed_loop import steps_per_period
         from sim_bridge.physics import Physics
 
         self.node = middleware.create_node("sim_node", argv=argv)
         p = declare_all(self.node, PARAMETERS)
-        self.system = p["system"]
+        self.system = resolve_system(p["system"])
+        self.contract = contract_for(self.system)
         self.physics = Physics(self.system)
         self.n, self.m = self.physics.n, self.physics.m
         x0 = p["initial_state"]
-        if not list(x0):
-            x0 = DEFAULT_START[self.system]
-        if len(x0) != self.n or not all(math.isfinite(v) for v in x0):
-            raise ValueError(f"initial_state needs {self.n} finite values for {self.system} "
-                             f"(our state order), got {list(x0)}")
-        self.x0 = np.array(x0, dtype=float)
+        self.x0 = self.contract.user_state(x0) if list(x0) else self.system.start.copy()
         self.mode = p["sim_mode"]
-        self.every = p["control_every"] or CONTROL_EVERY[self.system]
+        self.every = p["control_every"] or steps_per_period(self.system, self.physics.timestep)
         self.period = self.every * self.physics.timestep
-        self.label = topics.COMMAND_LABELS[self.system]
 
         self.rejections = Rejections(self.node.get_logger())
         self.counts = {"steps": 0, "commands": 0, "timeouts": 0, "missed_periods": 0, "clipped": 0,
                        "resets": 0, "overruns": 0}
         self.t_offset = 0.0          # /clock keeps counting across resets
-        self.u = np.array(self._hold_command(), dtype=float)
+        self.u = self.system.u_goal.copy()      # hover thrust / zero force until the first command
         self.fresh = False           # a valid command arrived since the last state
         self.pending_reset = None
         self.latency_ms, self._published_at = Ring(LATENCY_WINDOW), None
@@ -112,21 +108,19 @@ class SimNode:
         self.physics.state(self.x)
 
         self.clock_pub = self.node.create_publisher(topics.CLOCK_TYPE, topics.CLOCK, qos.CLOCK_PUB)
-        self.state_pub = self.node.create_publisher(topics.STATE_TYPES[self.system], topics.STATE, qos.STATE)
+        self.state_pubs = {topic: self.node.create_publisher(kind, topic, qos.STATE)
+                           for topic, kind in self.contract.state_topics}
+        self.state_pub = self.state_pubs[topics.STATE]
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, self.on_command,
                                       input_qos(qos.COMMAND))
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, input_qos(qos.RESET))
         self.diag = Diagnostics(self.node)
         self.realtime_priority = scheduling.apply_realtime_priority(p["realtime_priority"], self.node.get_logger())
 
-    def _hold_command(self):
-        from quattro_ros.systems import get_system
-        return get_system(self.system).u_goal   # hover thrust / zero force until the first command
-
     # ------------------------------------------------------------ callbacks
     def on_command(self, msg) -> None:
         try:
-            u = cv.msg_to_command(msg, self.m, self.label)
+            u = self.contract.read_command(msg)
         except MessageError as exc:
             self.rejections.reject(topics.COMMAND, exc)
             return
@@ -142,7 +136,7 @@ class SimNode:
 
     def on_reset(self, msg) -> None:
         try:
-            x = cv.msg_to_reset(msg, self.n)
+            x = self.contract.read_reset(msg)
         except MessageError as exc:
             self.rejections.reject(topics.RESET, exc)
             return
@@ -164,7 +158,8 @@ class SimNode:
             self.physics.state(self.x, ref=self.x)
         t = self.t
         self.clock_pub.publish(cv.clock_msg(self.node.types, t))
-        self.state_pub.publish(cv.state_to_msg(self.system, self.node.types, self.x, stamp=t))
+        for topic, msg in self.contract.state_messages(self.node.types, self.x, t):
+            self.state_pubs[topic].publish(msg)
         self._published_at = time.perf_counter()
         self._round_trip_ms = math.nan
         self.fresh = False
@@ -215,7 +210,7 @@ class SimNode:
         self.wait_for_graph(ok)
         if not ok():
             return
-        self.node.get_logger().info(f"{self.system} {self.mode}: control period {self.period * 1e3:.1f} ms "
+        self.node.get_logger().info(f"{self.system.name} {self.mode}: control period {self.period * 1e3:.1f} ms "
                                     f"({self.every} MuJoCo steps), start {self.x0.tolist()}")
         wall0, k = time.monotonic(), 0
         while ok() and not self.done():
@@ -254,7 +249,7 @@ class SimNode:
 
     def diagnostic_values(self):
         lat = self.latency_ms.values() if len(self.latency_ms) else None
-        values = {"system": self.system, "sim_mode": self.mode, "realtime_priority": self.realtime_priority,
+        values = {"system": self.system.name, "sim_mode": self.mode, "realtime_priority": self.realtime_priority,
                   "sim_time": f"{self.t:.4f}",
                   "control_period_ms": f"{self.period * 1e3:.3f}", **self.counts, **self.rejections.values()}
         if lat is not None:

@@ -36,6 +36,31 @@ def parse_x0(system, text: str) -> np.ndarray:
     return system.state_from_mj(values[:smap.nq], values[smap.nq:])
 
 
+# quattro sim's flags that a task file's mpc: may set, with their defaults for the built-in systems.
+SIM_DEFAULTS = {"fd_scheme": "centered", "threads": 1, "max_iterations": 10, "tolerance": 1e-4}
+
+
+def resolve_defaults(system, args) -> dict:
+    """The solver settings of this run: each flag given, else the task file's ``mpc:`` value, else
+    ``SIM_DEFAULTS``; a task's other ``mpc:`` keys that are solver settings (``recycle_every``, ...) too.
+    Writes the chosen flags back into ``args`` (the summary reports them)."""
+    from quattro_ros.control.settings import SolverSettings
+
+    task = dict(getattr(system, "mpc_params", {}))
+    if is_task(system):
+        args.derivatives = "mujoco"        # MuJoCo is a task robot's only model
+    if args.duration is None:
+        args.duration = system.scenario_s if is_task(system) else 5.0
+    out = {}
+    for name, default in SIM_DEFAULTS.items():
+        if getattr(args, name) is None:
+            setattr(args, name, task.get(name, default))
+        out[name] = getattr(args, name)
+    solver_fields = set(SolverSettings.__dataclass_fields__)
+    out.update({k: v for k, v in task.items() if k in solver_fields and k not in out})
+    return out
+
+
 def fpga_options(args) -> dict | None:
     """Backend options for the fpga backend from the --fpga-* flags (None when none is given)."""
     from quattro_ros.inference.fpga_params import backend_options
@@ -64,10 +89,10 @@ def configure(p):
                    help=f"{' or '.join(SYSTEMS)}, or the path of a task file (a robot from its MJCF or URDF)")
     p.add_argument("--controller", choices=CONTROLLERS, default="ilqr")
     p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic")
-    p.add_argument("--fd-scheme", choices=FD_SCHEMES, default="centered",
+    p.add_argument("--fd-scheme", choices=FD_SCHEMES, default=None,
                    help="finite differences of --derivatives fd and mujoco "
-                        "(forward: about half the linearization time)")
-    p.add_argument("--threads", type=int, default=1,
+                        "(forward: about half the linearization time; default centered, or the task file's)")
+    p.add_argument("--threads", type=int, default=None,
                    help="threads of MuJoCo's finite differences (--derivatives mujoco), as mpc_node's threads")
     p.add_argument("--backend", default="torch", help="inference backend for ilqr_tf / blend")
     p.add_argument("--fpga-transport", default=None, help="transport of the fpga backend (cosim, pynq, xrt, emulate)")
@@ -83,12 +108,13 @@ def configure(p):
     p.add_argument("--model", default=None, help="checkpoint (default: the shipped model for the system)")
     p.add_argument("--x0", default=None, help="initial state, comma-separated: n values in the system's state order, "
                    "for a task robot nq + nv (qpos, then qvel) (default: the system's start state)")
-    p.add_argument("--duration", type=float, default=5.0, help="simulated seconds")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds (default 5, or the task file's duration)")
     p.add_argument("--reference", choices=REFERENCES, default="hover")
     p.add_argument("--horizon", type=int, default=None)
     p.add_argument("--prompt-len", type=int, default=None)
-    p.add_argument("--max-iterations", type=int, default=10)
-    p.add_argument("--tolerance", type=float, default=1e-4)
+    p.add_argument("--max-iterations", type=int, default=None, help="default 10, or the task file's mpc:")
+    p.add_argument("--tolerance", type=float, default=None, help="default 1e-4, or the task file's mpc:")
     p.add_argument("--terminal-cost", choices=("lqr", "paper"), default="lqr")
     p.add_argument("--eps-low", type=float, default=None)
     p.add_argument("--eps-high", type=float, default=None)
@@ -172,15 +198,15 @@ def run(args) -> int:
     try:
         system = resolve_system(args.system)
         x0 = parse_x0(system, args.x0) if args.x0 else system.start.copy()
+        settings = resolve_defaults(system, args)
         if not args.duration > 0:
             raise InputError(f"--duration must be > 0 s, got {args.duration}")
         options = fpga_options(args)
         policy, mpc, notes = make_policy(
             system, args.controller, derivatives=args.derivatives, backend=args.backend,
             model_path=args.model, reference=args.reference, eps_low=args.eps_low, eps_high=args.eps_high,
-            backend_options=options, fd_scheme=args.fd_scheme, threads=args.threads, horizon=args.horizon,
-            prompt_len=args.prompt_len, max_iterations=args.max_iterations, tolerance=args.tolerance,
-            terminal_cost=args.terminal_cost)
+            backend_options=options, horizon=args.horizon, prompt_len=args.prompt_len,
+            terminal_cost=args.terminal_cost, **settings)
         ref = mpc.reference if mpc is not None else policy.reference
         run_ = run_closed_loop(system, policy, x0, args.duration, reference=ref)
     except InputError as exc:

@@ -14,7 +14,8 @@ from quattro_ros.tools.launch.routing import LaunchError
 
 def configure(p) -> None:
     from quattro_ros.systems import SYSTEMS
-    p.add_argument("system", choices=SYSTEMS)
+    p.add_argument("system", metavar="SYSTEM",
+                   help=f"{' or '.join(SYSTEMS)}, or the path of a task file (a robot from its MJCF or URDF)")
     p.add_argument("--duration", type=float, default=DEFAULT_DURATION,
                    help=f"simulated seconds (default {DEFAULT_DURATION:g}; 0 = until Ctrl-C)")
     p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")

@@ -24,6 +24,12 @@ LOCKSTEP_MPC_WAIT = 0.5     # wall s the blender waits for the MPC's answer in l
 DEFAULT_DURATION = 10.0
 
 
+def ros_name(name: str) -> str:
+    """``name`` as a ROS name token (namespaces): letters, digits and underscores, not led by a digit."""
+    token = "".join(c if c.isalnum() or c == "_" else "_" for c in name)
+    return token if token and not token[0].isdigit() else "robot_" + token
+
+
 class Graph:
     """The three nodes as processes plus a :class:`Monitor`.
 
@@ -34,23 +40,29 @@ class Graph:
     def __init__(self, system: str, mode: str = "realtime", params=(), duration: float = DEFAULT_DURATION,
                  domain_id: int | None = None, namespace: str | None = None, log_dir=None, env=None,
                  monitor: bool = True, middleware: str | None = None, params_file: bool = True):
+        from quattro_ros.assembly.factory import is_task, resolve_system
         from quattro_ros.paths import data_dir
-        from quattro_ros.systems import SYSTEMS, get_system
-        if system not in SYSTEMS:
-            raise LaunchError(f"unknown system {system!r}; choose {' or '.join(SYSTEMS)}")
+        from quattro_ros.systems import InputError
         if mode not in ("realtime", "lockstep"):
             raise LaunchError(f"--mode must be realtime or lockstep, got {mode!r}")
-        self.system, self.mode, self.duration = system, mode, float(duration)
-        self.system_description = get_system(system)
-        self.namespace = namespace or "/" + system
+        try:
+            self.system_description = resolve_system(system)
+        except InputError as exc:
+            raise LaunchError(str(exc)) from None
+        name = self.system_description.name
+        # The nodes get the task file's absolute path (they may run in another folder).
+        self.system = self.system_description.task_path if is_task(self.system_description) else name
+        self.mode, self.duration = mode, float(duration)
+        self.namespace = namespace or "/" + ros_name(name)
         env_domain = os.environ.get("ROS_DOMAIN_ID", "").strip()
         # An explicit domain (argument or ROS_DOMAIN_ID) is the caller's choice; a random one is
         # checked to be empty first.
         self.domain_id = domain_id if domain_id is not None else (
             int(env_domain) if env_domain else pick_free_domain())
-        self.config = data_dir("config") / f"{system}.yaml"
+        config = data_dir("config") / f"{name}.yaml"
+        self.config = config if config.is_file() else None     # a task robot runs on the nodes' defaults
         self.routed = route_overrides(params)
-        self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix=f"quattro-{system}-"))
+        self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix=f"quattro-{ros_name(name)}-"))
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = dict(os.environ, **(env or {}), ROS_DOMAIN_ID=str(self.domain_id), PYTHONUNBUFFERED="1")
         if middleware:
@@ -64,7 +76,7 @@ class Graph:
     # ------------------------------------------------------------ processes
     def derivatives_overlay(self):
         """The params file that ``-p derivatives:=...`` brings (``routing.derivatives_overlay``), or None."""
-        return derivatives_overlay(self.system, self.routed["mpc_node"])
+        return derivatives_overlay(self.system_description.name, self.routed["mpc_node"])
 
     @property
     def waited_for(self) -> list[str]:
@@ -81,7 +93,8 @@ class Graph:
             extra.append(f"mpc_wait:={LOCKSTEP_MPC_WAIT}")
         args = [sys.executable, "-m", MODULES[node], "--ros-args", "-r", f"__ns:={self.namespace}"]
         if self.params_file:
-            args += ["--params-file", str(self.config)]
+            if self.config is not None:
+                args += ["--params-file", str(self.config)]
             overlay = self.derivatives_overlay()
             if overlay is not None:                # after the base file, before -p: -p still wins
                 args += ["--params-file", str(overlay)]
@@ -96,7 +109,7 @@ class Graph:
         """Start the monitor and ``nodes`` (the others can follow with :meth:`start_node`)."""
         self.t_launch = time.monotonic()
         if self.want_monitor:
-            self.monitor = Monitor(self.system, self.namespace, self.domain_id,
+            self.monitor = Monitor(self.system_description, self.namespace, self.domain_id,
                                    nice=MONITOR_NICE if self.mode == "realtime" else 0)
         for node in nodes:
             self.start_node(node)

@@ -18,12 +18,17 @@ MONITOR_KEEP = 400_000      # samples per topic the monitor keeps (over an hour 
 class Monitor:
     """A node in this process recording what the graph says (state, command, cost, diagnostics)."""
 
-    def __init__(self, system: str, namespace: str, domain_id: int, nice: int = 0):
+    def __init__(self, system, namespace: str, domain_id: int, nice: int = 0):
+        """``system``: the ``System`` whose graph this watches."""
         from quattro_msgs_py import qos, topics
         from quattro_msgs_py.qos import QoS
         from quattro_ros import middleware
 
+        from quattro_msgs_py.robot import contract_for
+
         self.system, self._nice = system, nice
+        contract = contract_for(system)
+        self._reader = contract.reader()
         # On the DDS middleware whatever the nodes run on (the wire is the same): an observer should cost the
         # graph it watches as little as it can, and rclpy's executor costs about twice the CPU per message.
         self.node = middleware.create_node(MONITOR_NAME, namespace=namespace, argv=[], domain_id=domain_id,
@@ -36,7 +41,8 @@ class Monitor:
         self.diagnostic_values: dict[str, dict] = {}    # the same, numbers as numbers (parsed once, here)
         self.diag_levels: dict[str, tuple[int, str]] = {}
         self.state_rejects = 0
-        self.node.create_subscription(topics.STATE_TYPES[system], topics.STATE, self._on_state, deep)
+        for topic, kind in contract.state_topics:
+            self.node.create_subscription(kind, topic, self._on_state, deep)
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, self._on_command, deep)
         self.node.create_subscription(topics.FLOAT64, topics.MPC_COST, self._on_cost, deep)
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.MPC_COMMAND, self._on_mpc_command, deep)
@@ -58,9 +64,11 @@ class Monitor:
     def _on_state(self, msg):
         from quattro_msgs_py import MessageError, conversions as cv
         try:
-            x = cv.msg_to_state(self.system, msg)
+            x = self._reader.read(msg)
         except MessageError:
             self.state_rejects += 1            # e.g. a test injecting malformed states
+            return
+        if x is None:                          # a free base's Odometry: its JointState completes the state
             return
         self.states.append((cv.stamp_seconds(msg.header.stamp), x, time.monotonic()))
 

@@ -11,7 +11,7 @@ import signal
 
 import numpy as np
 
-from quattro_ros.control.metrics import evaluate_run
+from sim_bridge.closed_loop import run_metrics
 
 SIM_COUNTERS = ("steps", "timeouts", "missed_periods", "overruns", "clipped")
 
@@ -25,7 +25,7 @@ def _number(values: dict, key: str, kind=float):
 
 def run_summary(system, t, X, X_ref, reference: str, diagnostics: dict, exit_codes: dict, restarts: dict,
                 logs: dict, mode: str, namespace: str, domain_id: int) -> dict:
-    """One JSON-able dict: success and metrics per ``control.metrics``, solve statistics, blender and
+    """One JSON-able dict: success and metrics per ``sim_bridge.closed_loop.run_metrics``, solve statistics, blender and
     simulator counters, rejected messages, every node's exit code and whether any crashed.
 
     ``system``: the ``System``; ``t`` [N] sim s, ``X`` [N, n] states, ``X_ref`` [N, n] the reference at
@@ -34,7 +34,7 @@ def run_summary(system, t, X, X_ref, reference: str, diagnostics: dict, exit_cod
     out = {"system": system.name, "mode": mode, "namespace": namespace, "domain_id": domain_id,
            "reference": reference, "states_received": int(len(t))}
     if len(t) >= 2:
-        metrics = evaluate_run(system.name, t, X, X_ref, tracking=reference != "hover")
+        metrics = run_metrics(system, t, X, X_ref, tracking=reference != "hover")
         out.update(metrics)
         out["sim_time_s"] = float(t[-1])
         out["final_state"] = [float(v) for v in X[-1]]
