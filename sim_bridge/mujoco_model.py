@@ -259,7 +259,7 @@ class MujocoModel(DynamicsModel):
                 "state0": np.zeros((N, K, self._nstate)),
                 "ctrl": np.zeros((N, K, 1, self.m)),
                 "next": np.empty((N * K, 1, self._nstate)),
-                "sensor": np.empty((N * K, 1, 0)),
+                "sensor": np.empty((N * K, 1, self.model.nsensordata)),
                 "models": [self.model] * (N * K),
                 "Atan": np.empty((N, self.ndx, self.ndx)),
                 "Btan": np.empty((N, self.ndx, self.m)),
