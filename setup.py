@@ -55,6 +55,8 @@ setup(
     extras_require={
         "onnx": ["onnx>=1.15", "onnxruntime>=1.17", "onnxscript>=0.1"],
         "hls": ["hls4ml>=1.0"],
+        # quattro sim --video run.mp4 (GIF needs only Pillow, which matplotlib brings)
+        "video": ["imageio>=2.9", "imageio-ffmpeg>=0.4"],
         # Crocoddyl 3.2.1's wheel pairs with pin 4.1, whose binaries disagree with it; 3.1.0 needs pin 3.8.0's.
         "peers": ["cvxpy>=1.5", "osqp>=1.0", "ecos>=2.0", "scs>=3.2", "clarabel>=0.9", "casadi>=3.6",
                   "crocoddyl==3.1.0", "pin==3.8.0", "cmeel-urdfdom<5", "cmeel-tinyxml2<11"],

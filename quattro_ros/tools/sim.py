@@ -96,6 +96,12 @@ def configure(p):
     p.add_argument("--plot", default=None, metavar="FILE",
                    help="write a PNG of states and commands over time; with a tracking reference (figure8) "
                         "also the x-y path against the reference")
+    p.add_argument("--video", default=None, metavar="FILE",
+                   help="render the run offscreen with MuJoCo (EGL or OSMesa; MUJOCO_GL picks one) to a .gif "
+                        "(Pillow) or .mp4 (imageio + imageio-ffmpeg), playing in simulated time")
+    p.add_argument("--video-fps", type=float, default=30.0, metavar="FPS",
+                   help="--video: at most this many frames per simulated second (every k-th control instant)")
+    p.add_argument("--video-size", default="480x360", metavar="WxH", help="--video: frame size in pixels")
 
 
 def summarize(system, run, infos, controller: str, args, notes) -> dict:
@@ -169,12 +175,14 @@ def plot_run(system, run, path: str, tracking: bool = False, label: str = "flown
 
 def run(args) -> int:
     from sim_bridge.closed_loop import run_closed_loop
+    from sim_bridge.render import check_video, write_video
     try:
         system = resolve_system(args.system)
         x0 = parse_x0(system, args.x0) if args.x0 else system.start.copy()
         if not args.duration > 0:
             raise InputError(f"--duration must be > 0 s, got {args.duration}")
         options = fpga_options(args)
+        video = check_video(args.video, args.video_fps, args.video_size) if args.video else None
         policy, mpc, notes = make_policy(
             system, args.controller, derivatives=args.derivatives, backend=args.backend,
             model_path=args.model, reference=args.reference, eps_low=args.eps_low, eps_high=args.eps_high,
@@ -183,6 +191,8 @@ def run(args) -> int:
             terminal_cost=args.terminal_cost)
         ref = mpc.reference if mpc is not None else policy.reference
         run_ = run_closed_loop(system, policy, x0, args.duration, reference=ref)
+        if video:
+            write_video(system, run_, video)
     except InputError as exc:
         print(f"quattro sim: error: {exc}", file=sys.stderr)
         return 2
@@ -190,6 +200,8 @@ def run(args) -> int:
     if args.plot:
         plot_run(system, run_, args.plot, tracking=args.reference != "hover", label=args.controller)
         summary["plot"] = args.plot
+    if args.video:
+        summary["video"] = args.video
     if args.json:
         print(json.dumps(summary))
     else:
