@@ -41,7 +41,8 @@ def graph_factory(tmp_path_factory):
 
     def make(system, mode="lockstep", params=(), duration=0.0, middleware="dds", start=True, params_file=True):
         g = Graph(system, mode, list(params), duration, domain_id=fresh_domain(),
-                  log_dir=tmp_path_factory.mktemp(f"{system}_logs"), middleware=middleware, params_file=params_file)
+                  log_dir=tmp_path_factory.mktemp(f"{Path(system).stem}_logs"), middleware=middleware,
+                  params_file=params_file)
         graphs.append(g)
         return g.start() if start else g
 
