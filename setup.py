@@ -39,6 +39,7 @@ setup(
         *share("config"),
         *share("models"),
         *share("hls"),
+        *share("robots"),
     ],
     install_requires=[
         "numpy>=1.24",
@@ -62,7 +63,10 @@ setup(
                   "crocoddyl==3.1.0", "pin==3.8.0", "cmeel-urdfdom<5", "cmeel-tinyxml2<11"],
         # quattro collect / sweep --executor ray; [default] brings the Ray Client (ray:// addresses) and `ray start`.
         "ray": ["ray[default]>=2.60"],
-        "test": ["pytest>=7", "onnx>=1.15", "onnxruntime>=1.17", "onnxscript>=0.1", "hls4ml>=1.0"],
+        # The showcase robots' MJCFs (robots/*.yaml): Gymnasium ships them (MIT license).
+        "robots": ["gymnasium>=1.4,<2"],
+        "test": ["pytest>=7", "onnx>=1.15", "onnxruntime>=1.17", "onnxscript>=0.1", "hls4ml>=1.0",
+                 "gymnasium>=1.4,<2"],
     },
     entry_points={
         "console_scripts": [

@@ -1,4 +1,7 @@
-"""The launch description shared by launch/*.launch.py: sim, MPC and blender in one namespace.
+"""The launch descriptions of launch/*.launch.py: sim, MPC and blender in one namespace.
+
+`graph_launch_description(system)` is a built-in system's graph; `task_launch_description()` (behind
+`robot.launch.py task:=PATH`) a task robot's, from its task file alone.
 
 All three nodes read config/<system>.yaml from the package's share directory; its keys
 (`/**/sim_node`, ...) match the nodes in any namespace. Launch arguments override
@@ -41,4 +44,41 @@ def graph_launch_description(system: str) -> LaunchDescription:
         node("sim_node", {"sim_mode": LaunchConfiguration("sim_mode")}),
         OpaqueFunction(function=mpc_node),
         node("blender_node", {"mpc_wait": LaunchConfiguration("mpc_wait")}),
+    ])
+
+
+def task_launch_description() -> LaunchDescription:
+    """`ros2 launch quattro_ros robot.launch.py task:=PATH`: a robot from its MJCF and task file.
+
+    The namespace is the task's name; every node gets `system:=<absolute task path>` and the task's
+    own defaults (its `mpc:` settings), then the launch arguments.
+    """
+    def nodes(context):
+        from quattro_ros.assembly.factory import resolve_system
+        from quattro_ros.tools.launch.graph import ros_name
+
+        task = resolve_system(LaunchConfiguration("task").perform(context))   # a bad task file fails here
+        namespace = ros_name(task.name)
+
+        def node(executable, *arguments):
+            # An argument left empty is not passed: the node's default (the task's mpc:, if any) stands.
+            given = {a: LaunchConfiguration(a).perform(context) for a in arguments}
+            return Node(package="quattro_ros", executable=executable, name=executable, namespace=namespace,
+                        parameters=[{"system": task.task_path, **{k: v for k, v in given.items() if v}}],
+                        output="screen")
+
+        return [node("sim_node", "sim_mode"), node("mpc_node", "solver", "inference_backend"),
+                node("blender_node", "mpc_wait")]
+
+    return LaunchDescription([
+        DeclareLaunchArgument("task", description="path of the task file (a robot from its MJCF or URDF), or "
+                              "the name of one the package ships (robots/<name>.yaml)"),
+        DeclareLaunchArgument("sim_mode", default_value="", description="realtime (default) or lockstep"),
+        DeclareLaunchArgument("solver", default_value="",
+                              description="ilqr or ilqr_tf (default: the task's, else ilqr_tf; exact iLQR while "
+                                          "the task has no trained model)"),
+        DeclareLaunchArgument("inference_backend", default_value="", description="torch, onnxruntime or fpga"),
+        DeclareLaunchArgument("mpc_wait", default_value="",
+                              description="blender: wall s to wait for the MPC's answer (0.5 with lockstep)"),
+        OpaqueFunction(function=nodes),
     ])

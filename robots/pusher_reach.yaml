@@ -7,8 +7,8 @@ sensors:
   fingertip: {framepos: tips_arm}       # the arm's tip, as a MuJoCo framepos sensor
 goal: {qpos: [0, 0, 0, -0.6, 0, -0.6, 0,  0, 0, 0, 0]}
 start: {qpos: [0.3, 0.2, 0.0, -1.0, 0.0, -0.4, 0.0,  0, 0, 0, 0]}
-horizon: 30
-control_period: 0.01
+horizon: 25
+control_period: 0.02
 weights:
   qpos: 0.01
   qvel: 0.05
@@ -18,3 +18,6 @@ residuals:
 success: {residual: 0.01, hold_s: 1.0}
 duration: 3.0
 path_site: tips_arm
+# Forward differences and one recycled step per solve (the last solve's derivatives, shifted): most
+# solves linearize nothing.
+mpc: {fd_scheme: forward, recycle_every: 1, recycle_steps: 2}

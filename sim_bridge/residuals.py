@@ -11,6 +11,9 @@ nominal trajectory. Sensors and their Jacobians ``C = ds/dx`` come from one batc
 rows are the sensors of its initial state. ``C`` is by forward differences in the chart
 coordinates themselves (``sim_bridge.chart``), so no chain rule is needed; only the position
 half of the state is perturbed when every residual's sensor is a position-stage sensor.
+When every residual is a world-frame ``framepos`` of a site, body or geom (an end effector), ``C``
+comes instead from MuJoCo's point Jacobian (``mj_jac``) after one kinematics pass per state:
+exact, and on the pusher arm (nv = 11, 26 states) about 1 ms against 8 ms for the differences.
 
 ``targets`` move at run time (``set_target``): the graph's ``reference`` topic and moving
 targets in ``quattro sim`` set them.
@@ -48,6 +51,8 @@ class SensorResiduals:
         sids = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, nm) for nm in self.names]
         self._perturb = self.map.nv if all(self.model.sensor_needstage[i] == pos_stage for i in sids) \
             else self.map.n
+        self._frames = self._framepos_frames(sids)
+        self._kin = mujoco.MjData(self.model)
         self._nstate = mujoco.mj_stateSize(self.model, _STATE_SPEC)
         self._data = [mujoco.MjData(self.model)]
         self._roller = mj_rollout.Rollout(nthread=0)
@@ -93,16 +98,66 @@ class SensorResiduals:
         return float(0.5 * np.sum(self._w * r * r))
 
     def expand(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r, C = self._framepos_jacobians(X) if self._frames is not None else self._fd_jacobians(X)
+        WC = self._w[None, :, None] * C
+        return np.einsum("tki,tk->ti", WC, r), np.einsum("tki,tkj->tij", C, WC)
+
+    def _fd_jacobians(self, X):
+        """(residuals [N, k], C [N, k, n]) by forward differences, all states and nudges in one rollout."""
         N, n = X.shape
         p, eps = self._perturb, self.eps
         batch = np.repeat(X[:, None, :], 1 + p, axis=1)        # [N, 1 + p, n]: nominal, then nudges
         batch[:, 1 + np.arange(p), np.arange(p)] += eps
         s = self.sensors(batch.reshape(N * (1 + p), n)).reshape(N, 1 + p, -1)
-        r = s[:, 0] - self.target_vector()                      # [N, k]
-        C = np.zeros((N, r.shape[1], n))
+        C = np.zeros((N, s.shape[2], n))
         C[:, :, :p] = (s[:, 1:] - s[:, :1]).transpose(0, 2, 1) / eps
-        WC = self._w[None, :, None] * C
-        return np.einsum("tki,tk->ti", WC, r), np.einsum("tki,tkj->tij", C, WC)
+        return s[:, 0] - self.target_vector(), C
+
+    def _framepos_jacobians(self, X):
+        """(residuals, C) of world-frame ``framepos`` sensors from MuJoCo's own point Jacobians
+        (``mj_jac`` at the site or body): exact, and one kinematics pass per state instead of nv + 1
+        simulated steps."""
+        N, n = X.shape
+        nv, d, model = self.map.nv, self._kin, self.model
+        qpos, _ = self.map.to_mj_batch(X)
+        r = np.empty((N, self._rows.size))
+        C = np.zeros((N, self._rows.size, n))
+        jacp = np.empty((3, nv))
+        for t in range(N):
+            d.qpos[:] = qpos[t]
+            mujoco.mj_kinematics(model, d)
+            mujoco.mj_comPos(model, d)
+            for k, (body, point) in enumerate(self._frames(d)):
+                row = 3 * k
+                mujoco.mj_jac(model, d, jacp, None, point, body)
+                r[t, row:row + 3] = point
+                C[t, row:row + 3, :nv] = jacp
+        T = self.map.state_jacobian(X)
+        if T is not None:                   # d tangent / d chart, for free and ball joints
+            C = C @ T
+        return r - self.target_vector(), C
+
+    def _framepos_frames(self, sids):
+        """For residuals that are all world-frame framepos sensors of sites, bodies or geoms: a function giving,
+        for MjData after kinematics, each sensor's (body id, world point); else None."""
+        m = self.model
+        # MuJoCo's framepos of a "body" is its inertial frame (xipos), of an "xbody" its body frame (xpos).
+        points = {int(mujoco.mjtObj.mjOBJ_SITE): ("site_xpos", m.site_bodyid),
+                  int(mujoco.mjtObj.mjOBJ_BODY): ("xipos", None), int(mujoco.mjtObj.mjOBJ_XBODY): ("xpos", None),
+                  int(mujoco.mjtObj.mjOBJ_GEOM): ("geom_xpos", m.geom_bodyid)}
+        spec = []
+        for i in sids:
+            kind = int(m.sensor_objtype[i])
+            if int(m.sensor_type[i]) != int(mujoco.mjtSensor.mjSENS_FRAMEPOS) or m.sensor_refid[i] >= 0 \
+                    or kind not in points:
+                return None
+            field_name, bodies = points[kind]
+            o = int(m.sensor_objid[i])
+            spec.append((field_name, o, o if bodies is None else int(bodies[o])))
+
+        def frames(d):
+            return [(body, getattr(d, field_name)[o]) for field_name, o, body in spec]
+        return frames
 
     def norms(self, x: np.ndarray) -> dict:
         """Each residual's error norm at one state ``x``, by sensor name."""

@@ -9,8 +9,9 @@ from pathlib import Path
 from quattro_ros.control import LQRController, MPCController, SolverSettings
 from quattro_ros.control.policies import BlendPolicy, LQRPolicy, MPCPolicy
 from quattro_ros.control.reference import ConstantReference, FigureEight
-from quattro_ros.paths import models_dir
-from quattro_ros.systems import DERIVATIVES as CORE_DERIVATIVES, InputError, System, check_fd_scheme, get_system
+from quattro_ros.paths import data_dir, models_dir
+from quattro_ros.systems import DERIVATIVES as CORE_DERIVATIVES, SYSTEMS, InputError, System, check_fd_scheme, \
+    get_system
 from quattro_ros.systems import make_model as core_model
 
 log = logging.getLogger("quattro")
@@ -22,12 +23,16 @@ DERIVATIVES = CORE_DERIVATIVES + ("mujoco",)
 
 def resolve_system(system) -> System:
     """A ``System`` from a built-in system's name, the path of a task file (``*.yaml``: a robot from
-    its MJCF or URDF, ``sim_bridge.task``), or a ``System`` as it is."""
+    its MJCF or URDF, ``sim_bridge.task``), the name of a task file the package ships
+    (``robots/<name>.yaml``), or a ``System`` as it is."""
     if isinstance(system, System):
         return system
     from sim_bridge.task import is_task_path, load_task
     if is_task_path(system):
         return load_task(system)
+    shipped = data_dir("robots") / f"{system}.yaml"
+    if str(system) not in SYSTEMS and shipped.is_file():
+        return load_task(shipped)
     return get_system(str(system))
 
 

@@ -187,3 +187,22 @@ def test_x0_of_a_task_is_qpos_then_qvel(tmp_path):
     np.testing.assert_allclose(x[:7], [0.1, 0, 0, 0, 0, 0, 0.2], atol=1e-12)
     with pytest.raises(InputError, match="needs 15 values"):
         parse_x0(s, "0,0,0")
+
+
+@pytest.mark.parametrize("objtype,objname", [("site", "aft"), ("body", "flap"), ("xbody", "flap")])
+def test_end_effector_jacobians_agree_with_finite_differences(tmp_path, objtype, objname):
+    """The framepos shortcut (MuJoCo's point Jacobian, through the chart's rotation) gives the same
+    Gauss-Newton terms as differencing the sensor, on a free-floating body."""
+    from sim_bridge.residuals import SensorResiduals
+    xml = FLOATER.replace("</actuator>", f'</actuator><sensor><framepos name="p" objtype="{objtype}" '
+                                         f'objname="{objname}"/></sensor>')
+    s = load_task(write_task(tmp_path, xml, {"goal": {"qpos": [0, 0, 1, 1, 0, 0, 0, 0]},
+                                             "residuals": [{"sensor": "p", "weight": 3.0, "target": [1, 0, 1]}]}))
+    res = SensorResiduals(s)
+    assert res._frames is not None
+    X = np.random.default_rng(2).normal(scale=0.3, size=(4, s.n))
+    g, H = res.expand(X)
+    res._frames = None
+    g_fd, H_fd = res.expand(X)
+    np.testing.assert_allclose(g, g_fd, atol=2e-5)
+    np.testing.assert_allclose(H, H_fd, atol=2e-5)
