@@ -41,12 +41,16 @@ class ClosedLoopRun:
     t_final: float
     infos: list = field(default_factory=list)
     wall_s: float = 0.0
+    diverged_at: float | None = None     # simulated s at which MuJoCo found the plant unstable (the run stopped)
 
     def evaluate(self, system, tracking: bool = False) -> dict:
         """``control.metrics.evaluate_run`` over the samples plus the final state (``system``: a
         ``System`` or a built-in system's name)."""
-        return run_metrics(system, np.append(self.t, self.t_final), np.vstack([self.X, self.x_final]),
-                           np.vstack([self.Xref, self.Xref[-1:]]), tracking=tracking)
+        out = run_metrics(system, np.append(self.t, self.t_final), np.vstack([self.X, self.x_final]),
+                          np.vstack([self.Xref, self.Xref[-1:]]), tracking=tracking)
+        if self.diverged_at is not None:
+            out.update(success=False, diverged_at_s=self.diverged_at)
+        return out
 
 
 def run_metrics(system, t, X, Xref, tracking: bool = False) -> dict:
@@ -72,6 +76,7 @@ def run_closed_loop(system: System, policy, x0, duration: float, reference=None,
     infos = []
     x = np.empty(system.n)
     start = time.perf_counter()
+    diverged_at, done = None, n_ctrl
     for i in range(n_ctrl):
         t = i * period
         sim.state(x)   # canonical angles, as a controller on the graph reads them from the wire
@@ -81,5 +86,9 @@ def run_closed_loop(system: System, policy, x0, duration: float, reference=None,
         T[i], X[i], U[i] = t, x, u
         R[i] = system.x_goal if reference is None else reference.sample(t, 1.0, 1)[0]
         infos.append(info)
+        if sim.diverged:     # MuJoCo reset the plant itself: nothing after this is the run's
+            diverged_at, done = t + period, i + 1
+            break
     x_final = sim.state()
-    return ClosedLoopRun(T, X, U, R, x_final, n_ctrl * period, infos, time.perf_counter() - start)
+    return ClosedLoopRun(T[:done], X[:done], U[:done], R[:done], x_final, done * period, infos,
+                         time.perf_counter() - start, diverged_at)

@@ -120,6 +120,15 @@ class Physics:
             raise InputError(f"n_steps must be a positive integer, got {n_steps!r}")
         mujoco.mj_step(self.model, self.data, int(n_steps))
 
+    @property
+    def diverged(self) -> bool:
+        """Whether MuJoCo found the simulation unstable since the last ``reset`` (a NaN, Inf or huge
+        position, velocity or acceleration): it then resets the state to the model's ``qpos0`` by itself, so the state that
+        follows says nothing about the run."""
+        w = self.data.warning
+        return any(w[int(k)].number > 0 for k in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                                  mujoco.mjtWarning.mjWARN_BADQACC))
+
     def __repr__(self) -> str:
         return (f"Physics({self.system_name!r}, timestep={self.timestep}, n={self.n}, m={self.m}, "
                 f"t={self.time:.4f})")

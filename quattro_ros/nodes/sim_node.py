@@ -93,7 +93,7 @@ class SimNode:
 
         self.rejections = Rejections(self.node.get_logger())
         self.counts = {"steps": 0, "commands": 0, "timeouts": 0, "missed_periods": 0, "clipped": 0,
-                       "resets": 0, "overruns": 0}
+                       "resets": 0, "overruns": 0, "diverged": 0}
         self.t_offset = 0.0          # /clock keeps counting across resets
         self.u = self.system.u_goal.copy()      # hover thrust / zero force until the first command
         self.fresh = False           # a valid command arrived since the last state
@@ -171,6 +171,12 @@ class SimNode:
             self.record[0].append(np.concatenate(([self.t], self.x, self.u, (self._round_trip_ms, late_ms))))
         self.physics.step(self.every)
         self.counts["steps"] += 1
+        if self.physics.diverged:
+            # MuJoCo reset the plant to the model's qpos0 by itself; say so, and start over from initial_state.
+            self.counts["diverged"] += 1
+            self.node.get_logger().error(f"t={self.t:.3f} s: MuJoCo found the simulation unstable (NaN, Inf or "
+                                         f"huge values); resetting to initial_state")
+            self.pending_reset = self.x0.copy()
 
     def wait_for_graph(self, ok) -> None:
         want = {ros_args.resolve_name(n, self.node.namespace, self.node.name)

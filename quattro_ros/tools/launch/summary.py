@@ -13,7 +13,7 @@ import numpy as np
 
 from sim_bridge.closed_loop import run_metrics
 
-SIM_COUNTERS = ("steps", "timeouts", "missed_periods", "overruns", "clipped")
+SIM_COUNTERS = ("steps", "timeouts", "missed_periods", "overruns", "clipped", "diverged")
 
 
 def _number(values: dict, key: str, kind=float):
@@ -55,6 +55,8 @@ def run_summary(system, t, X, X_ref, reference: str, diagnostics: dict, exit_cod
                       "to_blend": num(blender, "to_blend", int),
                       "blend_weight_mean": num(blender, "blend_weight_mean")}
     out["sim"] = {k: num(sim, k, int) for k in SIM_COUNTERS}
+    if out["sim"]["diverged"]:                 # the plant blew up and was reset: no success to report
+        out["success"] = False
     out["rejected"] = {n: num(diagnostics.get(n, {}), "rejected_total", int) for n in exit_codes}
     crashed = {n: c for n, c in exit_codes.items() if c not in (None, 0, -signal.SIGTERM)}
     out["nodes"] = {n: {"exit_code": exit_codes[n], "restarts": restarts[n], "log": logs[n]} for n in exit_codes}
