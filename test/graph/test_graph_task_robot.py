@@ -109,3 +109,37 @@ def test_mpc_and_blender_fit_a_ros2_control_stack_by_remapping(tmp_path, middlew
     err = np.linalg.norm(X[-25:] - system.x_goal, axis=1)
     assert err.max() < 0.02, (err.max(), X[-1])
     assert "rejected" not in procs.log_tail("blender_node", 50)
+
+
+REACH_TASK = {"goal": {"qpos": [0.0, 0.0]}, "start": {"qpos": [0.3, 0.5]}, "horizon": 30, "control_period": 0.02,
+              "weights": {"qpos": 0.001, "qvel": 0.01, "ctrl": 0.01},
+              "residuals": [{"sensor": "hand_pos", "weight": 100.0, "target": [0.3, 0.45, 0.0]}],
+              "success": {"residual": 0.01, "hold_s": 0.5}}
+
+
+@pytest.mark.parametrize("middleware", MIDDLEWARES)
+def test_the_hand_follows_a_target_given_on_the_reference_topic(graph_factory, tmp_path, middleware):
+    from quattro_msgs_py import conversions as cv, qos, topics
+    from quattro_ros import middleware as mw
+    from sim_bridge.residuals import SensorResiduals
+
+    path = write_task(tmp_path, ARM, REACH_TASK)
+    g = graph_factory(str(path), "lockstep", params=["solver:=ilqr"], middleware=middleware)
+    user = mw.create_node("user", namespace=g.namespace, argv=[], domain_id=g.domain_id, implementation="dds")
+    pub = user.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, qos.REFERENCE)
+    moved = [0.55, -0.2, 0.0]
+    try:
+        g.wait_sim_time(2.0, 120.0)
+        wrong = cv.array_to_multiarray(user.types, [0.1, 0.2], "targets")        # two values for a 3-D target
+        pub.publish(wrong)
+        pub.publish(cv.array_to_multiarray(user.types, moved, "targets"))
+        user.spin_once(0.2)
+        t_moved = g.sim_time()
+        g.wait_sim_time(t_moved + 3.0, 120.0)
+        t, X = g.trajectory(t_moved + 2.0)
+    finally:
+        user.destroy()
+        g.stop()
+    hand = SensorResiduals(g.system_description).sensors(X)
+    assert np.linalg.norm(hand - moved, axis=1).max() < 0.01, hand[-1]
+    assert diag_int(g, "mpc_node", "rejected_total") == 1, g.diag("mpc_node")       # the malformed one
