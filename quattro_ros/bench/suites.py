@@ -10,6 +10,8 @@ Suites:
               Latin-hypercube starts, exact iLQR in MuJoCo
   mpc         end-to-end MPC solve time of the paper's scenarios (cart-pole 15 s, quadrotor
               10 s / 500 solves), per solver and derivative provider
+  robots      robots from their MJCF and a task file (``bench/robots.py``)
+The other suites are modules of this package with a ``run_suite(args)``.
 """
 from __future__ import annotations
 
@@ -22,14 +24,16 @@ import numpy as np
 
 from quattro_ros.systems import SYSTEMS, get_system
 from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, table, write_section
-from quattro_ros.assembly.factory import make_mpc
+from quattro_ros.assembly.factory import is_task, make_mpc, resolve_system
 
-SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers")
+SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots")
+TASK_SUITES = ("iteration", "robots")     # the suites that take task files in --systems
 
 
 def record_states(system_name: str, count: int):
-    """States and times of a closed-loop exact-iLQR run on the analytic model (the replay script)."""
-    system = get_system(system_name)
+    """States and times of a closed-loop exact-iLQR run on the analytic model (a task robot's: MuJoCo),
+    the replay script."""
+    system = resolve_system(system_name)
     mpc, _ = make_mpc(system, "ilqr")
     model = mpc.model
     dt, sub = system.control_period, int(round(system.control_period / system.dt))
@@ -98,8 +102,9 @@ def bench_iteration(args) -> dict:
     results = []
     for name in args.systems:
         xs, ts = record_states(name, args.solves)
-        system = get_system(name)
-        for deriv in args.derivatives:
+        system = resolve_system(name)
+        name = system.name
+        for deriv in (["mujoco"] if is_task(system) else args.derivatives):    # a task robot's only model
             configs = [("ilqr", "ilqr", None, None)] + [
                 (f"ilqr_tf {label}", "ilqr_tf", b, path) for label, b, path in tf_configs(name, args.backends)]
             labels, mpcs = [], []
@@ -209,7 +214,9 @@ def bench_mpc(args) -> dict:
 
 def configure(p):
     p.add_argument("suite", choices=SUITES)
-    p.add_argument("--systems", nargs="+", choices=SYSTEMS, default=list(SYSTEMS))
+    p.add_argument("--systems", nargs="+", default=None, metavar="SYSTEM",
+                   help=f"built-in systems (default {' '.join(SYSTEMS)}); for the {' and '.join(TASK_SUITES)} "
+                        "suites also task files (robots suite default: the showcase robots)")
     p.add_argument("--derivatives", nargs="+", default=["analytic", "mujoco", "fd"])
     p.add_argument("--backends", nargs="+", default=["torch", "onnxruntime"])
     p.add_argument("--solves", type=int, default=200, help="recorded states replayed per configuration")
@@ -235,7 +242,19 @@ def configure(p):
     p.add_argument("--no-markdown", action="store_true", help="do not touch BENCHMARKS.md")
 
 
+def check_systems(args) -> None:
+    """Fill in the suite's default ``--systems``; only the ``TASK_SUITES`` take task files."""
+    if args.systems is None:
+        from quattro_ros.bench.robots import SHOWCASE
+        args.systems = list(SHOWCASE) if args.suite == "robots" else list(SYSTEMS)
+    others = [s for s in args.systems if s not in SYSTEMS]
+    if others and args.suite not in TASK_SUITES:
+        raise SystemExit(f"quattro bench {args.suite}: --systems takes {' or '.join(SYSTEMS)} (task files such as "
+                         f"{others[0]} run in the {' and '.join(TASK_SUITES)} suites)")
+
+
 def run(args) -> int:
+    check_systems(args)
     suites = {"iteration": bench_iteration, "correctness": bench_correctness, "mpc": bench_mpc}
     if args.suite not in suites:
         from importlib import import_module
