@@ -13,10 +13,12 @@ from cyclonedds.topic import Topic
 
 from quattro_msgs_py import qos as q
 from quattro_msgs_py.dds import message_class
+from quattro_msgs_py.type_hash import user_data
 
 from .ros_args import fully_qualified_name
 
 TOPIC = "ros_discovery_info"
+TYPE = "rmw_dds_common/ParticipantEntitiesInfo"
 # Deep enough for every announcement between two refreshes (each node announces once per new endpoint).
 HISTORY = q.QoS(q.RELIABLE, q.TRANSIENT_LOCAL, 1000)
 
@@ -25,8 +27,9 @@ class GraphView:
     def __init__(self, participant, topic: Topic | None = None):
         from .dds_node import dds_qos
 
-        topic = topic or Topic(participant, TOPIC, message_class("rmw_dds_common/ParticipantEntitiesInfo"))
-        self._reader = DataReader(participant, topic, qos=dds_qos(HISTORY))
+        topic = topic or Topic(participant, TOPIC, message_class(TYPE))
+        # rmw_cyclonedds logs a warning for every endpoint without a type hash, this reader included
+        self._reader = DataReader(participant, topic, qos=dds_qos(HISTORY, user_data(TYPE)))
         self._participants: dict[bytes, list] = {}      # participant GID -> its NodeEntitiesInfo list
 
     def refresh(self) -> None:

@@ -163,11 +163,10 @@ class DdsNode:
         self._clock_sub: Subscription | None = None
         self._destroyed = False
 
-        info_type = message_class("rmw_dds_common/ParticipantEntitiesInfo")
-        self._info_topic = Topic(self._dp, dds_graph.TOPIC, info_type)
+        self._info_topic = Topic(self._dp, dds_graph.TOPIC, message_class(dds_graph.TYPE))
         self._graph: dds_graph.GraphView | None = None
         self._info_writer = DataWriter(self._dp, self._info_topic,
-                                       qos=dds_qos(q.DISCOVERY_INFO, user_data("rmw_dds_common/ParticipantEntitiesInfo")))
+                                       qos=dds_qos(q.DISCOVERY_INFO, user_data(dds_graph.TYPE)))
         self._announce_held = True   # one announcement at the end of construction, not one per service endpoint
         self._param_events = self.create_publisher("rcl_interfaces/ParameterEvent", topics.PARAMETER_EVENTS,
                                                    q.PARAMETER_EVENTS)
@@ -217,7 +216,7 @@ class DdsNode:
     def _announce(self) -> None:
         if self._announce_held:
             return
-        Info = message_class("rmw_dds_common/ParticipantEntitiesInfo")
+        Info = message_class(dds_graph.TYPE)
         Gid = message_class("rmw_dds_common/Gid")
         Node = message_class("rmw_dds_common/NodeEntitiesInfo")
         node = Node(node_namespace=self.namespace, node_name=self.name,
