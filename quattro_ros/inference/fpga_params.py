@@ -11,11 +11,16 @@ from __future__ import annotations
 # ap_fixed<W, I> of the fixed-point kernel unless told: the narrowest width that keeps iLQR-TF's
 # quality (quattro bench fpga).
 DEFAULT_FIXED = (12, 5)
+# The emulate transport's number type, in the words its refusal, the parameter description, `quattro sim
+# --help` and the README all use (test/fpga/test_node_parameters.py holds them to it).
+EMULATE_NEEDS_FIXED = (f"the emulate transport emulates the ap_fixed kernel only: set fpga_number_type:=fixed "
+                       f"(ap_fixed<fpga_fixed_width, fpga_fixed_int_bits>, default {DEFAULT_FIXED[0]},"
+                       f"{DEFAULT_FIXED[1]}); quattro sim: --fpga-fixed {DEFAULT_FIXED[0]},{DEFAULT_FIXED[1]}")
 
 # (ROS parameter, default, description, choices, value_range, FpgaBackend keyword)
 FPGA_PARAMETERS = (
     ("fpga_number_type", "float", "fpga kernel arithmetic: float, or fixed = ap_fixed<fpga_fixed_width, "
-     "fpga_fixed_int_bits> (the emulate transport needs fixed)", ("float", "fixed"), None, "number_type"),
+     f"fpga_fixed_int_bits>; {EMULATE_NEEDS_FIXED}", ("float", "fixed"), None, "number_type"),
     ("fpga_fixed_width", DEFAULT_FIXED[0], "W of ap_fixed<W, I> (fpga_number_type fixed)", None, (2, 64, 1),
      "fixed_width"),
     ("fpga_fixed_int_bits", DEFAULT_FIXED[1], "I of ap_fixed<W, I>, 0 < I < W", None, (1, 63, 1), "fixed_int_bits"),

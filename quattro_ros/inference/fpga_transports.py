@@ -35,6 +35,7 @@ from quattro_ros.inference.fpga_layout import (
     from_fixed,
     to_fixed,
 )
+from quattro_ros.inference.fpga_params import EMULATE_NEEDS_FIXED
 
 # --- the transports ---------------------------------------------------------
 
@@ -371,7 +372,8 @@ class EmulatedTransport(Transport):
 
     For long closed-loop sweeps only: ``fpga_emulation`` says what it
     reproduces and test/fpga/test_emulation.py checks it against the C
-    simulation. Fixed point only (the float kernel is fast enough as cosim).
+    simulation. Fixed point only: the float kernel's C simulation is fast enough as cosim, and
+    this emulation's arithmetic is ap_fixed's integers throughout.
     """
 
     name = "emulate"
@@ -381,8 +383,8 @@ class EmulatedTransport(Transport):
         from quattro_ros.inference.fpga_emulation import FixedPointEmulator
 
         if number_type != "fixed":
-            raise FpgaError("the 'emulate' fpga_transport emulates the ap_fixed kernel only; "
-                            "use number_type='fixed' (or the 'cosim' transport for float)")
+            raise FpgaError(f"fpga_transport 'emulate' cannot run number type {number_type!r}: {EMULATE_NEEDS_FIXED} "
+                            "(FpgaBackend: number_type='fixed'); the float kernel runs on fpga_transport 'cosim'")
         self.dims = dims
         self.width, self.int_bits = int(width), int(int_bits)
         self.emulator = FixedPointEmulator(dims, self.width, self.int_bits)

@@ -7,6 +7,7 @@ import sys
 import numpy as np
 
 from quattro_ros.control.metrics import closed_loop_cost
+from quattro_ros.inference.fpga_params import EMULATE_NEEDS_FIXED, backend_options
 from quattro_ros.systems import FD_SCHEMES, SYSTEMS, InputError, get_system
 from quattro_ros.assembly.factory import CONTROLLERS, DERIVATIVES, REFERENCES, make_policy
 
@@ -29,8 +30,6 @@ def parse_vector(text: str, size: int, what: str) -> np.ndarray:
 
 def fpga_options(args) -> dict | None:
     """Backend options for the fpga backend from the --fpga-* flags (None when none is given)."""
-    from quattro_ros.inference.fpga_params import backend_options
-
     values = {}
     if args.fpga_transport:
         values["fpga_transport"] = args.fpga_transport
@@ -60,7 +59,8 @@ def configure(p):
     p.add_argument("--threads", type=int, default=1,
                    help="threads of MuJoCo's finite differences (--derivatives mujoco), as mpc_node's threads")
     p.add_argument("--backend", default="torch", help="inference backend for ilqr_tf / blend")
-    p.add_argument("--fpga-transport", default=None, help="transport of the fpga backend (cosim, pynq, xrt, emulate)")
+    p.add_argument("--fpga-transport", default=None,
+                   help=f"transport of the fpga backend (cosim, pynq, xrt, emulate); {EMULATE_NEEDS_FIXED}")
     p.add_argument("--fpga-fixed", default=None, metavar="W,I",
                    help="fpga backend: run the kernel in ap_fixed<W,I> instead of float (e.g. 16,6)")
     p.add_argument("--fpga-par", default=None, metavar="IN,OUT",

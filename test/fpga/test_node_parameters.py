@@ -43,17 +43,40 @@ def pretend_installed(monkeypatch, package):
 
 
 def test_emulate_runs_in_the_fixed_point_the_parameters_ask_for(start_node):
-    node = start_node(fpga_transport="emulate", fpga_number_type="fixed", fpga_fixed_width=12,
-                      fpga_fixed_int_bits=5)
+    node = start_node(fpga_transport="emulate", fpga_number_type="fixed", fpga_fixed_width=10,
+                      fpga_fixed_int_bits=4)
     assert node.mpc.settings.solver == "ilqr_tf"
     info = node.mpc.predictor.info()
-    assert info["transport"]["transport"] == "emulate" and info["transport"]["width"] == 12
-    assert info["transport"]["int_bits"] == 5
+    assert info["transport"]["transport"] == "emulate" and info["transport"]["width"] == 10
+    assert info["transport"]["int_bits"] == 4
+    assert "fpga (emulate, ap_fixed<10,4>)" in diagnostics(node)[0]["backend_status"]
+
+
+def test_emulate_from_its_defaults_names_the_one_parameter_to_set(start_node):
+    """Defaults (float) are refused with the parameter and value to set, and setting just that one runs."""
+    assert_exact_ilqr_with(start_node(fpga_transport="emulate"), "set fpga_number_type:=fixed",
+                           "quattro sim: --fpga-fixed 12,5", "float kernel runs on fpga_transport 'cosim'")
+    node = start_node(fpga_transport="emulate", fpga_number_type="fixed")
+    assert node.mpc.settings.solver == "ilqr_tf"
     assert "fpga (emulate, ap_fixed<12,5>)" in diagnostics(node)[0]["backend_status"]
 
 
-def test_emulate_in_float_is_refused(start_node):
-    assert_exact_ilqr_with(start_node(fpga_transport="emulate"), "ap_fixed kernel only")
+def test_readme_help_and_parameter_say_the_same_of_emulate():
+    import argparse
+
+    from quattro_ros.inference.fpga_params import EMULATE_NEEDS_FIXED
+    from quattro_ros.nodes.mpc_node import PARAMETERS
+    from quattro_ros.tools import sim
+
+    def words(text):
+        return " ".join(text.split())
+
+    parser = argparse.ArgumentParser()
+    sim.configure(parser)
+    declared = {p.name: p for p in PARAMETERS}
+    assert EMULATE_NEEDS_FIXED in declared["fpga_number_type"].description
+    assert EMULATE_NEEDS_FIXED in words(parser.format_help())
+    assert EMULATE_NEEDS_FIXED in words((REPO / "README.md").read_text())
 
 
 def test_cosim_builds_the_parallelism_the_parameters_ask_for(start_node):
