@@ -35,7 +35,7 @@ def test_the_graph_runs_a_robot_from_its_task_file(graph_factory, tmp_path, midd
         g.stop()
     assert s["success"], s
     assert s["final_state_error"] < 0.02
-    assert diag_int(g, "mpc_node", "solves") > 100
+    assert diag_int(g, "mpc_node", "solves") > 60           # of 150 periods (diagnostics come once a second)
     assert all(v == 0 for v in s["rejected"].values()), s["rejected"]
 
 
