@@ -29,6 +29,15 @@ def data_dir(subdir: str) -> Path:
     raise FileNotFoundError(f"cannot find the package's '{subdir}' folder; looked in: {tried}")
 
 
+def shown_path(path) -> str:
+    """A path as a message shows it: relative to the working directory when inside it, else as it is."""
+    try:
+        rel = os.path.relpath(path)
+    except ValueError:      # another drive
+        return str(path)
+    return str(path) if rel.startswith("..") else rel
+
+
 def models_dir() -> Path:
     return data_dir("models")
 

@@ -8,8 +8,9 @@ from pathlib import Path
 
 from quattro_ros.control import LQRController, MPCController, SolverSettings
 from quattro_ros.control.policies import BlendPolicy, LQRPolicy, MPCPolicy
+from quattro_ros.control.predictor import PredictorError
 from quattro_ros.control.reference import ConstantReference, FigureEight
-from quattro_ros.paths import models_dir
+from quattro_ros.paths import models_dir, shown_path
 from quattro_ros.systems import DERIVATIVES as CORE_DERIVATIVES, InputError, System, check_fd_scheme, get_system
 from quattro_ros.systems import make_model as core_model
 
@@ -35,6 +36,12 @@ def is_task(system: System) -> bool:
     """Whether ``system`` is a task robot (MuJoCo is its only model)."""
     from sim_bridge.task import TaskSystem
     return isinstance(system, TaskSystem)
+
+
+def task_record(system: System, given) -> dict | None:
+    """What a data sidecar and a model card record of a task robot: its file's path as given and its
+    fingerprint (None for a built-in system)."""
+    return {"path": str(given), "fingerprint": system.fingerprint} if is_task(system) else None
 
 
 def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None, threads: int = 1,
@@ -88,16 +95,25 @@ def make_reference(system: System, name: str = "hover"):
     raise InputError(f"unknown reference {name!r}; choose one of {', '.join(REFERENCES)}")
 
 
+class NoModelError(PredictorError):
+    """A task robot has no trained model at the path asked for: its message is the whole story."""
+
+
 def make_predictor(system: System, settings: SolverSettings, backend: str = "torch", model_path=None,
                    **options):
     """A gain predictor for ``system``, or raise ``PredictorError`` saying why not."""
     from quattro_ros.inference.registry import create_backend
+    from quattro_ros.network.checkpoint import expectations
     path = Path(model_path) if model_path else default_model_path(system.name)
     if not path.is_absolute() and not path.exists() and (models_dir().parent / path).exists():
         path = models_dir().parent / path      # "models/<name>" as a params file names it, from any cwd
-    expect = {"system": system.name, "horizon": settings.horizon, "prompt_len": settings.prompt_len,
-              "n": system.n, "m": system.m}
-    return create_backend(backend, path, expect=expect, **options)
+    if is_task(system) and not path.exists():
+        # A new robot has no model until one is trained for it: say how, not only what is missing.
+        raise NoModelError(f"no trained model for task {system.name} at {model_path or f'models/{system.name}'}: "
+                           f"running exact iLQR (train one with quattro collect/train --system "
+                           f"{shown_path(system.task_path)})")
+    return create_backend(backend, path, expect=expectations(system, settings.horizon, settings.prompt_len),
+                          **options)
 
 
 def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic", horizon=None, prompt_len=None,
@@ -117,6 +133,9 @@ def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic"
     if solver == "ilqr_tf":
         try:
             predictor = make_predictor(system, s, backend, model_path, **(backend_options or {}))
+        except NoModelError as exc:
+            notes.append(str(exc))
+            log.warning(notes[-1])
         except Exception as exc:  # any failure to load leaves the exact solver in charge
             notes.append(f"inference backend '{backend}' unavailable, running exact iLQR: {exc}")
             log.warning(notes[-1])

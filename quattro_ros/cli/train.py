@@ -10,20 +10,24 @@ import argparse
 import shlex
 import sys
 
-from quattro_ros.learning.train import SYSTEM_DEFAULTS, TrainConfig, train
+from quattro_ros.learning.train import SYSTEM_DEFAULTS, TASK_FF, TrainConfig, train, training_defaults
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     D = TrainConfig
-    parser.add_argument("--system", required=True, choices=sorted(SYSTEM_DEFAULTS))
+    parser.add_argument("--system", required=True, metavar="SYSTEM",
+                        help=f"{' or '.join(sorted(SYSTEM_DEFAULTS))}, or the path of a task file (a robot from "
+                             "its MJCF or URDF; the card records the task's fingerprint)")
     parser.add_argument("--data", required=True, nargs="+",
                         help="collector output (.npz with a .json sidecar); several files are concatenated "
                              "(e.g. exact iLQR's data and a DAgger set)")
     parser.add_argument("--out", required=True, help="output directory for the checkpoint and model card")
-    parser.add_argument("--prompt-len", type=int, default=None, help="default: cartpole 5, quadrotor 1")
+    parser.add_argument("--prompt-len", type=int, default=None,
+                        help="default: cartpole 5, quadrotor 1, a task robot its task file's prompt_len")
     parser.add_argument("--d-model", type=int, default=D.d_model)
     parser.add_argument("--nhead", type=int, default=D.nhead)
-    parser.add_argument("--ff", type=int, default=None, help="feed-forward width; default: cartpole 256, quadrotor 512")
+    parser.add_argument("--ff", type=int, default=None,
+                        help=f"feed-forward width; default: cartpole 256, quadrotor 512, a task robot {TASK_FF}")
     parser.add_argument("--layers", type=int, default=D.layers)
     parser.add_argument("--dropout", type=float, default=D.dropout)
     parser.add_argument("--epochs", type=int, default=D.epochs)
@@ -62,18 +66,20 @@ def command_line(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    defaults = SYSTEM_DEFAULTS[args.system]
-    if args.prompt_len is None:
-        args.prompt_len = defaults["prompt_len"]
-    if args.ff is None:
-        args.ff = defaults["ff"]
-    if not getattr(args, "command_line", None):
-        args.command_line = command_line(args)
+    from quattro_ros.assembly.factory import resolve_system
     from quattro_ros.learning.dataset import DatasetError
+    from quattro_ros.systems import InputError
 
     try:
+        defaults = training_defaults(resolve_system(args.system))
+        if args.prompt_len is None:
+            args.prompt_len = defaults["prompt_len"]
+        if args.ff is None:
+            args.ff = defaults["ff"]
+        if not getattr(args, "command_line", None):
+            args.command_line = command_line(args)
         train(TrainConfig(**vars(args)))
-    except DatasetError as exc:
+    except (DatasetError, InputError) as exc:
         print(f"quattro train: {exc}", file=sys.stderr)
         return 2
     return 0

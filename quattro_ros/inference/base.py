@@ -84,8 +84,8 @@ def load_model(label: str, model_path=None, model=None, expect=None, error=Predi
     """(model in eval mode with frozen weights, card) from a checkpoint path or a model object.
 
     A checkpoint is loaded without executing code and checked against ``expect``;
-    a model object is checked the same way (except for the system, which it does not
-    know). Failures raise ``error`` with the checkpoint's own message.
+    a model object is checked the same way (except for the system and its task, which it
+    does not know). Failures raise ``error`` with the checkpoint's own message.
     """
     from quattro_ros.network.checkpoint import CheckpointError, check_expectations, load_checkpoint
     if model is None:
@@ -99,7 +99,8 @@ def load_model(label: str, model_path=None, model=None, expect=None, error=Predi
         card = {"system": getattr(model, "system", None), "horizon": model.horizon,
                 "prompt_len": model.prompt_len, "n": model.n, "m": model.m, "architecture": model.config()}
         try:
-            check_expectations(card, {k: v for k, v in (expect or {}).items() if k != "system"}, where="model")
+            unknown = ("system", "task_fingerprint", "task_file")
+            check_expectations(card, {k: v for k, v in (expect or {}).items() if k not in unknown}, where="model")
         except CheckpointError as exc:
             raise error(str(exc)) from exc
     model = model.eval()

@@ -12,7 +12,8 @@ File contract (``quattro collect`` writes exactly this): a compressed ``.npz`` w
     iteration  int32   [N]
 
 plus a JSON sidecar ``<file>.json`` (``data.npz.json``; ``data.json`` is also
-accepted) with system, horizon, dt, n, m, counts, seed, ranges, code version.
+accepted) with system, horizon, dt, n, m, counts, seed, ranges, code version, and
+for a task robot ``task``: its file's path as given and its fingerprint.
 
 Model inputs: ``x_err = X - ref``; prompt = tokens of the last ``p`` steps
 (``T-p .. T-1``); targets = tokens of steps ``0 .. T-p-1``; token = ``[k | K row-major]``.
@@ -101,10 +102,17 @@ def tokens_from_gains(k: np.ndarray, K: np.ndarray) -> np.ndarray:
     return np.concatenate([k, K.reshape(N, T, -1)], axis=2)
 
 
+def task_fingerprint(meta: dict) -> str | None:
+    """The fingerprint of the task robot a sidecar's data was collected on (None: a built-in system)."""
+    return (meta.get("task") or {}).get("fingerprint")
+
+
 def load_dataset(path, prompt_len: int, system: str | None = None, max_samples: int | None = None,
-                 seed: int = 0) -> GainDataset:
+                 seed: int = 0, fingerprint: str | None = None) -> GainDataset:
     """Load ``path`` (npz) and build inputs for prompt length ``prompt_len``.
 
+    ``system`` given: the sidecar must name that system and, for a task robot, the task of
+    ``fingerprint`` (None: a built-in system's data, no task).
     ``max_samples`` keeps a deterministic random subset (from ``seed``) of the rows.
     """
     path = Path(path)
@@ -113,6 +121,12 @@ def load_dataset(path, prompt_len: int, system: str | None = None, max_samples: 
     meta = read_sidecar(path)
     if system is not None and meta.get("system") not in (None, system):
         raise DatasetError(f"data {path} was collected for system '{meta.get('system')}', not '{system}'")
+    got = task_fingerprint(meta)
+    if system is not None and meta.get("system") is not None and got != fingerprint:
+        have = f"task fingerprint {got[:12]}… ({meta['task'].get('path')})" if got else "a built-in system"
+        want = f"this robot's task, fingerprint {fingerprint[:12]}…" if fingerprint else "a built-in system"
+        raise DatasetError(f"data {path} was collected for {have}, not for {want}: collect it for this robot "
+                           "(quattro collect --system)")
     try:
         with np.load(path, allow_pickle=False) as z:
             missing = [key for key in REQUIRED if key not in z.files]
@@ -168,9 +182,9 @@ def load_dataset(path, prompt_len: int, system: str | None = None, max_samples: 
 
 
 def load_datasets(paths, prompt_len: int, system: str | None = None, max_samples: int | None = None,
-                  seed: int = 0) -> GainDataset:
+                  seed: int = 0, fingerprint: str | None = None) -> GainDataset:
     """``load_dataset`` of one path, or of several concatenated (e.g. exact iLQR's data and a DAgger
-    set driven by iLQR-TF). The files must agree on system, horizon, dt, n and m; each file's
+    set driven by iLQR-TF). The files must agree on system, task, horizon, dt, n and m; each file's
     starts keep their own ids (offset past the previous file's), so a split by start never puts
     one episode in both parts. ``max_samples`` then keeps a random subset of all rows (from ``seed``).
     The meta is the one file's sidecar, or the shared keys with ``files``: every sidecar.
@@ -179,18 +193,21 @@ def load_datasets(paths, prompt_len: int, system: str | None = None, max_samples
     if not paths:
         raise DatasetError("no data file given")
     if len(paths) == 1:
-        return load_dataset(paths[0], prompt_len, system, max_samples, seed)
-    parts = [load_dataset(p, prompt_len, system) for p in paths]
+        return load_dataset(paths[0], prompt_len, system, max_samples, seed, fingerprint)
+    parts = [load_dataset(p, prompt_len, system, fingerprint=fingerprint) for p in paths]
     first = parts[0]
     for path, part in zip(paths[1:], parts[1:]):
         for key in ("system", "horizon", "dt", "n", "m"):
             if part.meta.get(key, first.meta.get(key)) != first.meta.get(key, part.meta.get(key)):
                 raise DatasetError(f"data {path} has {key}={part.meta.get(key)}, but {paths[0]} has "
                                    f"{key}={first.meta.get(key)}")
+        if task_fingerprint(part.meta) != task_fingerprint(first.meta):
+            raise DatasetError(f"data {path} has task fingerprint {task_fingerprint(part.meta)}, but {paths[0]} "
+                               f"has {task_fingerprint(first.meta)}")
     offsets = np.cumsum([0] + [int(p.start_id.max()) + 1 for p in parts[:-1]])
     start_id = np.concatenate([p.start_id + off for p, off in zip(parts, offsets)])
     files = [{"path": str(path), **p.meta} for path, p in zip(paths, parts)]
-    meta = {**{key: first.meta.get(key) for key in ("system", "horizon", "dt", "n", "m")},
+    meta = {**{key: first.meta.get(key) for key in ("system", "task", "horizon", "dt", "n", "m")},
             "samples": int(start_id.size), "files": files}
     data = GainDataset(np.concatenate([p.x_err for p in parts]), np.concatenate([p.prompt for p in parts]),
                        np.concatenate([p.target for p in parts]), start_id, first.n, first.m, first.horizon,

@@ -22,14 +22,26 @@ SYSTEM_DEFAULTS = {
     "cartpole": dict(prompt_len=5, ff=256),
     "quadrotor": dict(prompt_len=1, ff=512),
 }
+TASK_FF = 256       # a task robot's default feed-forward width (the cart-pole's); its prompt is the task file's
+
+
+def training_defaults(system) -> dict:
+    """``prompt_len`` and ``ff`` for a model of ``system`` (a ``System``): a built-in system's paper
+    config, a task robot's prompt length from its task file."""
+    from quattro_ros.assembly.factory import is_task
+    if is_task(system):
+        return dict(prompt_len=system.default_prompt_len, ff=TASK_FF)
+    return SYSTEM_DEFAULTS[system.name]
 
 
 @dataclass
 class TrainConfig:
-    """One training run. ``data`` is the collector's ``.npz`` (with its ``.json``
-    sidecar) or a list of them (concatenated: ``dataset.load_datasets``), ``out``
-    the checkpoint directory; ``prompt_len`` and ``ff`` of ``None`` take
-    ``SYSTEM_DEFAULTS``; ``command_line`` is recorded in the model card.
+    """One training run. ``system`` is a built-in system's name or a task file's path
+    (the card records the task: ``task_fingerprint``, ``task_file``); ``data`` is the
+    collector's ``.npz`` (with its ``.json`` sidecar) or a list of them (concatenated:
+    ``dataset.load_datasets``), collected on that system; ``out`` the checkpoint
+    directory; ``prompt_len`` and ``ff`` of ``None`` take ``training_defaults``;
+    ``command_line`` is recorded in the model card.
     """
     system: str
     data: str | Path | list
@@ -102,11 +114,14 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
     import torch
     from tqdm import tqdm
 
+    from quattro_ros.assembly.factory import resolve_system, task_record
     from quattro_ros.network.checkpoint import save_checkpoint
     from quattro_ros.learning.dataset import load_datasets, split_by_start
     from quattro_ros.network.model import GainTransformer
 
-    defaults = SYSTEM_DEFAULTS[cfg.system]
+    system = resolve_system(cfg.system)
+    task = task_record(system, cfg.system)
+    defaults = training_defaults(system)
     prompt_len = cfg.prompt_len if cfg.prompt_len is not None else defaults["prompt_len"]
     ff = cfg.ff if cfg.ff is not None else defaults["ff"]
     torch.set_num_threads(max(1, cfg.threads))
@@ -118,7 +133,8 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    data = load_datasets(cfg.data, prompt_len, system=cfg.system, max_samples=cfg.max_samples, seed=cfg.seed)
+    data = load_datasets(cfg.data, prompt_len, system=system.name, max_samples=cfg.max_samples, seed=cfg.seed,
+                         fingerprint=task and task["fingerprint"])
     tr_idx, va_idx = split_by_start(data.start_id, cfg.val_fraction, seed=cfg.seed)
     if len(tr_idx) == 0:
         raise SystemExit("quattro train: no training samples")
@@ -132,7 +148,7 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
     model.set_normalizer(**stats)
     init = None
     if cfg.init:
-        card = _initialize(model, cfg.init, cfg.system)
+        card = _initialize(model, cfg.init, system)
         # The card keeps what the run started from: the init file may be replaced later.
         init = dict(path=str(cfg.init), weights_sha256=card.get("weights_sha256"), metrics=card.get("metrics"),
                     command=card.get("command"))
@@ -206,7 +222,7 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
             best_metrics = dict(val_mse_normalized=val_n, val_mse_raw=val_raw, train_mse_normalized=train_loss,
                                 best_epoch=epoch, validation="held-out starts" if xv is not None else "training set")
             elapsed = time.monotonic() - t0
-            save_checkpoint(model, out, system=cfg.system, data=data.meta, metrics=best_metrics,
+            save_checkpoint(model, out, system=system.name, task=task, data=data.meta, metrics=best_metrics,
                             command=cfg.command_line, seed=cfg.seed, training_time_s=elapsed,
                             extra=dict(training=_train_config(cfg, prompt_len, ff, len(train_set), len(val_set), init)))
         else:
@@ -226,7 +242,7 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
     from quattro_ros.network.checkpoint import load_checkpoint
 
     best_model, _ = load_checkpoint(out)
-    save_checkpoint(best_model, out, system=cfg.system, data=data.meta, metrics=best_metrics,
+    save_checkpoint(best_model, out, system=system.name, task=task, data=data.meta, metrics=best_metrics,
                     command=cfg.command_line, seed=cfg.seed, training_time_s=elapsed,
                     extra=dict(argv=list(sys.argv), training={**_train_config(cfg, prompt_len, ff, len(train_set), len(val_set), init),
                                          "stop_reason": stop_reason, "epochs_run": len(history), "steps_run": steps,
@@ -237,12 +253,12 @@ def train(config: TrainConfig | None = None, log=print, **options) -> dict:
                 steps=steps, training_time_s=elapsed)
 
 
-def _initialize(model, path, system: str) -> dict:
-    """Load ``path``'s weights and normalizer into ``model``; refuse a different architecture."""
-    from quattro_ros.network.checkpoint import load_checkpoint
+def _initialize(model, path, system) -> dict:
+    """Load ``path``'s weights and normalizer into ``model``; refuse a different architecture or a
+    model of another system or task."""
+    from quattro_ros.network.checkpoint import expectations, load_checkpoint
 
-    init, card = load_checkpoint(path, expect={"system": system, "horizon": model.horizon,
-                                               "prompt_len": model.prompt_len, "n": model.n, "m": model.m})
+    init, card = load_checkpoint(path, expect=expectations(system, model.horizon, model.prompt_len))
     keys = ("d_model", "nhead", "dim_feedforward", "num_layers")
     mine, theirs = model.config(), card["architecture"]
     differ = [f"{k} {theirs.get(k)} (options say {mine[k]})" for k in keys if theirs.get(k) != mine[k]]

@@ -5,6 +5,8 @@ A checkpoint is a directory holding ``model.safetensors`` and ``model_card.json`
 read with safetensors, the architecture and everything else from the JSON card.
 ``load_checkpoint(path, expect=...)`` checks the card against the running
 configuration and refuses a mismatch with one message naming every difference.
+A model of a task robot (``sim_bridge.task``) names its task in the card
+(``task_fingerprint``, ``task_file``) and loads only for that task.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from pathlib import Path
 import torch
 
 from quattro_ros.network.model import GainTransformer
+from quattro_ros.paths import shown_path
 
 WEIGHTS_NAME = "model.safetensors"
 CARD_NAME = "model_card.json"
@@ -31,6 +34,10 @@ _EXPECT_FIELDS = {
     "n": ("n", "state size n={}"),
     "m": ("m", "input size m={}"),
 }
+
+# expect keys about the task robot: the fingerprint is compared (None: a built-in system, no task);
+# the file only names the running task in the message.
+_TASK_FIELDS = ("task_fingerprint", "task_file")
 
 
 class CheckpointError(RuntimeError):
@@ -72,8 +79,12 @@ def resolve_paths(path) -> tuple[Path, Path]:
 
 def save_checkpoint(model: GainTransformer, out_dir, *, system: str, data: dict | None = None,
                     metrics: dict | None = None, command: str | None = None, seed: int | None = None,
-                    training_time_s: float | None = None, extra: dict | None = None) -> Path:
-    """Write ``out_dir/model.safetensors`` and ``out_dir/model_card.json``; returns ``out_dir``."""
+                    training_time_s: float | None = None, extra: dict | None = None,
+                    task: dict | None = None) -> Path:
+    """Write ``out_dir/model.safetensors`` and ``out_dir/model_card.json``; returns ``out_dir``.
+
+    ``task``: a task robot's ``{"path": ..., "fingerprint": ...}`` (``assembly.factory.task_record``),
+    which the card keeps as ``task_file`` and ``task_fingerprint``."""
     from safetensors.torch import save_file
 
     out_dir = Path(out_dir)
@@ -91,6 +102,7 @@ def save_checkpoint(model: GainTransformer, out_dir, *, system: str, data: dict 
         "prompt_len": model.prompt_len,
         "n": model.n,
         "m": model.m,
+        **({"task_fingerprint": task["fingerprint"], "task_file": task["path"]} if task else {}),
         "token_dim": model.token_dim,
         "token_layout": "[k | K row-major] per time step",
         "sequence_layout": "states x_err_0..x_err_T, prompt steps T-p..T-1 (time order), "
@@ -146,30 +158,53 @@ def read_card(path) -> dict:
     return card
 
 
+def expectations(system, horizon: int, prompt_len: int) -> dict:
+    """What a model must have been trained for to run on ``system`` (a ``System``) with this horizon and
+    prompt: its system's name and sizes, and its task robot's fingerprint (None: a built-in system)."""
+    fingerprint = getattr(system, "fingerprint", "") or None
+    return {"system": system.name, "horizon": horizon, "prompt_len": prompt_len, "n": system.n, "m": system.m,
+            "task_fingerprint": fingerprint, "task_file": getattr(system, "task_path", None) if fingerprint else None}
+
+
+def _task_words(fingerprint, task_file) -> str:
+    if not fingerprint:
+        return "no task (a built-in system)"
+    return f"task fingerprint {fingerprint[:12]}…" + (f" ({shown_path(task_file)})" if task_file else "")
+
+
 def check_expectations(card: dict, expect: dict | None, where: str = "checkpoint") -> None:
     """Raise ``CheckpointError`` naming every field where ``card`` differs from ``expect``."""
     if not expect:
         return
-    unknown = set(expect) - set(_EXPECT_FIELDS)
+    unknown = set(expect) - set(_EXPECT_FIELDS) - set(_TASK_FIELDS)
     if unknown:
-        raise ValueError(f"unknown expectation keys {sorted(unknown)}; use {sorted(_EXPECT_FIELDS)}")
+        raise ValueError(f"unknown expectation keys {sorted(unknown)}; "
+                         f"use {sorted(_EXPECT_FIELDS) + list(_TASK_FIELDS)}")
     have, want = [], []
     for key, value in expect.items():
-        if value is None:
+        if value is None or key in _TASK_FIELDS:
             continue
         card_key, words = _EXPECT_FIELDS[key]
         got = card.get(card_key, card.get("architecture", {}).get(card_key))
         if got != value:
             have.append(words.format(got))
             want.append(words.format(value))
+    hint = ""
+    if "task_fingerprint" in expect and card.get("task_fingerprint") != expect["task_fingerprint"]:
+        have.append(_task_words(card.get("task_fingerprint"), card.get("task_file")))
+        want.append(_task_words(expect["task_fingerprint"], expect.get("task_file")))
+        if expect["task_fingerprint"]:
+            task_file = shown_path(expect["task_file"]) if expect.get("task_file") else "PATH"
+            hint = f": retrain it for this task (quattro collect / quattro train --system {task_file})"
     if have:
         raise CheckpointError(f"{where} was trained for {', '.join(have)}; "
-                              f"this controller runs {', '.join(want)}")
+                              f"this controller runs {', '.join(want)}{hint}")
 
 
 def load_checkpoint(path, expect: dict | None = None, map_location: str = "cpu",
                     verify_hash: bool = True) -> tuple[GainTransformer, dict]:
-    """Load (model in eval mode, card). ``expect`` may hold system, horizon, prompt_len, n, m."""
+    """Load (model in eval mode, card). ``expect`` may hold system, horizon, prompt_len, n, m and a
+    task robot's task_fingerprint, task_file (``expectations``)."""
     weights, card_path = resolve_paths(path)
     if not Path(path).exists():
         raise CheckpointError(f"checkpoint {path} does not exist")

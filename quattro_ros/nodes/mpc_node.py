@@ -205,7 +205,7 @@ class MpcNode:
 
     def _load(self, config: dict):
         """(predictor or None, solver to run, description, error): never raises."""
-        from quattro_ros.assembly.factory import make_predictor
+        from quattro_ros.assembly.factory import NoModelError, make_predictor
 
         desc = self._describe(config)
         if config["solver"] == "ilqr":
@@ -219,6 +219,8 @@ class MpcNode:
             # protocol's shapes: no dynamics model, so nothing is compiled under the GIL meanwhile.
             T, p, n, m = settings.horizon, settings.prompt_len, self.system.n, self.system.m
             predictor.predict(np.zeros((T + 1, n)), np.zeros((p, m * (1 + n))))
+        except NoModelError as exc:   # a task robot not trained for yet: the message says how to train one
+            return None, "ilqr", desc, str(exc)
         except Exception as exc:  # noqa: BLE001 - any failure leaves exact iLQR in charge
             return None, "ilqr", desc, f"{desc} unavailable ({type(exc).__name__}: {exc}); running exact iLQR"
         return predictor, "ilqr_tf", desc, ""

@@ -8,12 +8,16 @@ trained model (``--model``): then every iteration, predicted or exact, is
 labelled by an exact full backward pass at the nominal trajectory it starts
 from, computed beside the controller (``ilqr.exact_gains``) without changing
 what it does. Training on those labels (dataset aggregation) covers the states
-and warm starts iLQR-TF itself visits, which exact iLQR's data misses.
+and warm starts iLQR-TF itself visits, which exact iLQR's data misses. The driver
+runs the solver's default settings, not a task file's ``mpc:``: with recycling, exact
+iLQR's own full backward passes, the labels, would be few.
 Starts: the paper's grid for the cart-pole, a Latin hypercube for the
 quadrotor (widened with ``--range-scale``, pushed with ``--velocity-range`` /
-``--rate-range``). Runs in parallel over starts, one job each, on a local
-process pool or on Ray (``--executor``, ``--workers``, ``--address``:
-``tools.executors``), and gives the same file on either, reproducible from ``--seed``.
+``--rate-range``), and for a task robot (``--system PATH``) a Latin hypercube about
+its task file's ``start`` in the chart state (``--position-range``, ``--velocity-range``).
+Runs in parallel over starts, one job each, on a local process pool or on Ray
+(``--executor``, ``--workers``, ``--address``: ``tools.executors``), and gives the
+same file on either, reproducible from ``--seed``.
 Writes a compressed ``.npz`` and a JSON sidecar (the contract in ``learning.dataset``).
 """
 from __future__ import annotations
@@ -28,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from quattro_ros import __version__
-from quattro_ros.systems import SYSTEMS, InputError, get_system
+from quattro_ros.systems import SYSTEMS, InputError
 from quattro_ros.tools.executors import ExecutorError, make_executor
 from quattro_ros.tools.executors import add_arguments as add_executor_arguments
 
@@ -39,6 +43,9 @@ QUAD_RANGES = {"px": (-0.3, 0.3), "py": (-0.3, 0.3), "pz": (0.2, 0.5), "roll": (
 QUAD_INDEX = {"px": 0, "py": 1, "pz": 2, "vx": 3, "vy": 4, "vz": 5, "roll": 6, "pitch": 7, "yaw": 8,
               "wx": 9, "wy": 10, "wz": 11}
 DRIVERS = ("ilqr", "ilqr_tf")
+# A task robot's starts: start +- this in every position coordinate of the chart (m or rad, per joint).
+TASK_POSITION_RANGE = 0.1
+TASK_STARTS = 100
 
 
 def cartpole_grid_starts() -> np.ndarray:
@@ -81,14 +88,62 @@ def quadrotor_lhs_starts(count: int, seed: int, ranges: dict | None = None) -> n
     return starts
 
 
-def make_starts(system_name: str, count: int | None, seed: int, ranges: dict | None = None) -> np.ndarray:
-    if system_name == "cartpole":
+def task_ranges(position: float | None = None, velocity: float = 0.0) -> dict:
+    """A task robot's start ranges: half-widths about its ``start`` of the chart's positions ``dq``
+    (default ``TASK_POSITION_RANGE``) and of its velocities (default at rest)."""
+    position = TASK_POSITION_RANGE if position is None else position
+    if position < 0 or velocity < 0 or not position + velocity > 0:
+        raise InputError(f"--position-range and --velocity-range must be >= 0, not both 0, got {position}, {velocity}")
+    return {"position": position, "velocity": velocity}
+
+
+def task_starts(system, count: int, seed: int, ranges: dict) -> np.ndarray:
+    """Latin-hypercube starts about a task robot's ``start`` (chart state ``[dq, qvel]``): each
+    position in start +- ``ranges["position"]``, each velocity in start +- ``ranges["velocity"]``."""
+    from scipy.stats import qmc
+    nv = system.n // 2
+    half = np.repeat([ranges["position"], ranges["velocity"]], nv)
+    free = half > 0
+    starts = np.tile(np.asarray(system.start, float), (count, 1))
+    sample = qmc.LatinHypercube(d=int(free.sum()), seed=seed).random(count)
+    starts[:, free] += (2 * sample - 1) * half[free]
+    return starts
+
+
+def make_starts(system, count: int | None, seed: int, ranges: dict | None = None) -> np.ndarray:
+    """``count`` starts (None: the system's default set) for ``system``: a built-in system's name
+    or a ``System``."""
+    from quattro_ros.assembly.factory import is_task
+    if is_task(system):
+        return task_starts(system, TASK_STARTS if count is None else count, seed, ranges or task_ranges())
+    name = system if isinstance(system, str) else system.name
+    if name == "cartpole":
         grid = cartpole_grid_starts()
         if count is None or count >= len(grid):
             return grid
         idx = np.sort(np.random.default_rng(seed).choice(len(grid), count, replace=False))
         return grid[idx]
     return quadrotor_lhs_starts(2000 if count is None else count, seed, ranges)
+
+
+def start_ranges(system, args) -> dict:
+    """The ranges of ``system``'s starts from the flags; a flag for another system's starts is an error."""
+    from quattro_ros.assembly.factory import is_task
+    given = {"--range-scale": args.range_scale != 1.0, "--velocity-range": args.velocity_range != 0.0,
+             "--rate-range": args.rate_range != 0.0, "--position-range": args.position_range is not None}
+    if is_task(system):
+        allowed = ("--position-range", "--velocity-range")
+    else:
+        allowed = ("--range-scale", "--velocity-range", "--rate-range") if system.name == "quadrotor" else ()
+    bad = [flag for flag, on in given.items() if on and flag not in allowed]
+    if bad:
+        raise InputError(f"{', '.join(bad)}: not for {system.name}'s starts (--range-scale, --velocity-range, "
+                         "--rate-range are for the quadrotor; --position-range, --velocity-range for a task robot)")
+    if is_task(system):
+        return task_ranges(args.position_range, args.velocity_range)
+    if system.name == "cartpole":
+        return CARTPOLE_GRID
+    return quadrotor_ranges(args.range_scale, args.velocity_range, args.rate_range)
 
 
 class LoggingPolicy:
@@ -139,9 +194,10 @@ class LoggingPolicy:
 def _collect_one(job):
     """Worker: one closed-loop episode; returns its samples as a dict of arrays."""
     from sim_bridge.closed_loop import run_closed_loop
+    from quattro_ros.assembly.factory import resolve_system
 
-    system_name, start_id, x0, duration, every, options = job
-    system = get_system(system_name)
+    system_spec, start_id, x0, duration, every, options = job
+    system = resolve_system(system_spec)
     mpc = make_driver(system, options)
     policy = LoggingPolicy(mpc, options["driver"], every)
     run = run_closed_loop(system, policy, x0, duration,
@@ -180,11 +236,12 @@ def code_version() -> str:
 
 def configure(p):
     from quattro_ros.assembly.factory import DERIVATIVES, REFERENCES
-    p.add_argument("--system", choices=SYSTEMS, required=True)
+    p.add_argument("--system", required=True, metavar="SYSTEM",
+                   help=f"{' or '.join(SYSTEMS)}, or the path of a task file (a robot from its MJCF or URDF)")
     p.add_argument("--out", required=True, help="output .npz (a .npz.json sidecar is written beside it)")
     p.add_argument("--starts", type=int, default=None,
                    help="number of starts (cart-pole: a seeded subset of the 441-point grid; quadrotor: LHS, "
-                        "default 2000)")
+                        f"default 2000; a task robot: LHS about its start, default {TASK_STARTS})")
     p.add_argument("--duration", type=float, default=None,
                    help="seconds per episode (default: the system's scenario_s, the paper's 15 / 10)")
     p.add_argument("--every", type=int, default=1, help="log every N-th MPC step (subsampling)")
@@ -196,7 +253,7 @@ def configure(p):
                         "(ilqr_tf: an exact full backward pass beside every iteration)")
     p.add_argument("--model", default=None, help="--driver ilqr_tf: the checkpoint (default: the shipped model)")
     p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic",
-                   help="derivative provider of the driver and of the labels")
+                   help="derivative provider of the driver and of the labels (a task robot: always mujoco)")
     p.add_argument("--reference", choices=REFERENCES, default="hover")
     p.add_argument("--tf-refresh-every", type=int, default=None,
                    help="--driver ilqr_tf: every N-th solve exact (0: never; default the solver's)")
@@ -205,7 +262,11 @@ def configure(p):
     p.add_argument("--range-scale", type=float, default=1.0,
                    help="quadrotor: widen each start range this many times about its centre")
     p.add_argument("--velocity-range", type=float, default=0.0,
-                   help="quadrotor: initial linear velocities in [-V, V] m/s (default at rest)")
+                   help="quadrotor: initial linear velocities in [-V, V] m/s; a task robot: every joint velocity "
+                        "in start +- V (default at rest)")
+    p.add_argument("--position-range", type=float, default=None,
+                   help=f"a task robot: every position of its chart state (m or rad, per joint) in start +- P "
+                        f"(default {TASK_POSITION_RANGE})")
     p.add_argument("--rate-range", type=float, default=0.0,
                    help="quadrotor: initial body rates in [-W, W] rad/s (default at rest)")
 
@@ -213,14 +274,21 @@ def configure(p):
 DEFAULT_DRIVER = {"driver": "ilqr", "derivatives": "analytic", "model": None, "reference": "hover", "settings": {}}
 
 
-def collect_jobs(system_name: str, starts: np.ndarray, duration: float, every: int, max_iterations: int,
+def collect_jobs(system, starts: np.ndarray, duration: float, every: int, max_iterations: int,
                  driver: dict | None = None) -> list:
     """One job per start. An episode has no randomness of its own: the seed acts through the starts.
 
+    ``system``: a built-in system's name, a task file's path or a ``System`` (a worker resolves it;
+    a task robot travels as its file's path and is compiled there).
     ``driver``: ``DEFAULT_DRIVER``'s keys (solver, derivatives, model, reference, solver settings)."""
+    from quattro_ros.assembly.factory import is_task
+    if is_task(system):
+        system = system.task_path
+    elif not isinstance(system, str):
+        system = system.name
     options = {**DEFAULT_DRIVER, **(driver or {})}
     options["settings"] = {**options["settings"], "max_iterations": max_iterations}
-    return [(system_name, i, starts[i], duration, every, options) for i in range(len(starts))]
+    return [(system, i, starts[i], duration, every, options) for i in range(len(starts))]
 
 
 def driver_options(args, system) -> tuple[dict, object]:
@@ -274,18 +342,17 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    system = get_system(args.system)
+    from quattro_ros.assembly.factory import is_task, resolve_system, task_record
+    system = resolve_system(args.system)
+    if is_task(system):
+        args.derivatives = "mujoco"        # MuJoCo is a task robot's only model
     duration = args.duration or system.scenario_s
     if args.every < 1 or duration <= 0:
         raise InputError("--every must be >= 1 and --duration > 0")
-    widened = (args.range_scale, args.velocity_range, args.rate_range) != (1.0, 0.0, 0.0)
-    if system.name == "cartpole" and widened:
-        raise InputError("--range-scale, --velocity-range and --rate-range are for the quadrotor")
-    ranges = CARTPOLE_GRID if system.name == "cartpole" else \
-        quadrotor_ranges(args.range_scale, args.velocity_range, args.rate_range)
+    ranges = start_ranges(system, args)
     driver, probe = driver_options(args, system)
-    starts = make_starts(system.name, args.starts, args.seed, None if system.name == "cartpole" else ranges)
-    jobs = collect_jobs(system.name, starts, duration, args.every, args.max_iterations, driver)
+    starts = make_starts(system, args.starts, args.seed, ranges)
+    jobs = collect_jobs(system, starts, duration, args.every, args.max_iterations, driver)
     t0 = time.time()
     with make_executor(args.executor, args.workers, args.address) as executor:
         where = executor.describe()
@@ -295,10 +362,12 @@ def _run(args) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out, **arrays)
     sidecar = {
-        "system": system.name, "horizon": system.default_horizon, "dt": system.dt, "n": system.n, "m": system.m,
+        "system": system.name, "task": task_record(system, args.system), "horizon": system.default_horizon,
+        "dt": system.dt, "n": system.n, "m": system.m,
         "samples": int(arrays["X"].shape[0]), "starts": int(len(starts)), "duration_s": duration,
         "every": args.every, "seed": args.seed, "max_iterations": args.max_iterations,
-        "start_distribution": "grid" if system.name == "cartpole" else "latin_hypercube",
+        "start_distribution": "latin_hypercube about the task's start" if is_task(system) else
+                              "grid" if system.name == "cartpole" else "latin_hypercube",
         "ranges": ranges, "range_scale": args.range_scale,
         "driver": driver["driver"], "model": model_record(driver, probe), "derivatives": driver["derivatives"],
         "reference": driver["reference"], "driver_settings": driver["settings"],

@@ -26,3 +26,19 @@ def test_solves_over_the_control_period_raise_a_warning_naming_the_share(mpc_nod
     values, level, message = node.diagnostic_values()
     assert level == cv.WARN and values["solves_over_period"] == 6
     assert f"6 of the last 103 solves took longer than the {period_ms:g} ms control period" in message
+
+
+def test_a_task_robot_without_a_model_says_so_once_and_runs_exact_ilqr(mpc_node, tmp_path, caplog):
+    import logging
+    from pathlib import Path
+    pytest.importorskip("gymnasium", reason="robots/double_pendulum.yaml's MJCF ships with gymnasium")
+    task = tmp_path / "untrained_pendulum.yaml"      # no models/untrained_pendulum
+    task.write_text((Path(__file__).resolve().parents[2] / "robots" / "double_pendulum.yaml").read_text())
+    with caplog.at_level(logging.WARNING):
+        node = mpc_node(system=str(task), solver="ilqr_tf")
+        values, level, message = node.diagnostic_values()
+        node.diagnostic_values()
+    assert message.startswith("no trained model for task untrained_pendulum at models/untrained_pendulum: "
+                              "running exact iLQR (train one with quattro collect/train --system")
+    assert level == cv.WARN and values["backend_error"] == message and values["solver"] == "ilqr"
+    assert [r.getMessage() for r in caplog.records if "no trained model" in r.getMessage()] == [message]
