@@ -18,3 +18,7 @@ weights:
 success: {state_error: 0.1, hold_s: 1.0}
 duration: 4.0
 path_site: torso
+# Each solve starts with up to two steps on the last solve's derivatives (shifted): at the stance most
+# solves linearize nothing. Centred differences: forward ones through the foot contacts cost more
+# iterations than they save.
+mpc: {recycle_every: 1, recycle_steps: 2}

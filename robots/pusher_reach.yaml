@@ -8,7 +8,7 @@ sensors:
 goal: {qpos: [0, 0, 0, -0.6, 0, -0.6, 0,  0, 0, 0, 0]}
 start: {qpos: [0.3, 0.2, 0.0, -1.0, 0.0, -0.4, 0.0,  0, 0, 0, 0]}
 horizon: 25
-control_period: 0.02
+control_period: 0.04
 weights:
   qpos: 0.01
   qvel: 0.05
