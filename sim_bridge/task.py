@@ -87,7 +87,7 @@ class TaskSystem(System):
     residuals: tuple[Residual, ...] = ()
     residual_tol: float | None = None      # success: every residual's norm below this over the hold
     path_site: str | None = None           # the predicted path is published for this site (or body)
-    fingerprint: str = ""                  # sha256 of the compiled model and the task: model cards name it
+    fingerprint: str = ""                  # sha256 of what decides the gains (``_fingerprint``): model cards name it
     mpc_params: dict = field(default_factory=dict)   # the task's mpc: defaults of mpc_node's (and quattro sim's)
     spec: dict = field(default_factory=dict, repr=False)
     _model: mujoco.MjModel | None = field(default=None, repr=False, compare=False)
@@ -442,11 +442,7 @@ def _system(path: Path, spec: dict, model: mujoco.MjModel, mjcf: Path) -> TaskSy
     if not isinstance(mpc, dict) or not all(isinstance(k, str) for k in mpc):
         raise TaskError(path, "mpc", "a map from mpc_node parameter names to values (fd_scheme: forward, ...)")
     name = str(spec.get("name") or path.stem)
-    digest = hashlib.sha256()
-    buf = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
-    mujoco.mj_saveModel(model, None, buf)
-    digest.update(buf.tobytes())
-    digest.update(json.dumps(spec, sort_keys=True, default=str).encode())
+    fingerprint = _fingerprint(mjcf, spec, model, x_goal, u_goal, cost, horizon, prompt_len, residuals)
     return TaskSystem(
         name=name, n=2 * model.nv, m=model.nu, dt=dt,
         state_names=tuple(dofs + [f"{d}_dot" for d in dofs]), input_names=actuators,
@@ -455,7 +451,24 @@ def _system(path: Path, spec: dict, model: mujoco.MjModel, mjcf: Path) -> TaskSy
         default_horizon=horizon, default_prompt_len=prompt_len, blend_thresholds=eps, integrator=integrator,
         task_path=str(path), mjcf=str(mjcf), origin=goal_q, joint_names=tuple(joints), actuator_names=actuators,
         residuals=residuals, success_tol=tol, residual_tol=residual_tol, success_hold_s=hold, path_site=None if site is None else str(site),
-        fingerprint=digest.hexdigest(), mpc_params=dict(mpc), spec=spec, _model=model)
+        fingerprint=fingerprint, mpc_params=dict(mpc), spec=spec, _model=model)
+
+
+def _fingerprint(mjcf: Path, spec: dict, model, x_goal, u_goal, cost, horizon, prompt_len, residuals) -> str:
+    """sha256 of what decides a trained model's gains: the robot file's bytes, the motors and sensors the
+    task adds, and the problem as resolved (sizes, time step, goal and its control, weights, horizon,
+    prompt, residuals). Not the start, success rule, duration or mpc: settings, which leave the gains as
+    they are; numbers rounded to 1e-9, so that MuJoCo's rounding across releases does not count."""
+    def numbers(a):
+        return np.round(np.asarray(a, dtype=float), 9).tolist()
+    problem = {"robot_file": hashlib.sha256(mjcf.read_bytes()).hexdigest(),
+               "actuators": spec.get("actuators"), "sensors": spec.get("sensors"),
+               "sizes": [int(model.nq), int(model.nv), int(model.nu)], "timestep": float(model.opt.timestep),
+               "integrator": int(model.opt.integrator), "x_goal": numbers(x_goal), "u_goal": numbers(u_goal),
+               "Q": numbers(np.diag(cost.Q)), "R": numbers(np.diag(cost.R)), "Qf": numbers(np.diag(cost.Qf)),
+               "horizon": horizon, "prompt_len": prompt_len,
+               "residuals": [[r.sensor, r.weight, numbers(r.target)] for r in residuals]}
+    return hashlib.sha256(json.dumps(problem, sort_keys=True, default=str).encode()).hexdigest()
 
 
 def _ndof(model, j) -> int:

@@ -54,7 +54,7 @@ def test_sim_forward_differences_and_threads_reach_mujoco():
 
 def test_unknown_system_and_command():
     r = quattro("sim", "--system", "boat")
-    assert r.returncode == 2 and "invalid choice: 'boat'" in r.stderr
+    assert r.returncode == 2 and "unknown system 'boat'" in r.stderr and "task file" in r.stderr
     r = quattro("fly")
     assert r.returncode == 2 and "unknown command 'fly'" in r.stderr
 
