@@ -7,8 +7,9 @@ keyframe names. The task file (YAML) says only what to do with it::
     mjcf: acrobot.xml            # relative to the task file; .xml or .urdf
     goal:  {keyframe: upright}   # or {qpos: [...], qvel: [...], ctrl: [...]}
     start: {qpos: [0.1, 0.0]}
-    horizon: 50                  # plan steps of the MJCF's time step
-    control_period: 0.01         # s between solves, a multiple of the time step
+    horizon: 50                  # plan steps (of plan_step s)
+    plan_step: 0.01              # s per plan step, a multiple of the MJCF's time step (default: it)
+    control_period: 0.01         # s between solves, a multiple of the plan step
     weights:
       qpos: {shoulder: 10, elbow: 10}   # a scalar, a list of nv, or joint name -> weight
       qvel: 0.1
@@ -19,6 +20,9 @@ keyframe names. The task file (YAML) says only what to do with it::
     success: {residual: 0.02, hold_s: 1.0}   # or state_error: the distance to the goal
     mpc: {fd_scheme: forward, recycle_every: 1}   # defaults of mpc_node's parameters for this robot
 
+``plan_step`` is the MPC's model step, not a fact of the robot: the plant steps the MJCF's own
+time step, and the MPC's copy of the model steps ``plan_step`` with the MJCF's integrator (as a
+built-in system's ``dt`` does beside its MJCF: the quadrotor plans at 10 ms over a 1 ms plant).
 Every key and its default is in ``docs/adding_a_robot.md``. Every mistake is a ``TaskError``
 that names the file and the key, raised before anything runs.
 """
@@ -40,8 +44,8 @@ from quattro_ros.systems.base import InputError, QuadraticCost, System
 from .chart import ChartMap
 
 TASK_SUFFIXES = (".yaml", ".yml")
-KEYS = {"name", "mjcf", "actuators", "goal", "start", "horizon", "control_period", "prompt_len", "weights",
-        "residuals", "success", "blend", "duration", "path_site", "sensors", "mpc"}
+KEYS = {"name", "mjcf", "actuators", "goal", "start", "horizon", "plan_step", "control_period", "prompt_len",
+        "weights", "residuals", "success", "blend", "duration", "path_site", "sensors", "mpc"}
 INTEGRATOR_NAMES = {int(mujoco.mjtIntegrator.mjINT_EULER): "euler", int(mujoco.mjtIntegrator.mjINT_RK4): "rk4",
                     int(mujoco.mjtIntegrator.mjINT_IMPLICIT): "implicit",
                     int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): "implicitfast"}
@@ -369,11 +373,17 @@ def _system(path: Path, spec: dict, model: mujoco.MjModel, mjcf: Path) -> TaskSy
     if unlimited:
         raise TaskError(path, "mjcf", f"actuator(s) {', '.join(unlimited)} have no ctrlrange: the solver needs "
                         "input limits (give each a ctrlrange in the MJCF)")
-    dt = float(model.opt.timestep)
+    timestep = float(model.opt.timestep)
+    plan_step = _positive(path, spec, "plan_step", timestep)
+    sub = round(plan_step / timestep)
+    if sub < 1 or abs(sub * timestep - plan_step) > 1e-9 * max(1.0, plan_step):
+        raise TaskError(path, "plan_step", f"{plan_step} s is not a multiple of the MJCF's time step {timestep} s")
+    dt = plan_step
     period = _positive(path, spec, "control_period", dt)
     every = round(period / dt)
     if every < 1 or abs(every * dt - period) > 1e-9 * max(1.0, period):
-        raise TaskError(path, "control_period", f"{period} s is not a multiple of the MJCF's time step {dt} s")
+        step = f"the plan step {dt} s" if "plan_step" in spec else f"the MJCF's time step {dt} s"
+        raise TaskError(path, "control_period", f"{period} s is not a multiple of {step}")
     horizon = _positive(path, spec, "horizon", 50, int)
     prompt_len = _positive(path, spec, "prompt_len", min(5, horizon - 1), int)
     if prompt_len >= horizon:
