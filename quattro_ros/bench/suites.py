@@ -10,6 +10,8 @@ Suites:
               Latin-hypercube starts, exact iLQR in MuJoCo
   mpc         end-to-end MPC solve time of the paper's scenarios (cart-pole 15 s, quadrotor
               10 s / 500 solves), per solver and derivative provider
+  generic     each built-in system (MuJoCo derivatives) beside its task file robots/<system>_mjcf.yaml
+              in lockstep closed loops: the same cost (1 %) and time per iteration (10 %)
 """
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ from quattro_ros.systems import SYSTEMS, get_system
 from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, table, write_section
 from quattro_ros.assembly.factory import make_mpc
 
-SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers")
+SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "generic")
 
 
 def record_states(system_name: str, count: int):
@@ -214,7 +216,10 @@ def configure(p):
     p.add_argument("--backends", nargs="+", default=["torch", "onnxruntime"])
     p.add_argument("--solves", type=int, default=200, help="recorded states replayed per configuration")
     p.add_argument("--seed", type=int, default=1, help="seed of the quadrotor's held-out starts")
-    p.add_argument("--starts", type=int, default=0, help="closed-loop starts per system (0: the full sets)")
+    p.add_argument("--starts", type=int, default=0,
+                   help="closed-loop starts per system (0: the full sets; generic suite: 0 = 6)")
+    p.add_argument("--duration", type=float, default=0.0,
+                   help="generic suite: s per closed-loop run (0: the system's scenario length)")
     p.add_argument("--skip-closed-loop", action="store_true")
     p.add_argument("--widths", nargs="+", default=None, metavar="W,I",
                    help="fpga suite: ap_fixed widths to search (default 12,5 16,6 24,10 32,12)")
