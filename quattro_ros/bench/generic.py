@@ -164,6 +164,7 @@ def compare(system_name: str, starts, duration: float, log=None) -> dict:
                "max_command_difference": float(np.abs(rt.U - rb.U).max()),
                "success_builtin": bool(ok_b), "success_task": bool(ok_t),
                "time_ratio": tt["median_ms_per_iteration"] / tb["median_ms_per_iteration"],
+               "time_ratio_p10": tt["p10_ms"] / tb["p10_ms"],
                "builtin": tb, "task": tt, "first": entries[0][0]}
         per_start.append(row)
         if log:
@@ -182,7 +183,9 @@ def compare(system_name: str, starts, duration: float, log=None) -> dict:
            "cost_ratio_worst": float(ratios[np.argmax(np.abs(ratios - 1.0))]),
            "builtin": tb, "task": tt,
            "time_ratio": tt["median_ms_per_iteration"] / tb["median_ms_per_iteration"],
-           "mean_time_ratio": tt["mean_ms_per_iteration"] / tb["mean_ms_per_iteration"]}
+           "mean_time_ratio": tt["mean_ms_per_iteration"] / tb["mean_ms_per_iteration"],
+           "phase_ratio": {p: tt["phase_ms_per_iteration"][p] / tb["phase_ms_per_iteration"][p]
+                           for p in ("linearize", "backward", "forward")}}
     out["cost_ok"] = bool(np.all(np.abs(ratios - 1.0) <= COST_TOL))
     out["time_ok"] = bool(out["time_ratio"] <= 1.0 + TIME_TOL)
     return out
@@ -225,7 +228,8 @@ def run_suite(args) -> dict:
         for k, s in enumerate(r["starts"]):
             start_rows.append((r["system"], k + 1, ", ".join(f"{v:.3g}" for v in s["start"]),
                                f"{s['cost_builtin']:.6g}", f"{s['cost_task']:.6g}", f"{s['cost_ratio']:.6f}",
-                               f"{s['max_state_difference']:.1e}", f"{s['time_ratio']:.3f}", s["first"]))
+                               f"{s['max_state_difference']:.1e}", f"{s['time_ratio']:.3f} / {s['time_ratio_p10']:.3f}",
+                               s["first"]))
     verdict = "; ".join(f"{r['system']}: cost {'within' if r['cost_ok'] else 'NOT within'} {COST_TOL:.0%} on every "
                         f"start, time per iteration {'within' if r['time_ok'] else 'NOT within'} {TIME_TOL:.0%} "
                         f"(x{r['time_ratio']:.3f})" for r in results)
@@ -241,10 +245,14 @@ def run_suite(args) -> dict:
             "alternates by start). Cost: the built-in system's `closed_loop_cost` with its own Q, R on both runs' "
             "states in the built-in coordinates (the task's chart states mapped through qpos, qvel), summed over "
             "the starts; ratio = task / built-in (worst: the start farthest from 1). Time per iteration: median "
-            "(p10 / p90) over all solves of solve time / iterations; phases: mean ms per iteration.\n\n"
-            + table(["system", "path", "cost (sum)", "cost ratio", "median ms/iter", "p10 / p90", "ms/iter ratio",
-                     "phases ms/iter: linearize / backward / forward", "iters/solve", "successes"], rows)
+            "(p10 / p90) over all solves of solve time / iterations, ratio = task / built-in of the medians; per "
+            "start also the ratio of the p10s (on a loaded machine the solve times are bimodal and a median can sit "
+            "between the modes; pooled over starts run under different loads, the p10 can too, so it is given per "
+            "start only); phases: mean ms per iteration.\n\n"
+            + table(["system", "path", "cost (sum)", "cost ratio", "median ms/iter", "p10 / p90",
+                     "ms/iter ratio", "phases ms/iter: linearize / backward / forward", "iters/solve",
+                     "successes"], rows)
             + f"\n\nTargets (cost {COST_TOL:.0%}, time {TIME_TOL:.0%}): {verdict}.\n\n{DIFFERENCES}\n\nPer start:\n\n"
             + table(["system", "start", "x0 (built-in coordinates)", "cost built-in", "cost task", "ratio",
-                     "max state difference", "ms/iter ratio", "first to solve"], start_rows))
+                     "max state difference", "ms/iter ratio (median / p10)", "first to solve"], start_rows))
     return {"results": results, "markdown": body}
