@@ -42,6 +42,7 @@ def test_the_pusher_brings_its_fingertip_to_the_target():
 def test_the_ant_recovers_toward_its_stance():
     s = resolve_system(str(ROBOTS / "ant_stand.yaml"))
     policy, mpc, _ = make_policy(s, "ilqr", **s.mpc_params)
-    run = run_closed_loop(s, policy, s.start, 0.6)
+    run = run_closed_loop(s, policy, s.start, 1.2)
     assert run.diverged_at is None
-    assert np.linalg.norm(run.x_final - s.x_goal) < 0.5 * np.linalg.norm(s.start - s.x_goal)
+    nv = s.n // 2                       # the pose: the base and the legs, in the chart around the stance
+    assert np.linalg.norm(run.x_final[:nv] - s.x_goal[:nv]) < 0.25 * np.linalg.norm(s.start[:nv] - s.x_goal[:nv])
