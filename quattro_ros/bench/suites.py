@@ -237,6 +237,9 @@ def configure(p):
                    help="graph, faults, soak suites: middlewares to run (default: dds, and rclpy where importable)")
     p.add_argument("--runs", type=int, default=5,
                    help="faults suite: runs per fault, middleware and load; tracking suite: laps per configuration")
+    p.add_argument("--by-hand-runs", type=int, default=20,
+                   help="faults suite: runs per middleware of the by-hand case (the README's three ros2 run lines, "
+                        "blender stale_timeout 0.1 s, both cores busy, the MPC killed in its first seconds)")
     p.add_argument("--minutes", type=float, default=30.0, help="soak suite: minutes per middleware")
     p.add_argument("--out-dir", default="bench_results")
     p.add_argument("--no-markdown", action="store_true", help="do not touch BENCHMARKS.md")

@@ -29,6 +29,9 @@ solution, else LQR. 0 (realtime): send at once with the newest usable solution
 (usually the previous state's), and once more when the solution for this very
 state arrives: the simulator applies the newest command it has when the period
 ends, so an MPC that answers within the period acts without a period's delay.
+
+``record_path`` (npz): per command sent, the state's stamp, the mode, the blend
+weight, the MPC answer used (the stamp it answers, its age), u, u_lqr and u_mpc.
 """
 from __future__ import annotations
 
@@ -40,6 +43,7 @@ import numpy as np
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.nodes import scheduling
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
+from quattro_ros.nodes.records import Ring
 from quattro_ros.systems import SYSTEMS
 
 # A command applied a few periods after the state it was solved for is open loop for those periods; much
@@ -60,8 +64,16 @@ PARAMETERS = (
     Param("mpc_wait", 0.0, "wall s to wait for the MPC's answer to each state (lockstep; 0 = do not wait)",
           value_range=(0.0, 60.0)),
     Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
+    Param("record_path", "", "write per command sent (one or two per state): the state's t, mode, blend weight, "
+          "the age of the MPC answer used, and u, u_lqr, u_mpc, to this .npz at exit ('' = off; the newest "
+          "RECORD_LIMIT commands are kept)", read_only=True),
     scheduling.PARAM,
 )
+
+RECORD_LIMIT = 1_000_000      # commands kept for record_path (1.5 to 3 h at 100 Hz): a node must not grow
+# What record_path holds per command sent, one column each, in this order; then u, u_lqr and u_mpc (m columns
+# each; u_mpc NaN where LQR acted alone).
+RECORD_FIELDS = ("t", "wall_s", "blend", "w", "answer_t", "answer_age_s", "refined", "cost", "solutions")
 
 # Stamps arrive as float seconds: 0.28 - 0.26 is 0.020000000000000018, and a wall-clock stamp near 1.8e9 s
 # carries about 2e-7 s of rounding. Stamps this close are the same instant (a solution answers the state whose
@@ -102,6 +114,7 @@ class BlenderNode:
         self.mode = "lqr"
         self.transition_t = None             # state time of the last blend <-> LQR transition
         self.w_last, self.w_sum = 0.0, 0.0
+        self.record = (Ring(RECORD_LIMIT, (len(RECORD_FIELDS) + 3 * s.m,)) if p["record_path"] else None)
 
         self.pub = self.node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, qos.COMMAND)
         self.diag = Diagnostics(self.node)
@@ -254,6 +267,11 @@ class BlenderNode:
         self.w_last, self.w_sum = w, self.w_sum + w
         self.counts["outputs"] += 1
         self.pub.publish(self.contract.command_message(self.node.types, u, self.command_order))
+        if self.record is not None:       # in RECORD_FIELDS' order, then u, u_lqr, u_mpc
+            answer_t = math.nan if self.solution is None else self.solution[0]
+            self.record.append(np.concatenate((
+                (self.stamp, time.monotonic(), u_mpc is not None, w, answer_t, self.stamp - answer_t, self.refined,
+                 self.J, self.counts["mpc_solutions"]), u, u_lqr, np.full(s.m, math.nan) if u_mpc is None else u_mpc)))
 
     def _solution_age(self) -> str:
         if self.solution is None:
@@ -281,7 +299,7 @@ class BlenderNode:
     def diagnostic_values(self):
         n = max(self.counts["outputs"], 1)
         values = {"system": self.system.name, "mode": self.mode, "realtime_priority": self.realtime_priority,
-                  **self.counts,
+                  "stale_timeout_s": f"{self.stale_timeout:.4f}", **self.counts,
                   "blend_weight_last": f"{self.w_last:.4f}", "blend_weight_mean": f"{self.w_sum / n:.4f}",
                   "mpc_cost_last": f"{self.J:.6g}",
                   "mpc_solution_age_s": "none" if self.solution is None or self.stamp is None
@@ -296,7 +314,17 @@ class BlenderNode:
             message += f"; {self.rejections.total} rejected messages"
         return values, level, message
 
+    def write_record(self) -> None:
+        path = self.node.get_parameter("record_path")
+        if not path or self.record is None:
+            return
+        rows, k, m = self.record.values(), len(RECORD_FIELDS), self.system.m
+        np.savez(path, **{name: rows[:, i] for i, name in enumerate(RECORD_FIELDS)}, u=rows[:, k:k + m],
+                 u_lqr=rows[:, k + m:k + 2 * m], u_mpc=rows[:, k + 2 * m:k + 3 * m],
+                 stale_timeout_s=self.stale_timeout, dropped=self.record.dropped)
+
     def destroy(self) -> None:
+        self.write_record()
         self.diag.publish_final(self.diagnostic_values)
         self.node.destroy()
 
