@@ -39,6 +39,6 @@
     system: cartpole
     eps_low: 0.05
     eps_high: 1.0
-    stale_timeout: 0.0                      # s of state time; 0 = 2 control periods
+    stale_timeout: 0.0                      # s of state time; 0 = 2 control periods, also the most
     mpc_wait: 0.0                           # quattro launch --mode lockstep sets 0.5
     reference: hover

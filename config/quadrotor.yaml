@@ -38,6 +38,6 @@
     system: quadrotor
     eps_low: 0.05
     eps_high: 1.0
-    stale_timeout: 0.0                      # s of state time; 0 = 2 control periods
+    stale_timeout: 0.0                      # s of state time; 0 = 2 control periods, also the most
     mpc_wait: 0.0
     reference: hover

@@ -7,10 +7,11 @@ figure8, or a fixed state received on the ``reference`` topic).
 The contract with ``mpc_node``: each ``mpc/solution`` (JointState) answers one
 state and carries that state's stamp. A solution acts on the state in hand only
 while that state is at most ``stale_timeout`` (in the states' own time base, the
-stamps; default two control periods) newer than the state the solution
-answers; otherwise LQR acts alone. (States without a stamp give no state time:
-then a solution acts while it arrived at most ``stale_timeout`` ago on this
-node's monotonic clock.)
+stamps; default two control periods, at most ``MAX_STALE_PERIODS``: an answer
+older than that acts open loop on a state it was not computed for) newer than
+the state the solution answers; otherwise LQR acts alone. (States without a
+stamp give no state time: then a solution acts while it arrived at most
+``stale_timeout`` ago on this node's monotonic clock.)
 So a frozen, dead, starved or overrunning MPC hands over to LQR within
 ``stale_timeout`` of state time, whatever the clocks of the processes say, and
 blending resumes with the first fresh solution. The MPC publishes nothing for a
@@ -49,6 +50,14 @@ from quattro_ros.systems import SYSTEMS
 # A command applied a few periods after the state it was solved for is open loop for those periods; much
 # later than that, a fast plant (the cart-pole at 100 Hz) is better off with LQR on the current state.
 STALE_PERIODS = 2
+# The oldest answer the blender ever blends, in control periods, whatever stale_timeout asks: a larger
+# stale_timeout is cut to this (with a warning). With stale_timeout 0.1 s (10 periods) the cart-pole fell from
+# its default start when the MPC, answering 4 to 7 periods late on two busy cores, was killed after 3 answers:
+# its last answer, for a state the pole had swung through, acted 7 more periods open loop (bench faults,
+# "by hand"). Offline, in MuJoCo from six starts up to 0.5 rad (iLQR-TF answering 0 to N periods late, killed
+# after 1 to 15 answers or not at all), answers blended up to 2 periods old never dropped the pole; up to 3
+# did once from 0.5 rad (an MPC 2 periods late, not killed), up to 4 from 0.5 rad, up to 5 from the default start.
+MAX_STALE_PERIODS = 2
 
 PARAMETERS = (
     Param("system", "cartpole", f"system to control: {' or '.join(SYSTEMS)}, or the path of a task file",
@@ -60,7 +69,8 @@ PARAMETERS = (
     Param("command_joints", [""], "the order of the command array: actuator (or joint) names, e.g. a "
           "forward_command_controller's joints ([''] = the system's actuator order)", read_only=True),
     Param("stale_timeout", 0.0, "s of state time: a solution for an older state is ignored and LQR acts alone "
-          f"(0 = {STALE_PERIODS} control periods of the system)", value_range=(0.0, 3600.0)),
+          f"(0 = {STALE_PERIODS} control periods of the system; at most {MAX_STALE_PERIODS}: a larger value is "
+          "cut to that, with a warning)", value_range=(0.0, 3600.0)),
     Param("mpc_wait", 0.0, "wall s to wait for the MPC's answer to each state (lockstep; 0 = do not wait)",
           value_range=(0.0, 60.0)),
     Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
@@ -102,7 +112,7 @@ class BlenderNode:
         self.reference = make_reference(s, p["reference"])
         self.actuators = self.contract.actuators
         self.rejections = Rejections(self.node.get_logger())
-        self.stale_timeout = p["stale_timeout"] or STALE_PERIODS * s.control_period
+        self.stale_timeout = self._stale_timeout(p["stale_timeout"])
         self.counts = {"outputs": 0, "lqr_outputs": 0, "to_lqr": 0, "to_blend": 0, "mpc_wait_timeouts": 0,
                        "mpc_solutions": 0, "refined_outputs": 0}
         self.J = math.nan
@@ -143,6 +153,21 @@ class BlenderNode:
             raise ValueError(f"need 0 <= eps_low < eps_high, got eps_low={lo}, eps_high={hi}")
         return lo, hi
 
+    def _stale_timeout(self, value: float) -> float:
+        """The stale_timeout in force for the parameter's ``value``: 0 is the default, and more than
+        ``MAX_STALE_PERIODS`` control periods is cut to that, with a warning."""
+        period = self.system.control_period
+        if not value:
+            return STALE_PERIODS * period
+        cap = MAX_STALE_PERIODS * period
+        if value > cap + STAMP_TOLERANCE_S:
+            self.node.get_logger().warning(
+                f"stale_timeout {value:g} s is more than {MAX_STALE_PERIODS} control periods of {self.system.name} "
+                f"({cap:g} s); an MPC answer that old would act open loop on a state it was not computed for: "
+                f"using {cap:g} s")
+            return cap
+        return value
+
     # ------------------------------------------------------------ callbacks
     def on_set_parameters(self, changes: dict):
         from quattro_ros.assembly.factory import make_reference
@@ -156,7 +181,7 @@ class BlenderNode:
         # Applied only once every check passed: a refused set changes nothing.
         self.eps = eps
         if "stale_timeout" in changes:
-            self.stale_timeout = changes["stale_timeout"] or STALE_PERIODS * self.system.control_period
+            self.stale_timeout = self._stale_timeout(changes["stale_timeout"])
         if reference is not None:
             self.reference = reference
         return True, ""
