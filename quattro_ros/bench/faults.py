@@ -258,8 +258,8 @@ def run_suite(args) -> dict:
     by_hand_runs = getattr(args, "by_hand_runs", None)
     by_hand_runs = 20 if by_hand_runs is None else by_hand_runs
     mws = getattr(args, "middlewares", None)
-    results = run_matrix(runs, mws) if runs > 0 else []
     by_hand = run_by_hand(by_hand_runs, mws, getattr(args, "out_dir", None)) if by_hand_runs > 0 else []
+    results = run_matrix(runs, mws) if runs > 0 else []
     groups = {}
     for r in results:
         groups.setdefault((r["fault"], r["middleware"], r["load"]), []).append(r)
