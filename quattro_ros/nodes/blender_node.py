@@ -7,10 +7,11 @@ figure8, or a fixed state received on the ``reference`` topic).
 The contract with ``mpc_node``: each ``mpc/solution`` (JointState) answers one
 state and carries that state's stamp. A solution acts on the state in hand only
 while that state is at most ``stale_timeout`` (in the states' own time base, the
-stamps; default two control periods) newer than the state the solution
-answers; otherwise LQR acts alone. (States without a stamp give no state time:
-then a solution acts while it arrived at most ``stale_timeout`` ago on this
-node's monotonic clock.)
+stamps; default two control periods, at most ``MAX_STALE_PERIODS``: an answer
+older than that acts open loop on a state it was not computed for) newer than
+the state the solution answers; otherwise LQR acts alone. (States without a
+stamp give no state time: then a solution acts while it arrived at most
+``stale_timeout`` ago on this node's monotonic clock.)
 So a frozen, dead, starved or overrunning MPC hands over to LQR within
 ``stale_timeout`` of state time, whatever the clocks of the processes say, and
 blending resumes with the first fresh solution. The MPC publishes nothing for a
@@ -29,6 +30,9 @@ solution, else LQR. 0 (realtime): send at once with the newest usable solution
 (usually the previous state's), and once more when the solution for this very
 state arrives: the simulator applies the newest command it has when the period
 ends, so an MPC that answers within the period acts without a period's delay.
+
+``record_path`` (npz): per command sent, the state's stamp, the mode, the blend
+weight, the MPC answer used (the stamp it answers, its age), u, u_lqr and u_mpc.
 """
 from __future__ import annotations
 
@@ -40,11 +44,20 @@ import numpy as np
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.nodes import scheduling
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
+from quattro_ros.nodes.records import Ring
 from quattro_ros.systems import SYSTEMS
 
 # A command applied a few periods after the state it was solved for is open loop for those periods; much
 # later than that, a fast plant (the cart-pole at 100 Hz) is better off with LQR on the current state.
 STALE_PERIODS = 2
+# The oldest answer the blender ever blends, in control periods, whatever stale_timeout asks: a larger
+# stale_timeout is cut to this (with a warning). With stale_timeout 0.1 s (10 periods) the cart-pole fell from
+# its default start when the MPC, answering 4 to 7 periods late on two busy cores, was killed after 3 answers:
+# its last answer, for a state the pole had swung through, acted 7 more periods open loop (bench faults,
+# "by hand"). Offline, in MuJoCo from six starts up to 0.5 rad (iLQR-TF answering 0 to N periods late, killed
+# after 1 to 15 answers or not at all), answers blended up to 2 periods old never dropped the pole; up to 3
+# did once from 0.5 rad (an MPC 2 periods late, not killed), up to 4 from 0.5 rad, up to 5 from the default start.
+MAX_STALE_PERIODS = 2
 
 PARAMETERS = (
     Param("system", "cartpole", f"system to control: {' or '.join(SYSTEMS)}, or the path of a task file",
@@ -56,12 +69,21 @@ PARAMETERS = (
     Param("command_joints", [""], "the order of the command array: actuator (or joint) names, e.g. a "
           "forward_command_controller's joints ([''] = the system's actuator order)", read_only=True),
     Param("stale_timeout", 0.0, "s of state time: a solution for an older state is ignored and LQR acts alone "
-          f"(0 = {STALE_PERIODS} control periods of the system)", value_range=(0.0, 3600.0)),
+          f"(0 = {STALE_PERIODS} control periods of the system; at most {MAX_STALE_PERIODS}: a larger value is "
+          "cut to that, with a warning)", value_range=(0.0, 3600.0)),
     Param("mpc_wait", 0.0, "wall s to wait for the MPC's answer to each state (lockstep; 0 = do not wait)",
           value_range=(0.0, 60.0)),
     Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
+    Param("record_path", "", "write per command sent (one or two per state): the state's t, mode, blend weight, "
+          "the age of the MPC answer used, and u, u_lqr, u_mpc, to this .npz at exit ('' = off; the newest "
+          "RECORD_LIMIT commands are kept)", read_only=True),
     scheduling.PARAM,
 )
+
+RECORD_LIMIT = 1_000_000      # commands kept for record_path (1.5 to 3 h at 100 Hz): a node must not grow
+# What record_path holds per command sent, one column each, in this order; then u, u_lqr and u_mpc (m columns
+# each; u_mpc NaN where LQR acted alone).
+RECORD_FIELDS = ("t", "wall_s", "blend", "w", "answer_t", "answer_age_s", "refined", "cost", "solutions")
 
 # Stamps arrive as float seconds: 0.28 - 0.26 is 0.020000000000000018, and a wall-clock stamp near 1.8e9 s
 # carries about 2e-7 s of rounding. Stamps this close are the same instant (a solution answers the state whose
@@ -90,7 +112,7 @@ class BlenderNode:
         self.reference = make_reference(s, p["reference"])
         self.actuators = self.contract.actuators
         self.rejections = Rejections(self.node.get_logger())
-        self.stale_timeout = p["stale_timeout"] or STALE_PERIODS * s.control_period
+        self.stale_timeout = self._stale_timeout(p["stale_timeout"])
         self.counts = {"outputs": 0, "lqr_outputs": 0, "to_lqr": 0, "to_blend": 0, "mpc_wait_timeouts": 0,
                        "mpc_solutions": 0, "refined_outputs": 0}
         self.J = math.nan
@@ -102,6 +124,7 @@ class BlenderNode:
         self.mode = "lqr"
         self.transition_t = None             # state time of the last blend <-> LQR transition
         self.w_last, self.w_sum = 0.0, 0.0
+        self.record = (Ring(RECORD_LIMIT, (len(RECORD_FIELDS) + 3 * s.m,)) if p["record_path"] else None)
 
         self.pub = self.node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, qos.COMMAND)
         self.diag = Diagnostics(self.node)
@@ -130,6 +153,21 @@ class BlenderNode:
             raise ValueError(f"need 0 <= eps_low < eps_high, got eps_low={lo}, eps_high={hi}")
         return lo, hi
 
+    def _stale_timeout(self, value: float) -> float:
+        """The stale_timeout in force for the parameter's ``value``: 0 is the default, and more than
+        ``MAX_STALE_PERIODS`` control periods is cut to that, with a warning."""
+        period = self.system.control_period
+        if not value:
+            return STALE_PERIODS * period
+        cap = MAX_STALE_PERIODS * period
+        if value > cap + STAMP_TOLERANCE_S:
+            self.node.get_logger().warning(
+                f"stale_timeout {value:g} s is more than {MAX_STALE_PERIODS} control periods of {self.system.name} "
+                f"({cap:g} s); an MPC answer that old would act open loop on a state it was not computed for: "
+                f"using {cap:g} s")
+            return cap
+        return value
+
     # ------------------------------------------------------------ callbacks
     def on_set_parameters(self, changes: dict):
         from quattro_ros.assembly.factory import make_reference
@@ -143,7 +181,7 @@ class BlenderNode:
         # Applied only once every check passed: a refused set changes nothing.
         self.eps = eps
         if "stale_timeout" in changes:
-            self.stale_timeout = changes["stale_timeout"] or STALE_PERIODS * self.system.control_period
+            self.stale_timeout = self._stale_timeout(changes["stale_timeout"])
         if reference is not None:
             self.reference = reference
         return True, ""
@@ -254,6 +292,11 @@ class BlenderNode:
         self.w_last, self.w_sum = w, self.w_sum + w
         self.counts["outputs"] += 1
         self.pub.publish(self.contract.command_message(self.node.types, u, self.command_order))
+        if self.record is not None:       # in RECORD_FIELDS' order, then u, u_lqr, u_mpc
+            answer_t = math.nan if self.solution is None else self.solution[0]
+            self.record.append(np.concatenate((
+                (self.stamp, time.monotonic(), u_mpc is not None, w, answer_t, self.stamp - answer_t, self.refined,
+                 self.J, self.counts["mpc_solutions"]), u, u_lqr, np.full(s.m, math.nan) if u_mpc is None else u_mpc)))
 
     def _solution_age(self) -> str:
         if self.solution is None:
@@ -281,7 +324,7 @@ class BlenderNode:
     def diagnostic_values(self):
         n = max(self.counts["outputs"], 1)
         values = {"system": self.system.name, "mode": self.mode, "realtime_priority": self.realtime_priority,
-                  **self.counts,
+                  "stale_timeout_s": f"{self.stale_timeout:.4f}", **self.counts,
                   "blend_weight_last": f"{self.w_last:.4f}", "blend_weight_mean": f"{self.w_sum / n:.4f}",
                   "mpc_cost_last": f"{self.J:.6g}",
                   "mpc_solution_age_s": "none" if self.solution is None or self.stamp is None
@@ -296,7 +339,17 @@ class BlenderNode:
             message += f"; {self.rejections.total} rejected messages"
         return values, level, message
 
+    def write_record(self) -> None:
+        path = self.node.get_parameter("record_path")
+        if not path or self.record is None:
+            return
+        rows, k, m = self.record.values(), len(RECORD_FIELDS), self.system.m
+        np.savez(path, **{name: rows[:, i] for i, name in enumerate(RECORD_FIELDS)}, u=rows[:, k:k + m],
+                 u_lqr=rows[:, k + m:k + 2 * m], u_mpc=rows[:, k + 2 * m:k + 3 * m],
+                 stale_timeout_s=self.stale_timeout, dropped=self.record.dropped)
+
     def destroy(self) -> None:
+        self.write_record()
         self.diag.publish_final(self.diagnostic_values)
         self.node.destroy()
 
