@@ -82,7 +82,7 @@ def tf_graphs(request, graph_factory, tiny_model):
     def build():
         g = graph_factory("cartpole", "lockstep", ["solver:=ilqr_tf", "inference_backend:=onnxruntime",
                                                    f"model_path:={tiny_model}", *TF_BLEND], duration=0.0,
-                          middleware=request.param)
+                          middleware=request.param, keep=True)      # shared by the module's cases
         g.wait_sim_time(0.0, START_S)
         return g
     holder = {"graph": None, "build": build}
