@@ -1,9 +1,11 @@
 """Shared fixtures for the middleware tests: a private ROS domain per test, loopback only."""
 import os
 import random
+import select
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
 
@@ -26,16 +28,49 @@ def domain_id(monkeypatch) -> int:
     return d
 
 
+READY_TIMEOUT_S = 120.0     # a child's start: Python, numpy, the package, Cyclone (~3 s idle, far more under load)
+
+
+def _wait_ready(proc: subprocess.Popen, timeout: float) -> None:
+    """Read the child's stdout up to its ``READY`` line, byte by byte from the pipe (nothing after it is
+    buffered here, so ``communicate()`` still gets the rest)."""
+    fd, line, deadline = proc.stdout.fileno(), b"", time.monotonic() + timeout
+    while True:
+        if line.endswith(b"\n"):
+            if line.strip() == b"READY":
+                return
+            line = b""
+        left = deadline - time.monotonic()
+        ready, _, _ = select.select([fd], [], [], max(0.0, left))
+        if not ready:
+            proc.kill()
+            raise AssertionError(f"the child process did not get ready within {timeout:g} s")
+        byte = os.read(fd, 1)
+        if not byte:
+            proc.wait()
+            raise AssertionError(f"the child process exited ({proc.returncode}) before it was ready; its stderr:\n"
+                                 f"{proc.stderr.read()[-3000:]}")
+        line += byte
+
+
 @pytest.fixture
 def python_process():
-    """Start ``python -c SCRIPT`` (dedented) with extra env; killed at teardown if still running."""
+    """Start ``python -c SCRIPT`` (dedented) with extra env; killed at teardown if still running.
+
+    The child inherits this process's environment (``ROS_DOMAIN_ID`` from ``domain_id``, and whatever
+    Cyclone configuration this process uses), so both sides configure DDS alike. With ``ready=True``
+    the script must print ``READY`` once its endpoints exist, and this returns only then: the test's
+    own waits then count from a started child, not from a Python that is still importing."""
     procs = []
 
-    def start(script: str, env: dict | None = None) -> subprocess.Popen:
+    def start(script: str, env: dict | None = None, ready: bool = False,
+              timeout: float = READY_TIMEOUT_S) -> subprocess.Popen:
         full_env = dict(os.environ, **(env or {}))
         proc = subprocess.Popen([sys.executable, "-c", textwrap.dedent(script)], env=full_env,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         procs.append(proc)
+        if ready:
+            _wait_ready(proc, timeout)
         return proc
 
     yield start

@@ -9,6 +9,10 @@ pytest.importorskip("cyclonedds")
 from quattro_msgs_py import conversions as cv, qos, topics  # noqa: E402
 from quattro_ros.middleware.dds_node import DdsNode  # noqa: E402
 
+# Waits below bound a failure only (a passing run takes about a second once the child is ready); they
+# count from the child's READY, since its start (imports) takes seconds more on a loaded machine.
+EXCHANGE_S = 60.0
+
 PUBLISHER = """
     import time, numpy as np
     from quattro_msgs_py import conversions as cv, qos, topics
@@ -18,9 +22,10 @@ PUBLISHER = """
     cmd_seen = []
     node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND,
                              lambda m: cmd_seen.append(cv.msg_to_command(m, 1, "force")[0]), qos.COMMAND)
-    deadline = time.time() + 15
+    print("READY", flush=True)
+    deadline = time.monotonic() + 150
     i = 0
-    while time.time() < deadline and not cmd_seen:
+    while time.monotonic() < deadline and not cmd_seen:
         pub.publish(cv.cartpole_to_joint_state(node.types, [i, 0.5, -0.25, 1.0]))
         i += 1
         node.spin_once(0.02)
@@ -29,22 +34,24 @@ PUBLISHER = """
 
 
 def test_two_processes_exchange_state_and_command(domain_id, python_process):
-    proc = python_process(PUBLISHER)
     node = DdsNode("mpc_node", namespace="/cartpole", argv=[])
     states = []
     node.create_subscription(topics.JOINT_STATE, topics.STATE, lambda m: states.append(cv.msg_to_state("cartpole", m)),
                              qos.STATE)
     cmd = node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, qos.COMMAND)
-    deadline = time.time() + 15
-    while time.time() < deadline and len(states) < 3:
+    proc = python_process(PUBLISHER, ready=True)
+    deadline = time.monotonic() + EXCHANGE_S
+    while len(states) < 3:
+        assert time.monotonic() < deadline and proc.poll() is None, \
+            f"{len(states)} states from the other process in {EXCHANGE_S:g} s; exit code {proc.poll()}"
         node.spin_once(0.05)
-    assert len(states) >= 3, f"no state from the other process; its stderr: {proc.stderr.read() if proc.poll() else ''}"
     np.testing.assert_array_equal(states[-1][1:], [0.5, -0.25, 1.0])
     assert states[-1][0] > states[0][0]           # consecutive, fresh messages
-    while proc.poll() is None and time.time() < deadline:
+    deadline = time.monotonic() + EXCHANGE_S
+    while proc.poll() is None and time.monotonic() < deadline:
         cmd.publish(cv.command_to_msg(node.types, [7.25], "force"))
         node.spin_once(0.05)
-    out, err = proc.communicate(timeout=10)
+    out, err = proc.communicate(timeout=30)
     assert "COMMAND 7.25" in out, err
     node.destroy()
 
@@ -55,8 +62,8 @@ def test_qos_best_effort_reader_matches_reliable_writer(domain_id):
     got = []
     pub = a.create_publisher(topics.CLOCK_TYPE, topics.CLOCK, qos.CLOCK_PUB)
     b.create_subscription(topics.CLOCK_TYPE, topics.CLOCK, lambda m: got.append(cv.clock_seconds(m)), qos.CLOCK_SUB)
-    deadline = time.time() + 10
-    while not got and time.time() < deadline:
+    deadline = time.monotonic() + 30
+    while not got and time.monotonic() < deadline:
         pub.publish(cv.clock_msg(a.types, 1.5))
         b.spin_once(0.05)
     assert 1.5 in got, got

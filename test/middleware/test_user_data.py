@@ -44,7 +44,7 @@ EXPECTED = {("writer", "rt/cartpole/state"), ("reader", "rt/cartpole/command"), 
             ("writer", "rq/cartpole/sim_node/get_parametersRequest")}
 
 
-def endpoints_of(probe, participant_keys, wait_s: float = 5.0) -> list[tuple[str, str, bytes]]:
+def endpoints_of(probe, participant_keys, wait_s: float = 30.0) -> list[tuple[str, str, bytes]]:
     """(kind, topic, USER_DATA) of every endpoint of those participants, once EXPECTED are all there."""
     readers = {"writer": BuiltinDataReader(probe, BuiltinTopicDcpsPublication),
                "reader": BuiltinDataReader(probe, BuiltinTopicDcpsSubscription)}

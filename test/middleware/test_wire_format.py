@@ -58,8 +58,9 @@ MIDDLEWARE_SIDE = """
     state = node.create_publisher(topics.JOINT_STATE, topics.STATE, qos.STATE)
     command = node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.MPC_COMMAND, qos.COMMAND)
     node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, lambda m: None, qos.COMMAND)
-    deadline = time.time() + 20
-    while time.time() < deadline:
+    print("READY", flush=True)
+    deadline = time.monotonic() + 300          # the test kills it when done; this bounds a lost test
+    while time.monotonic() < deadline:
         state.publish(cv.cartpole_to_joint_state(node.types, [0.5, -1.5, 0.25, 2.0], stamp=12.5))
         command.publish(cv.command_to_msg(node.types, [3.0, -4.0], "thrust"))
         node.spin_once(0.02)
@@ -68,13 +69,31 @@ MIDDLEWARE_SIDE = """
 JOINT_STATE_HASH = "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"
 
 
-def _take_one(reader, deadline):
-    while time.time() < deadline:
+# Each wait bounds a failure only; they count from the child's READY (its start takes seconds more under load).
+WAIT_S = 60.0
+
+
+def _take_one(reader, wait_s=WAIT_S, accept=lambda sample: True):
+    """The first valid sample ``accept`` takes, within ``wait_s``; else None."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
         for sample in reader.take(N=10):
-            if getattr(sample, "sample_info", None) is not None and sample.sample_info.valid_data:
+            if getattr(sample, "sample_info", None) is not None and sample.sample_info.valid_data \
+                    and accept(sample):
                 return sample
         time.sleep(0.02)
     return None
+
+
+def _endpoints_once_discovered(reader, topic_names, wait_s=WAIT_S) -> dict:
+    """{topic name: endpoint} from a built-in reader, once every one of ``topic_names`` is there (or the
+    wait is over): discovery of a participant's endpoints completes at its own pace, not with its data."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        endpoints = {e.topic_name: e for e in reader.read(N=500)}
+        if set(topic_names) <= set(endpoints) or time.monotonic() >= deadline:
+            return endpoints
+        time.sleep(0.05)
 
 
 @pytest.fixture
@@ -86,33 +105,35 @@ def raw_participant(domain_id, monkeypatch):
     del dp, domain
 
 
+SERVICES = ("list_parameters", "get_parameters", "set_parameters", "set_parameters_atomically",
+            "describe_parameters", "get_parameter_types")
+
+
 def test_independent_subscriber_decodes_our_messages(raw_participant, python_process):
     dp = raw_participant
-    proc = python_process(MIDDLEWARE_SIDE)
     reliable = Qos(Policy.Reliability.Reliable(duration(milliseconds=100)), Policy.History.KeepLast(10))
     js_reader = DataReader(dp, Topic(dp, "rt/cartpole/state", JointState), qos=reliable)
     cmd_reader = DataReader(dp, Topic(dp, "rt/cartpole/mpc/command", Float64MultiArray), qos=reliable)
     info_reader = DataReader(dp, Topic(dp, "ros_discovery_info", ParticipantEntitiesInfo),
                              qos=Qos(Policy.Reliability.Reliable(duration(milliseconds=100)),
                                      Policy.Durability.TransientLocal, Policy.History.KeepLast(1)))
-    deadline = time.time() + 15
+    pubs = BuiltinDataReader(dp, BuiltinTopicDcpsPublication)
+    subs = BuiltinDataReader(dp, BuiltinTopicDcpsSubscription)
+    proc = python_process(MIDDLEWARE_SIDE, ready=True)
 
-    js = _take_one(js_reader, deadline)
-    assert js is not None, f"no JointState; child stderr: {proc.stderr.read() if proc.poll() is not None else ''}"
+    js = _take_one(js_reader)
+    assert js is not None, f"no JointState in {WAIT_S:g} s; child exit code {proc.poll()}"
     assert js.name == ["cart_slider", "pole_hinge"]
     assert js.position == [0.5, 0.25] and js.velocity == [-1.5, 2.0] and js.effort == []
     assert (js.header.stamp.sec, js.header.stamp.nanosec) == (12, 500_000_000)
 
-    cmd = _take_one(cmd_reader, deadline)
+    cmd = _take_one(cmd_reader)
     assert cmd is not None and cmd.data == [3.0, -4.0]
     assert [(d.label, d.size, d.stride) for d in cmd.layout.dim] == [("thrust", 2, 2)]
     assert cmd.layout.data_offset == 0
 
     # every endpoint carries its RIHS01 type hash in USER_DATA
-    pubs = BuiltinDataReader(dp, BuiltinTopicDcpsPublication)
-    subs = BuiltinDataReader(dp, BuiltinTopicDcpsSubscription)
-    time.sleep(0.3)
-    endpoints = {e.topic_name: e for e in pubs.read(N=500)}
+    endpoints = _endpoints_once_discovered(pubs, ["rt/cartpole/state", "rr/cartpole/sim_node/get_parametersReply"])
     state_ep = endpoints["rt/cartpole/state"]
     assert state_ep.type_name == "sensor_msgs::msg::dds_::JointState_"
     assert f"typehash={JOINT_STATE_HASH};".encode() in state_ep.qos[Policy.Userdata].data
@@ -120,14 +141,18 @@ def test_independent_subscriber_decodes_our_messages(raw_participant, python_pro
     reply_ep = endpoints["rr/cartpole/sim_node/get_parametersReply"]
     assert reply_ep.type_name == "rcl_interfaces::srv::dds_::GetParameters_Response_"
     assert reply_ep.qos[Policy.Userdata].data.startswith(b"serviceid=")
-    subs_by_topic = {e.topic_name: e for e in subs.read(N=500)}
-    for srv in ("list_parameters", "get_parameters", "set_parameters", "set_parameters_atomically",
-                "describe_parameters", "get_parameter_types"):
+    subs_by_topic = _endpoints_once_discovered(
+        subs, ["rt/cartpole/command"] + [f"rq/cartpole/sim_node/{srv}Request" for srv in SERVICES])
+    for srv in SERVICES:
         assert f"rq/cartpole/sim_node/{srv}Request" in subs_by_topic
 
-    # the node announcement names the node and lists its endpoints' GUIDs
-    info = _take_one(info_reader, deadline)
-    assert info is not None
+    # the node announcement names the node and lists its endpoints' GUIDs (the latest announcement: the
+    # node announces itself again as it creates endpoints, and READY came after the last of them)
+    def complete(sample):
+        gids = {bytes(g.data) for n in sample.node_entities_info_seq for g in n.writer_gid_seq}
+        return state_ep.key.bytes in gids and reply_ep.key.bytes in gids
+    info = _take_one(info_reader, accept=complete)
+    assert info is not None, "no announcement of the node with its writers"
     (node,) = info.node_entities_info_seq
     assert (node.node_namespace, node.node_name) == ("/cartpole", "sim_node")
     writer_gids = {bytes(g.data) for g in node.writer_gid_seq}
