@@ -3,9 +3,9 @@
 ``suites`` holds the command line and the replay suites (``iteration``,
 ``correctness``, ``mpc``); each other suite is the module of its name with a
 ``run_suite(args)``: ``tf``, ``tracking``, ``graph``, ``faults``, ``soak``, ``fpga``,
-``peers``. ``mujoco_tf`` (exact iLQR against iLQR-TF with one derivative
+``peers``, ``robots``, ``dds_latency``. ``mujoco_tf`` (exact iLQR against iLQR-TF with one derivative
 provider) runs as ``python -m quattro_ros.bench.mujoco_tf``. The measurements
 they share: ``inference_latency`` (a predictor's call time), ``fpga_kernel``
-(the kernel without a board), ``dds_latency`` with its ``echo_node`` (the
-middleware's round trip), and ``benchmarks_md`` (the tables in BENCHMARKS.md).
+(the kernel without a board), ``echo_node`` (the other end of ``dds_latency``'s
+round trip), and ``benchmarks_md`` (the tables in BENCHMARKS.md).
 """

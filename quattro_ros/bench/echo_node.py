@@ -1,11 +1,11 @@
 """The echo node of ``bench.dds_latency``: an MPC node with a zero-time solver.
 
-    python -m quattro_ros.bench.echo_node      (ROS_DOMAIN_ID picks the domain)
+    python -m quattro_ros.bench.echo_node [LIFETIME_S]      (ROS_DOMAIN_ID picks the domain)
 
 Subscribes ``/latency/state`` (cart-pole JointState) and publishes a ``command``
 carrying the state's first element for each one, so the driver can match each
 answer to its state. Prints ``READY`` once its endpoints exist, and shuts down
-after 60 s whatever happens, so a lost driver never leaves it running.
+after ``LIFETIME_S`` (default 60) s whatever happens, so a lost driver never leaves it running.
 """
 from __future__ import annotations
 
@@ -14,7 +14,9 @@ import sys
 LIFETIME_S = 60.0
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    lifetime = float(argv[0]) if argv else LIFETIME_S
     from quattro_msgs_py import conversions as cv, qos, topics
     from quattro_ros.middleware import dds_node
 
@@ -26,7 +28,7 @@ def main() -> int:
         pub.publish(cv.command_to_msg(node.types, [x[0]], "force"))
 
     node.create_subscription(topics.JOINT_STATE, topics.STATE, on_state, qos.STATE)
-    node.create_timer(LIFETIME_S, dds_node.shutdown)
+    node.create_timer(lifetime, dds_node.shutdown)
     print("READY", flush=True)
     node.spin()
     return 0

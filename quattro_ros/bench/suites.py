@@ -11,6 +11,7 @@ Suites:
   mpc         end-to-end MPC solve time of the paper's scenarios (cart-pole 15 s, quadrotor
               10 s / 500 solves), per solver and derivative provider
   robots      robots from their MJCF and a task file (``bench/robots.py``)
+  dds_latency the DDS middleware's state -> command round trip, idle and busy (``bench/dds_latency.py``)
 The other suites are modules of this package with a ``run_suite(args)``.
 """
 from __future__ import annotations
@@ -26,7 +27,8 @@ from quattro_ros.systems import SYSTEMS, get_system
 from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, table, write_section
 from quattro_ros.assembly.factory import is_task, make_mpc, resolve_system
 
-SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots")
+SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots",
+          "dds_latency")
 TASK_SUITES = ("iteration", "robots")     # the suites that take task files in --systems
 
 

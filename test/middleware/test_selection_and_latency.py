@@ -1,4 +1,5 @@
-"""Middleware selection, node naming, and a loose latency check of the DDS path."""
+"""Middleware selection, node naming, and round trips through the DDS path (their timing is
+``quattro bench dds_latency``'s: a timed assertion here would fail whenever the test machine is busy)."""
 import pytest
 
 pytest.importorskip("cyclonedds")
@@ -34,9 +35,17 @@ def test_logger_and_undeclared(domain_id, capsys):
     node.destroy()
 
 
-def test_round_trip_latency_is_small():
-    from quattro_ros.bench.dds_latency import measure
-    result = measure(samples=200, rate_hz=200.0)
-    assert result["received"] == 200
-    # loose bound (the shared test machine is noisy); `python -m quattro_ros.bench.dds_latency` measures properly
-    assert result["rtt_ms_p50"] < 10.0, result
+def test_round_trips_complete():
+    """Every state gets its command back from the echo process, and the result has the bench's shape.
+    No bound on the times: the target is checked by ``quattro bench dds_latency`` (issue 27)."""
+    import math
+
+    from quattro_ros.bench.dds_latency import TARGET_RTT_P50_MS, measure, within_target
+    result = measure(samples=50, rate_hz=100.0, reply_timeout_s=10.0)
+    assert result["samples"] == result["received"] == 50, result
+    assert all(math.isfinite(result[k]) and result[k] > 0 for k in ("rtt_ms_p50", "rtt_ms_p99", "rtt_ms_max")), result
+    assert result["rtt_ms_p50"] <= result["rtt_ms_p99"] <= result["rtt_ms_max"]
+    # the verdict the bench reports
+    assert within_target({**result, "rtt_ms_p50": TARGET_RTT_P50_MS / 2})
+    assert not within_target({**result, "rtt_ms_p50": TARGET_RTT_P50_MS * 2})
+    assert not within_target({**result, "rtt_ms_p50": TARGET_RTT_P50_MS / 2, "received": 49})
