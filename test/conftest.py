@@ -1,6 +1,5 @@
 """Settings every test process needs before anything is imported, and the fixtures several folders share."""
 import os
-import random
 import signal
 import time
 
@@ -15,9 +14,10 @@ os.environ.setdefault(*RAY_LOCAL_ONLY)
 @pytest.fixture()
 def mpc_node(monkeypatch):
     """``start(**params)`` -> an MpcNode in this process with those ROS parameters (DDS middleware, a domain
-    of its own); destroyed after the test."""
+    on which no participant answered); destroyed after the test."""
     pytest.importorskip("cyclonedds")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.randint(150, 232)))  # nothing else to talk to
+    from quattro_ros.tools.launch import pick_free_domain
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(pick_free_domain()))  # nothing else to talk to, even on this machine
     monkeypatch.setenv("QUATTRO_MIDDLEWARE", "dds")
     from quattro_ros.nodes.mpc_node import MpcNode
 

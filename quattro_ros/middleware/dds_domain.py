@@ -55,20 +55,34 @@ def delete_entity(entity) -> None:
 
 def participants_on(domain_id: int, wait: float) -> int:
     """How many DDS participants other than a probe of ours are on ``domain_id`` (listens up to
-    ``wait`` s; on loopback an existing participant answers a new one's announcement in ~30 ms)."""
+    ``wait`` s; on loopback an existing participant answers a new one's announcement in ~30 ms).
+
+    A domain this process has not configured yet is configured for the probe alone and deleted after
+    it: probing many domains (``pick_free_domain``) leaves none of them configured (each with its
+    threads and sockets), and the one picked can still be configured otherwise (a test's own reader)."""
+    import contextlib
     import time
 
     from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsParticipant
 
-    dp = participant(domain_id)
-    try:
-        reader = BuiltinDataReader(dp, BuiltinTopicDcpsParticipant)
-        me, seen = dp.guid, set()
-        deadline = time.monotonic() + wait
-        while True:
-            seen.update(s.key for s in reader.read(N=64) if s.key != me)
-            if seen or time.monotonic() >= deadline:
-                return len(seen)
-            time.sleep(0.02)
-    finally:
-        delete_entity(dp)
+    domain_id = domain_id_from_env(domain_id)
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(_lock)
+        if os.environ.get("CYCLONEDDS_URI") or domain_id in _domains:
+            stack.close()                              # the process's own configuration: keep it
+            dp = participant(domain_id)
+        else:                                          # the lock stays held: nobody configures it meanwhile
+            own = Domain(domain_id, LOOPBACK_CONFIG)
+            stack.callback(delete_entity, own)
+            dp = DomainParticipant(domain_id)
+        try:
+            reader = BuiltinDataReader(dp, BuiltinTopicDcpsParticipant)
+            me, seen = dp.guid, set()
+            deadline = time.monotonic() + wait
+            while True:
+                seen.update(s.key for s in reader.read(N=64) if s.key != me)
+                if seen or time.monotonic() >= deadline:
+                    return len(seen)
+                time.sleep(0.02)
+        finally:
+            delete_entity(dp)

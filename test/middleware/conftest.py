@@ -1,6 +1,5 @@
 """Shared fixtures for the middleware tests: a private ROS domain per test, loopback only."""
 import os
-import random
 import select
 import subprocess
 import sys
@@ -15,15 +14,14 @@ _used: set[int] = set()
 @pytest.fixture
 def domain_id(monkeypatch) -> int:
     """A random ROS domain id (1..232) not used by another test of this session, nor configured in this
-    process already (the graph tests' probes configure domains of their own)."""
+    process already (the graph tests' monitors configure domains of their own), on which no participant
+    answered a probe (another pytest run or benchmark on this machine may be using some: DDS on loopback
+    is machine-wide). The probe leaves the domain unconfigured, for a test's own configuration."""
     from quattro_ros.middleware.dds_domain import configured_domains
+    from quattro_ros.tools.launch import pick_free_domain
 
-    rng = random.SystemRandom()
-    while True:
-        d = rng.randint(1, 232)
-        if d not in _used and d not in configured_domains():
-            _used.add(d)
-            break
+    d = pick_free_domain(exclude=_used | configured_domains())
+    _used.add(d)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
     return d
 

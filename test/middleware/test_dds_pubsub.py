@@ -85,3 +85,23 @@ def test_configured_domains_are_listed(domain_id, monkeypatch):
     finally:
         node.destroy()
     assert domain_id in configured_domains()       # a Cyclone domain stays configured for the process
+
+
+def test_a_probe_leaves_the_domain_unconfigured(domain_id, monkeypatch):
+    """pick_free_domain's probe (participants_on) configures an unconfigured domain for itself only: after
+    it the domain can still be configured otherwise (the independent wire-format subscriber does)."""
+    from cyclonedds.domain import Domain
+
+    from quattro_ros.middleware.dds_domain import configured_domains, delete_entity, participants_on
+    from quattro_ros.middleware.loopback import LOOPBACK_CONFIG
+
+    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
+    assert participants_on(domain_id, 0.1) == 0         # the fixture's pick: nobody answered there
+    assert domain_id not in configured_domains()
+    delete_entity(Domain(domain_id, LOOPBACK_CONFIG))  # PRECONDITION_NOT_MET if the probe had kept it
+    node = DdsNode("probe", argv=[], domain_id=domain_id)
+    try:
+        assert participants_on(domain_id, 5.0) == 1      # a configured domain: probed with its configuration
+        assert domain_id in configured_domains()
+    finally:
+        node.destroy()
