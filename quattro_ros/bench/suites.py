@@ -13,6 +13,7 @@ Suites:
   robots      robots from their MJCF and a task file (``bench/robots.py``)
   generic     each built-in system (MuJoCo derivatives) beside its task file robots/<system>_mjcf.yaml
               in lockstep closed loops: the same cost (1 %) and time per iteration (10 %)
+  dds_latency the DDS middleware's state -> command round trip, idle and busy (``bench/dds_latency.py``)
 The other suites are modules of this package with a ``run_suite(args)``.
 """
 from __future__ import annotations
@@ -29,7 +30,7 @@ from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line,
 from quattro_ros.assembly.factory import is_task, make_mpc, resolve_system
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots",
-          "generic")
+          "generic", "dds_latency")
 TASK_SUITES = ("iteration", "robots")     # the suites that take task files in --systems
 
 
