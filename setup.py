@@ -31,7 +31,7 @@ setup(
     python_requires=">=3.10",
     packages=find_packages(include=["quattro_ros", "quattro_ros.*", "quattro_msgs_py", "quattro_msgs_py.*",
                                     "sim_bridge", "sim_bridge.*"]),
-    package_data={"sim_bridge": ["assets/*.xml"]},
+    package_data={"sim_bridge": ["assets/*.xml", "mj_rollout.c"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         (os.path.join("share", PACKAGE), ["package.xml"]),

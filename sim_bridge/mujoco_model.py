@@ -34,6 +34,8 @@ columns of ``B`` are then zero.
 """
 from __future__ import annotations
 
+import contextlib
+
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
@@ -42,6 +44,7 @@ from quattro_ros.systems.base import DynamicsModel, InputError, System
 from quattro_ros.systems.integrators import feedback_control
 from quattro_ros.systems.rotations import quat_conj, quat_log, quat_mul
 
+from . import compiled_rollout
 from .physics import ctrl_limits, model_and_map
 
 INTEGRATORS = {
@@ -51,6 +54,7 @@ INTEGRATORS = {
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
 }
 _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+ROLLOUTS = ("compiled", "python")
 
 
 class _TangentLayout:
@@ -111,11 +115,16 @@ class MujocoModel(DynamicsModel):
     ``implicit``, ``implicitfast`` or None for the MJCF's own (RK4 in both shipped
     models). ``eps``: finite-difference step in tangent and control units.
     ``centered``: centred (default) or forward differences. ``nthread``: threads for
-    the batched RK4 differences (0 = the calling thread).
+    the batched RK4 differences and for step sizes rolled out together (0 = the calling thread).
+    ``rollouts``: ``compiled`` (default: the forward pass in C, ``sim_bridge.compiled_rollout``;
+    the Python loop, with one warning, where it cannot be built) or ``python`` (the loop, always).
+    ``mj_timers``: keep MuJoCo's profiling timers (``mjData.timer``, which the Python bindings switch
+    on) running in rollouts and linearizations; by default they are paused there, which changes no
+    result and removes most of ``mj_step``'s time (``compiled_rollout.paused_timers``).
     """
 
     def __init__(self, system: System | str, integrator: str | None = None, eps: float = 1e-6,
-                 centered: bool = True, nthread: int = 0):
+                 centered: bool = True, nthread: int = 0, rollouts: str = "compiled", mj_timers: bool = False):
         if isinstance(system, str):
             from quattro_ros.systems import get_system
             system = get_system(system)
@@ -152,6 +161,17 @@ class MujocoModel(DynamicsModel):
         self._roller = mj_rollout.Rollout(nthread=self._nthread)
         self._datas = [self.data] + [mujoco.MjData(self.model) for _ in range(max(0, self._nthread - 1))]
         self._cache: dict = {}   # batch length -> preallocated batch buffers
+        if rollouts not in ROLLOUTS:
+            raise InputError(f"rollouts must be one of {', '.join(ROLLOUTS)}, got {rollouts!r}")
+        self._compiled = None
+        self.mj_timers = bool(mj_timers)
+        self._pause = contextlib.nullcontext if self.mj_timers else compiled_rollout.paused_timers
+        if rollouts == "compiled":
+            self._compiled = compiled_rollout.for_model(self.model, self.map, self._datas,
+                                                        pause_timers=not self.mj_timers)
+        self.rollouts = "compiled" if self._compiled is not None else "python"
+        # Step sizes the line search may roll out together at no extra wall time: one per thread.
+        self.rollout_batch = max(1, self._nthread) if self._compiled is not None else 1
 
     # ------------------------------------------------------------------------------------------
     # Stepping
@@ -165,37 +185,63 @@ class MujocoModel(DynamicsModel):
         return self.map.from_mj(d.qpos, d.qvel, np.empty(self.n), ref=x)
 
     def rollout(self, x0, U):
-        """Open loop from ``x0 [n]`` under ``U [T, m]`` -> ``X [T+1, n]``, stepping MuJoCo continuously."""
+        """Open loop from ``x0 [n]`` under ``U [T, m]`` -> ``X [T+1, n]``, stepping MuJoCo continuously
+        from ``mj_resetData`` and ``x0``."""
+        if self._compiled is not None:
+            return self._compiled.open_loop(x0, U)
         U = np.asarray(U, dtype=np.float64)
         X = np.empty((U.shape[0] + 1, self.n))
         X[0] = x0
         d, model, smap = self.data, self.model, self.map
+        mujoco.mj_resetData(model, d)
         smap.to_mj(X[0], d.qpos, d.qvel)
         qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
-        for t in range(U.shape[0]):
-            ctrl[:] = U[t]
-            mujoco.mj_step(model, d)
-            smap.from_mj(qpos, qvel, X[t + 1], ref=X[t])
+        with self._pause():
+            for t in range(U.shape[0]):
+                ctrl[:] = U[t]
+                mujoco.mj_step(model, d)
+                smap.from_mj(qpos, qvel, X[t + 1], ref=X[t])
         return X
 
     def rollout_feedback(self, Xbar, Ubar, k, K, alpha, u_min, u_max):
         """iLQR forward pass: u_t = clip(Ubar_t + alpha k_t + K_t (x_t - Xbar_t)), x_{t+1} = f(x_t, u_t)."""
+        if self._compiled is not None:
+            X, U = self._compiled.feedback(Xbar, Ubar, k, K, (float(alpha),), u_min, u_max)
+            return X[0], U[0]
+        return self._python_rollout_feedback(Xbar, Ubar, k, K, alpha, u_min, u_max)
+
+    def rollout_feedback_many(self, Xbar, Ubar, k, K, alphas, u_min, u_max):
+        """``rollout_feedback`` for each step size of ``alphas``, in one call -> ``X [A, T+1, n]``,
+        ``U [A, T, m]``; with ``nthread`` > 1 they run on that many threads. Each rollout is the one
+        ``rollout_feedback`` gives for its alpha, to the bit."""
+        if self._compiled is not None:
+            return self._compiled.feedback(Xbar, Ubar, k, K, alphas, u_min, u_max, nthread=max(1, self._nthread))
+        runs = [self._python_rollout_feedback(Xbar, Ubar, k, K, a, u_min, u_max) for a in alphas]
+        return np.stack([r[0] for r in runs]), np.stack([r[1] for r in runs])
+
+    def _python_rollout_feedback(self, Xbar, Ubar, k, K, alpha, u_min, u_max):
+        """The forward pass as a Python loop: the reference the compiled one matches on every step.
+
+        Each rollout starts from ``mj_resetData`` (MuJoCo's warm start, time and any other carried state
+        at their defaults) and ``Xbar[0]``, so it depends on its inputs only."""
         T = Ubar.shape[0]
         X = np.empty_like(Xbar, dtype=np.float64)
         U = np.empty_like(Ubar, dtype=np.float64)
         X[0] = Xbar[0]
         d, model, smap = self.data, self.model, self.map
+        mujoco.mj_resetData(model, d)
         smap.to_mj(X[0], d.qpos, d.qvel)
         qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
         Xbar, Ubar = np.ascontiguousarray(Xbar, dtype=np.float64), np.ascontiguousarray(Ubar, dtype=np.float64)
         k, K = np.ascontiguousarray(k, dtype=np.float64), np.ascontiguousarray(K, dtype=np.float64)
         u_min, u_max = np.asarray(u_min, dtype=np.float64), np.asarray(u_max, dtype=np.float64)
         alpha = float(alpha)
-        for t in range(T):
-            feedback_control(t, X, Xbar, Ubar, k, K, alpha, u_min, u_max, U)
-            ctrl[:] = U[t]
-            mujoco.mj_step(model, d)
-            smap.from_mj(qpos, qvel, X[t + 1], ref=X[t])
+        with self._pause():
+            for t in range(T):
+                feedback_control(t, X, Xbar, Ubar, k, K, alpha, u_min, u_max, U)
+                ctrl[:] = U[t]
+                mujoco.mj_step(model, d)
+                smap.from_mj(qpos, qvel, X[t + 1], ref=X[t])
         return X, U
 
     # ------------------------------------------------------------------------------------------
@@ -241,12 +287,13 @@ class MujocoModel(DynamicsModel):
         Btan = np.empty((N, self.ndx, self.m))
         X_next = np.empty((N, self.n))
         d, model, smap = self.data, self.model, self.map
-        for t in range(N):
-            smap.to_mj(X[t], d.qpos, d.qvel)
-            d.ctrl[:] = U[t]
-            mujoco.mjd_transitionFD(model, d, self.eps, self.centered, Atan[t], Btan[t], None, None)
-            mujoco.mj_step(model, d)
-            smap.from_mj(d.qpos, d.qvel, X_next[t], ref=X[t])
+        with self._pause():
+            for t in range(N):
+                smap.to_mj(X[t], d.qpos, d.qvel)
+                d.ctrl[:] = U[t]
+                mujoco.mjd_transitionFD(model, d, self.eps, self.centered, Atan[t], Btan[t], None, None)
+                mujoco.mj_step(model, d)
+                smap.from_mj(d.qpos, d.qvel, X_next[t], ref=X[t])
         return Atan, Btan, X_next
 
     def _buffers(self, N):
@@ -302,9 +349,10 @@ class MujocoModel(DynamicsModel):
         else:
             usign = np.where(fwd, 1.0, -1.0)                 # forward, else backward
             C[:, plus[ndx:], 0, cu] += usign * eps
-        self._roller.rollout(buf["models"], self._datas, S0.reshape(N * K, self._nstate),
-                             C.reshape(N * K, 1, m), control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
-                             skip_checks=True, nstep=1, state=buf["next"], sensordata=buf["sensor"])
+        with self._pause():
+            self._roller.rollout(buf["models"], self._datas, S0.reshape(N * K, self._nstate),
+                                 C.reshape(N * K, 1, m), control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
+                                 skip_checks=True, nstep=1, state=buf["next"], sensordata=buf["sensor"])
         nxt = buf["next"].reshape(N, K, self._nstate)
         qn = nxt[:, :, 1:1 + nq]
         vn = nxt[:, :, 1 + nq:1 + nq + nv]

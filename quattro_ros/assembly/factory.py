@@ -43,7 +43,7 @@ def is_task(system: System) -> bool:
 
 
 def make_model(system: System, derivatives: str = "analytic", integrator: str | None = None, threads: int = 1,
-               fd_scheme: str = "centered"):
+               fd_scheme: str = "centered", rollouts: str = "compiled", mj_timers: bool = False):
     """The dynamics model for ``derivatives`` in ``DERIVATIVES``: the systems' own
     (``analytic``, ``fd``) or ``mujoco``, MuJoCo's derivatives of its own plant
     (``sim_bridge.mujoco_model``), which only this floor may choose.
@@ -52,6 +52,9 @@ def make_model(system: System, derivatives: str = "analytic", integrator: str | 
     calling thread). The other providers are single-threaded and ignore it.
     ``fd_scheme``: ``centered`` or ``forward`` differences (``fd`` and ``mujoco``; ``analytic``
     ignores it).
+    ``rollouts``: ``compiled`` (the forward pass in C, ``sim_bridge.compiled_rollout``) or ``python``
+    (the Python loop it replaced: for comparisons); ``mj_timers``: keep MuJoCo's profiling timers on
+    in rollouts and linearizations (the bindings' default, slow; off by default); ``mujoco`` only.
 
     A task robot has no hand-written model: MuJoCo steps it and ``mjd_transitionFD`` (or the same
     differences batched) linearizes it, whichever ``derivatives`` is asked for.
@@ -66,7 +69,8 @@ def make_model(system: System, derivatives: str = "analytic", integrator: str | 
             from sim_bridge.mujoco_model import MujocoModel
         except ImportError as exc:
             raise InputError(f"derivatives 'mujoco' need MuJoCo and sim_bridge: {exc}") from exc
-        return MujocoModel(system, nthread=threads if threads > 1 else 0, centered=centered)
+        return MujocoModel(system, nthread=threads if threads > 1 else 0, centered=centered, rollouts=rollouts,
+                           mj_timers=mj_timers)
     return core_model(system, derivatives, integrator, fd_scheme)
 
 
@@ -107,11 +111,12 @@ def make_predictor(system: System, settings: SolverSettings, backend: str = "tor
 
 def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic", horizon=None, prompt_len=None,
              backend: str = "torch", model_path=None, reference=None, backend_options=None, threads: int = 1,
-             fd_scheme: str = "centered", **settings):
+             fd_scheme: str = "centered", rollouts: str = "compiled", mj_timers: bool = False, **settings):
     """An MPC controller; for ``ilqr_tf`` a predictor that fails to load leaves exact iLQR running.
 
     ``threads``: threads of the derivative provider (MuJoCo's batched finite differences);
-    ``fd_scheme``: its finite differences, ``centered`` or ``forward`` (``make_model``).
+    ``fd_scheme``: its finite differences, ``centered`` or ``forward``; ``rollouts``, ``mj_timers``:
+    MuJoCo's forward pass compiled or in Python, its profiling timers kept or paused (``make_model``).
 
     Returns (mpc, notes) where notes lists what degraded, for the caller to report.
     """
@@ -125,7 +130,8 @@ def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic"
         except Exception as exc:  # any failure to load leaves the exact solver in charge
             notes.append(f"inference backend '{backend}' unavailable, running exact iLQR: {exc}")
             log.warning(notes[-1])
-    mpc = MPCController(system, make_model(system, derivatives, threads=threads, fd_scheme=fd_scheme), s, predictor,
+    mpc = MPCController(system, make_model(system, derivatives, threads=threads, fd_scheme=fd_scheme,
+                                           rollouts=rollouts, mj_timers=mj_timers), s, predictor,
                         reference, make_residuals(system))
     return mpc, notes
 

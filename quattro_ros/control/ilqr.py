@@ -266,14 +266,29 @@ def forward_pass(problem: Problem, X, U, k, K, J: float, alphas):
 
     Returns (accepted, X_new, U_new, J_new, alpha); when nothing is accepted,
     J_new is the lowest cost any trial reached (for the convergence test).
+
+    A model with ``rollout_feedback_many`` (MuJoCo's compiled forward pass) rolls out
+    ``rollout_batch`` step sizes per call (one per thread it has: in wall time they cost one); the
+    first of them that lowers the cost is taken, as in the one-at-a-time loop, so the result is
+    the same. One at a time otherwise: the first step size is accepted in most line searches, so
+    rolling out more of them serially would mostly be wasted work.
     """
     best = np.inf
-    for alpha in alphas:
-        Xn, Un = problem.model.rollout_feedback(X, U, k, K, alpha, problem.u_min, problem.u_max)
-        Jn = evaluate(problem, Xn, Un)
-        if Jn < J:
-            return True, Xn, Un, Jn, alpha
-        best = min(best, Jn)
+    model = problem.model
+    many = getattr(model, "rollout_feedback_many", None)
+    batch = int(getattr(model, "rollout_batch", 1)) if many is not None else 1
+    for lo in range(0, len(alphas), batch):
+        chunk = alphas[lo:lo + batch]
+        if batch > 1:
+            Xs, Us = many(X, U, k, K, chunk, problem.u_min, problem.u_max)
+            trials = zip(chunk, Xs, Us)
+        else:
+            trials = [(chunk[0], *model.rollout_feedback(X, U, k, K, chunk[0], problem.u_min, problem.u_max))]
+        for alpha, Xn, Un in trials:
+            Jn = evaluate(problem, Xn, Un)
+            if Jn < J:
+                return True, Xn, Un, Jn, alpha
+            best = min(best, Jn)
     return False, X, U, best, 0.0
 
 
