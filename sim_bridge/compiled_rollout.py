@@ -8,8 +8,9 @@ cannot move after the loop) - runs in a small C file compiled against the instal
 wheel's headers (``<mujoco>/include/mujoco``) and library (``<mujoco>/libmujoco.so.<version>``),
 one ctypes call per line-search chunk of step sizes, on buffers whose pointers are computed once.
 
-Why this design (quadrotor, 50-step RK4 rollouts, shared 2-core AMD EPYC, numbers from the runs
-in BENCHMARKS.md, "Rollouts without Python per step"):
+Why this design (quadrotor, 50-step RK4 rollouts; one-off scripts timing the candidates side by
+side in one process on the shared 2-core AMD EPYC, load 4-8; the end-to-end solve times are in
+BENCHMARKS.md, "Rollouts without Python per step"):
 
 - What the Python loop cost was mostly not Python: the bindings install a default ``mjcb_time``
   (MuJoCo's profiling timers, two calls per stage of every ``mj_forward``), and that made one
