@@ -31,8 +31,11 @@ BENCHMARKS.md, "Rollouts without Python per step"):
   here; measured ``Batch.step`` per simulation no faster than ``mj_step`` from Python).
 - Rolling out the line search's step sizes together: 94 % of the quadrotor's line searches take
   the first step size (1428 of 1521 in 3 starts x 10 s), so serially extra candidates are mostly
-  wasted work; ``rollout_feedback_many`` runs one per thread when the model has threads
-  (``MujocoModel.rollout_batch``), and ``control.ilqr.forward_pass`` asks for that many at a time.
+  wasted work; and two per call on two threads (a thread started per call, one ``mjData`` each)
+  made the quadrotor's solves 2.9x slower in lockstep on this loaded machine (``bench.rollouts
+  --starts 6 --configs after batch2``: total 9.2 s -> 26.6 s; the second thread waits for a core). ``rollout_feedback_many`` does it, bit for
+  bit the same rollouts, and ``control.ilqr.forward_pass`` uses it where a model's
+  ``rollout_batch`` > 1 (``MujocoModel`` sets 1; raise it on a machine with idle cores).
 
 The ``mjModel``/``mjData`` layout changes between MuJoCo versions, so nothing binary ships: the
 library is built from the source with the system C compiler (``$CC``, ``cc``, ``gcc`` or

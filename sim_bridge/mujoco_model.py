@@ -170,8 +170,11 @@ class MujocoModel(DynamicsModel):
             self._compiled = compiled_rollout.for_model(self.model, self.map, self._datas,
                                                         pause_timers=not self.mj_timers)
         self.rollouts = "compiled" if self._compiled is not None else "python"
-        # Step sizes the line search may roll out together at no extra wall time: one per thread.
-        self.rollout_batch = max(1, self._nthread) if self._compiled is not None else 1
+        # Step sizes control.ilqr.forward_pass asks for per call (rollout_feedback_many, on up to nthread
+        # threads). 1: on the shared 2-core bench machine two per call on two threads made the quadrotor's
+        # solves 2.9x slower (the second thread waits for a core), and serially an extra candidate is wasted
+        # work in 94 % of its line searches (sim_bridge.compiled_rollout).
+        self.rollout_batch = 1
 
     # ------------------------------------------------------------------------------------------
     # Stepping
@@ -212,8 +215,9 @@ class MujocoModel(DynamicsModel):
 
     def rollout_feedback_many(self, Xbar, Ubar, k, K, alphas, u_min, u_max):
         """``rollout_feedback`` for each step size of ``alphas``, in one call -> ``X [A, T+1, n]``,
-        ``U [A, T, m]``; with ``nthread`` > 1 they run on that many threads. Each rollout is the one
-        ``rollout_feedback`` gives for its alpha, to the bit."""
+        ``U [A, T, m]``; with ``nthread`` > 1 they run on that many threads (``forward_pass`` asks for
+        ``rollout_batch`` at a time). Each rollout is the one ``rollout_feedback`` gives for its alpha,
+        to the bit."""
         if self._compiled is not None:
             return self._compiled.feedback(Xbar, Ubar, k, K, alphas, u_min, u_max, nthread=max(1, self._nthread))
         runs = [self._python_rollout_feedback(Xbar, Ubar, k, K, a, u_min, u_max) for a in alphas]

@@ -16,7 +16,9 @@ from its start):
   (the code before ``sim_bridge.compiled_rollout``);
 - ``python_untimed``: the Python loop with the timers paused;
 - ``compiled_timed``: the compiled forward pass with the timers on;
-- ``after``: the compiled forward pass, timers paused (the default).
+- ``after``: the compiled forward pass, timers paused (the default);
+- ``batch2`` (only when named): ``after`` with two threads and the line search's step sizes two per
+  call (``rollout_batch: 2``).
 
 Reported per configuration: total solve time and its ratio to ``before``, median and p99 of the
 solve time, the median of the per-solve ratios to ``before``, ms per solve in each phase and the
@@ -46,7 +48,10 @@ CONFIGS = {
     "python_untimed": {"rollouts": "python", "mj_timers": False},
     "compiled_timed": {"rollouts": "compiled", "mj_timers": True},
     "after": {"rollouts": "compiled", "mj_timers": False},
+    # the line search's step sizes two per call on two threads (not a default row: --configs after batch2)
+    "batch2": {"rollouts": "compiled", "mj_timers": False, "threads": 2, "rollout_batch": 2},
 }
+DEFAULT_CONFIGS = ("before", "python_untimed", "compiled_timed", "after")
 
 
 class CountingModel:
@@ -96,18 +101,21 @@ def build(system, names, overrides=None):
     for name in names:
         kw = {**overlay(system), **(overrides or {}), **CONFIGS[name]}
         solver = kw.pop("solver")
+        batch = kw.pop("rollout_batch", None)
         mpc, notes = make_mpc(system, solver, "mujoco", reference=make_reference(system, "hover"), **kw)
         if notes:
             raise RuntimeError(f"{name}: {notes[0]}")
         if mpc.model.rollouts != kw["rollouts"]:
             raise RuntimeError(f"{name}: asked for {kw['rollouts']} rollouts, got {mpc.model.rollouts}")
+        if batch is not None:
+            mpc.model.rollout_batch = batch
         mpc.model = CountingModel(mpc.model)
         mpc.warmup()
         mpcs[name] = mpc
     return mpcs
 
 
-def run(system_name: str, starts, duration: float, names=tuple(CONFIGS), overrides=None) -> dict:
+def run(system_name: str, starts, duration: float, names=DEFAULT_CONFIGS, overrides=None) -> dict:
     from quattro_ros.assembly.factory import resolve_system
     from sim_bridge.closed_loop import run_closed_loop
 
@@ -182,7 +190,7 @@ def main(argv=None) -> int:
     ap.add_argument("--starts", type=int, default=6, help="closed-loop starts: the scenario start, then held-out ones")
     ap.add_argument("--seed", type=int, default=12345, help="seed of the held-out quadrotor starts (as bench mujoco_tf)")
     ap.add_argument("--duration", type=float, default=0.0, help="s per run (0: the system's scenario length)")
-    ap.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=tuple(CONFIGS),
+    ap.add_argument("--configs", nargs="+", default=list(DEFAULT_CONFIGS), choices=tuple(CONFIGS),
                     help="the first is the baseline of the ratios")
     ap.add_argument("--threads", type=int, default=1, help="threads of the derivative provider")
     ap.add_argument("--json", default=None, help="write the results here")

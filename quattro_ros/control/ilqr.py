@@ -267,11 +267,10 @@ def forward_pass(problem: Problem, X, U, k, K, J: float, alphas):
     Returns (accepted, X_new, U_new, J_new, alpha); when nothing is accepted,
     J_new is the lowest cost any trial reached (for the convergence test).
 
-    A model with ``rollout_feedback_many`` (MuJoCo's compiled forward pass) rolls out
-    ``rollout_batch`` step sizes per call (one per thread it has: in wall time they cost one); the
-    first of them that lowers the cost is taken, as in the one-at-a-time loop, so the result is
-    the same. One at a time otherwise: the first step size is accepted in most line searches, so
-    rolling out more of them serially would mostly be wasted work.
+    A model with ``rollout_feedback_many`` and ``rollout_batch`` > 1 (MuJoCo's compiled forward
+    pass, on its threads) rolls out that many step sizes per call; the first of them that lowers
+    the cost is taken, as one at a time, so the result is the same. One at a time otherwise (and by
+    default): the first step size is accepted in most line searches.
     """
     best = np.inf
     model = problem.model

@@ -114,7 +114,7 @@ def test_bit_identical_across_calls_batches_threads_and_data(systems):
         alphas = (1.0, 0.5, 0.25, 0.125)
         ref = [one.rollout_feedback(Xbar, Ubar, k, K, a, system.u_min, system.u_max) for a in alphas]
         for model in (one, two):
-            assert model.rollout_batch == (2 if model is two else 1)
+            assert model.rollout_batch == 1        # forward_pass asks for one at a time unless raised
             for _ in range(2):
                 Xs, Us = model.rollout_feedback_many(Xbar, Ubar, k, K, alphas, system.u_min, system.u_max)
                 assert Xs.shape == (len(alphas), T + 1, system.n)
@@ -139,8 +139,8 @@ def test_bit_identical_across_calls_batches_threads_and_data(systems):
 
 
 def test_the_line_search_takes_the_same_step_in_batches():
-    """forward_pass through rollout_feedback_many (two step sizes per call with two threads) and through
-    the Python loop one at a time: the same acceptance, step size, trajectory and best cost."""
+    """forward_pass through rollout_feedback_many (rollout_batch 2: two step sizes per call on two threads)
+    and through the Python loop one at a time: the same acceptance, step size, trajectory and best cost."""
     system = get_system("quadrotor")
     python = make_model(system, "mujoco", rollouts="python")
     T = 30
@@ -150,6 +150,7 @@ def test_the_line_search_takes_the_same_step_in_batches():
     kk = k + 0.5 * rng.normal(size=k.shape)
     for threads in (1, 2):
         model = make_model(system, "mujoco", threads=threads)
+        model.rollout_batch = threads
         problem = ilqr.Problem(model, system.cost, np.tile(system.x_goal, (T + 1, 1)),
                                np.tile(system.u_goal, (T, 1)), system.u_min, system.u_max)
         J = ilqr.evaluate(problem, X, Ubar)
