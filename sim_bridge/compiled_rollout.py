@@ -33,9 +33,10 @@ BENCHMARKS.md, "Rollouts without Python per step"):
   the first step size (1428 of 1521 in 3 starts x 10 s), so serially extra candidates are mostly
   wasted work; and two per call on two threads (a thread started per call, one ``mjData`` each)
   made the quadrotor's solves 2.9x slower in lockstep on this loaded machine (``bench.rollouts
-  --starts 6 --configs after batch2``: total 9.2 s -> 26.6 s; the second thread waits for a core). ``rollout_feedback_many`` does it, bit for
-  bit the same rollouts, and ``control.ilqr.forward_pass`` uses it where a model's
-  ``rollout_batch`` > 1 (``MujocoModel`` sets 1; raise it on a machine with idle cores).
+  --starts 6 --configs after batch2``: total 9.2 s -> 26.6 s; the second thread waits for a
+  core). ``rollout_feedback_many`` does it, bit for bit the same rollouts, and
+  ``control.ilqr.forward_pass`` uses it where a model's ``rollout_batch`` > 1 (``MujocoModel``
+  sets 1; raise it on a machine with idle cores).
 
 The ``mjModel``/``mjData`` layout changes between MuJoCo versions, so nothing binary ships: the
 library is built from the source with the system C compiler (``$CC``, ``cc``, ``gcc`` or
