@@ -188,7 +188,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--system", default="quadrotor", help="cartpole, quadrotor or a task file (robots/NAME.yaml)")
     ap.add_argument("--starts", type=int, default=6, help="closed-loop starts: the scenario start, then held-out ones")
-    ap.add_argument("--seed", type=int, default=12345, help="seed of the held-out quadrotor starts (as bench mujoco_tf)")
+    ap.add_argument("--seed", type=int, default=12345,
+                    help="seed of the held-out quadrotor starts (as bench mujoco_tf)")
     ap.add_argument("--duration", type=float, default=0.0, help="s per run (0: the system's scenario length)")
     ap.add_argument("--configs", nargs="+", default=list(DEFAULT_CONFIGS), choices=tuple(CONFIGS),
                     help="the first is the baseline of the ratios")
@@ -207,8 +208,9 @@ def main(argv=None) -> int:
     load0, t0 = load_average(), time.time()
     duration = args.duration or system.scenario_s
     out = run(args.system, starts, duration, tuple(args.configs), {"threads": args.threads})
-    head = (f"# {system.name}, {len(starts)} starts x {duration} s, lockstep; {platform.processor() or platform.machine()}; "
-            f"load {load0} -> {load_average()}; {time.time() - t0:.0f} s wall")
+    head = (f"# {system.name}, {len(starts)} starts x {duration} s, lockstep; "
+            f"{platform.processor() or platform.machine()}; load {load0} -> {load_average()}; "
+            f"{time.time() - t0:.0f} s wall")
     print(head)
     print("\n".join(summary_lines(out)))
     if args.json:
