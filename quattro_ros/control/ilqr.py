@@ -266,14 +266,28 @@ def forward_pass(problem: Problem, X, U, k, K, J: float, alphas):
 
     Returns (accepted, X_new, U_new, J_new, alpha); when nothing is accepted,
     J_new is the lowest cost any trial reached (for the convergence test).
+
+    A model with ``rollout_feedback_many`` and ``rollout_batch`` > 1 (MuJoCo's compiled forward
+    pass, on its threads) rolls out that many step sizes per call; the first of them that lowers
+    the cost is taken, as one at a time, so the result is the same. One at a time otherwise (and by
+    default): the first step size is accepted in most line searches.
     """
     best = np.inf
-    for alpha in alphas:
-        Xn, Un = problem.model.rollout_feedback(X, U, k, K, alpha, problem.u_min, problem.u_max)
-        Jn = evaluate(problem, Xn, Un)
-        if Jn < J:
-            return True, Xn, Un, Jn, alpha
-        best = min(best, Jn)
+    model = problem.model
+    many = getattr(model, "rollout_feedback_many", None)
+    batch = int(getattr(model, "rollout_batch", 1)) if many is not None else 1
+    for lo in range(0, len(alphas), batch):
+        chunk = alphas[lo:lo + batch]
+        if batch > 1:
+            Xs, Us = many(X, U, k, K, chunk, problem.u_min, problem.u_max)
+            trials = zip(chunk, Xs, Us)
+        else:
+            trials = [(chunk[0], *model.rollout_feedback(X, U, k, K, chunk[0], problem.u_min, problem.u_max))]
+        for alpha, Xn, Un in trials:
+            Jn = evaluate(problem, Xn, Un)
+            if Jn < J:
+                return True, Xn, Un, Jn, alpha
+            best = min(best, Jn)
     return False, X, U, best, 0.0
 
 
