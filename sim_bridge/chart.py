@@ -58,6 +58,26 @@ def so3_right_jacobian(phi: np.ndarray, inverse: bool = False) -> np.ndarray:
     return eye - c1[..., None, None] * S + c2[..., None, None] * (S @ S)
 
 
+def joint_layout(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(scalar_q, scalar_v, quat_q, quat_v): qpos and tangent indices of every plain coordinate (slide,
+    hinge, a free joint's position), and where each quaternion starts in qpos and its 3 tangent entries."""
+    sq, sv, qq, qv = [], [], [], []
+    for j in range(model.njnt):
+        kind, qa, va = int(model.jnt_type[j]), model.jnt_qposadr[j], model.jnt_dofadr[j]
+        if kind == int(mujoco.mjtJoint.mjJNT_FREE):
+            sq += [qa, qa + 1, qa + 2]
+            sv += [va, va + 1, va + 2]
+            qq.append(qa + 3)
+            qv.append(va + 3)
+        elif kind == int(mujoco.mjtJoint.mjJNT_BALL):
+            qq.append(qa)
+            qv.append(va)
+        else:
+            sq.append(qa)
+            sv.append(va)
+    return tuple(np.array(v, dtype=int) for v in (sq, sv, qq, qv))
+
+
 class ChartMap:
     """A task robot's state ``x [2 nv]`` <-> MuJoCo's ``qpos [nq]``, ``qvel [nv]`` (module docstring).
 
@@ -72,26 +92,10 @@ class ChartMap:
         self.n = 2 * self.nv
         self.origin = np.array(origin, dtype=np.float64)
         self.name = "chart"
-        sq, sv, qq, qv = [], [], [], []
-        for j in range(model.njnt):
-            kind, qa, va = model.jnt_type[j], model.jnt_qposadr[j], model.jnt_dofadr[j]
-            if kind == mujoco.mjtJoint.mjJNT_FREE:
-                sq += [qa, qa + 1, qa + 2]
-                sv += [va, va + 1, va + 2]
-                qq.append(qa + 3)
-                qv.append(va + 3)
-            elif kind == mujoco.mjtJoint.mjJNT_BALL:
-                qq.append(qa)
-                qv.append(va)
-            else:
-                sq.append(qa)
-                sv.append(va)
-        self.scalar_q, self.scalar_v = np.array(sq, dtype=int), np.array(sv, dtype=int)
-        self.quat_q, self.quat_v = np.array(qq, dtype=int), np.array(qv, dtype=int)
+        self.scalar_q, self.scalar_v, self.quat_q, self.quat_v = joint_layout(model)
         self.flat = self.quat_q.size == 0   # hinge and slide joints only: the chart is a shift
-        rot = [np.arange(v, v + 3) for v in self.quat_v]
-        self._rot = np.concatenate(rot) if rot else np.zeros(0, dtype=int)
-        self._origin_quats = np.stack([self.origin[q:q + 4] for q in self.quat_q]) if qq else np.zeros((0, 4))
+        self._origin_quats = np.stack([self.origin[q:q + 4] for q in self.quat_q]) if self.quat_q.size \
+            else np.zeros((0, 4))
 
     # -- one state -------------------------------------------------------------------------------
     def to_mj(self, x, qpos, qvel) -> None:

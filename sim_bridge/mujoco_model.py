@@ -45,6 +45,7 @@ from quattro_ros.systems.integrators import feedback_control
 from quattro_ros.systems.rotations import quat_conj, quat_log, quat_mul
 
 from . import compiled_rollout
+from .chart import joint_layout
 from .physics import ctrl_limits, model_and_map
 
 INTEGRATORS = {
@@ -66,22 +67,7 @@ class _TangentLayout:
     """
 
     def __init__(self, model: mujoco.MjModel):
-        sq, sv, qq, qv = [], [], [], []
-        for j in range(model.njnt):
-            kind, qa, va = model.jnt_type[j], model.jnt_qposadr[j], model.jnt_dofadr[j]
-            if kind == mujoco.mjtJoint.mjJNT_FREE:
-                sq += [qa, qa + 1, qa + 2]
-                sv += [va, va + 1, va + 2]
-                qq.append(qa + 3)
-                qv.append(va + 3)
-            elif kind == mujoco.mjtJoint.mjJNT_BALL:
-                qq.append(qa)
-                qv.append(va)
-            else:
-                sq.append(qa)
-                sv.append(va)
-        self.scalar_q, self.scalar_v = np.array(sq, dtype=int), np.array(sv, dtype=int)
-        self.quat_q, self.quat_v = qq, qv
+        self.scalar_q, self.scalar_v, self.quat_q, self.quat_v = joint_layout(model)
 
     def nudge(self, qpos: np.ndarray, plus: np.ndarray, minus, h: float) -> None:
         """Move ``qpos [N, K, nq]`` in place along every position tangent direction at once.
