@@ -273,12 +273,19 @@ def test_killed_mpc_falls_back_to_lqr_then_blends_again(tf_graph):
     g = tf_graph
     upright(g)
     stale = 0.02                                             # blender stale_timeout: 2 control periods
+    # Blending, by a report newer than its last transition: on a loaded machine a late answer can hand a
+    # period to LQR before the kill, and that transition is not the one this test is about.
+    def last_transition():
+        t = g.diag("blender_node").get("last_transition_t", "none")
+        return -np.inf if t == "none" else float(t)
+
+    g.wait_for(lambda: g.diag("blender_node").get("mode") == "blend" and last_transition() < g.sim_time() - 0.5,
+               60, "blending")
     to_lqr, to_blend = diag_int(g, "blender_node", "to_lqr"), diag_int(g, "blender_node", "to_blend")
-    assert g.diag("blender_node")["mode"] == "blend"
     t_kill = g.sim_time()
     g.kill_node("mpc_node", signal.SIGKILL)
-    g.wait_for(lambda: diag_int(g, "blender_node", "to_lqr") > to_lqr and
-               g.diag("blender_node")["mode"] == "lqr", 60, "the fallback to LQR")
+    g.wait_for(lambda: diag_int(g, "blender_node", "to_lqr") > to_lqr and g.diag("blender_node")["mode"] == "lqr"
+               and last_transition() > t_kill, 60, "the fallback to LQR")
     d = g.diag("blender_node")
     # In state time: LQR alone from the first state more than stale_timeout newer than the last solved one
     # (the MPC may still have solved states this process had not seen when it read t_kill).
