@@ -140,13 +140,19 @@ def _trace_summary(tr: dict, period: float) -> dict:
     blend = tr["blend"] > 0
     ages = tr["answer_age_s"][blend]
     answered = tr["answer_t"][np.isfinite(tr["answer_t"])]
+    # the longest run of consecutive states the blender sent no command for (the simulator held the last one)
+    silent = longest = 0
+    for unanswered in np.isnan(tr["u_blender"]):
+        silent = silent + 1 if unanswered else 0
+        longest = max(longest, silent)
     held = 0
     if answered.size:
         last_answer = answered.max()
         held = int(np.count_nonzero(blend & (tr["answer_t"] == last_answer) & (tr["t"] > last_answer + 1e-6)))
     return {"answers": int(np.nanmax(tr["solutions"])) if np.isfinite(tr["solutions"]).any() else 0,
             "blend_age_max_periods": round(float(ages.max()) / period, 2) if ages.size else None,
-            "last_answer_held_periods": held, "stale_timeout_s": tr["stale_timeout_s"]}
+            "last_answer_held_periods": held, "blender_silent_periods_max": longest,
+            "stale_timeout_s": tr["stale_timeout_s"]}
 
 
 def by_hand_run(middleware: str, kill, log_dir=None, keep=None) -> dict:
@@ -231,7 +237,8 @@ def run_by_hand(runs: int, mws=None, out_dir=None) -> list[dict]:
                 print(f"faults: by hand busy {mw} run {i + 1}/{runs} (kill {r['kill_note']}): theta max "
                       f"{r['theta_max']:.3f} rad, end {r['theta_end']:.3f}, answers {r.get('answers')}, oldest "
                       f"answer blended {r.get('blend_age_max_periods')} periods, last held "
-                      f"{r.get('last_answer_held_periods')}; holds {r['holds']}"
+                      f"{r.get('last_answer_held_periods')}, blender silent {r.get('blender_silent_periods_max')}; "
+                      f"holds {r['holds']}"
                       + (f"; error {r['error']}" if r["error"] else ""), file=sys.stderr, flush=True)
     return results
 
@@ -281,7 +288,9 @@ def run_suite(args) -> dict:
     def kills(rs):
         warm = sum(r["kill"] == "warmup" for r in rs)
         first = sum(r["kill"] == 0 for r in rs)
-        return f"{warm} in warm-up, {first} at the first state, {len(rs) - warm - first} after 1-12 answers"
+        counts = [k for k in BY_HAND_KILLS if k not in ("warmup", 0)]
+        return (f"{warm} in warm-up, {first} at the first state, {len(rs) - warm - first} after "
+                f"{min(counts)}-{max(counts)} answers")
 
     def rng(values):
         values = [v for v in values if v is not None]
@@ -290,6 +299,7 @@ def run_suite(args) -> dict:
                   rng([r.get("answers") for r in rs if r["kill"] != "warmup"]),
                   f"{max(r['theta_max'] for r in rs):.3f}", f"{max(r['theta_end'] for r in rs):.3f}",
                   rng([r.get("blend_age_max_periods") for r in rs]), rng([r.get("last_answer_held_periods") for r in rs]),
+                  rng([r.get("blender_silent_periods_max") for r in rs]),
                   " ".join(f"{r['theta_max']:.3f}" for r in rs))
                  for (mw, load), rs in hand_groups.items()]
     body += (f"\n\nBy hand: the three nodes started as the README's `ros2 run` lines start them (no params file: "
@@ -300,8 +310,9 @@ def run_suite(args) -> dict:
              f"|theta| < {BY_HAND_THETA_LIMIT} rad throughout and < {BY_HAND_END_THETA} rad at the end. Per command, "
              "the blender's record (`record_path`) has its mode, weight and the age of the MPC answer it used: "
              "\"oldest answer blended\" is the largest such age in control periods, \"last answer held\" the "
-             "periods the blender went on blending the MPC's last answer after it.\n\n"
+             "periods the blender went on blending the MPC's last answer after it, \"blender silent\" the longest "
+             "run of states it sent no command for (the simulator held the last one).\n\n"
              + (table(["middleware", "load", "runs holding", "MPC killed", "its answers before (blender's count)",
                        "max |theta| rad", "max |theta| at the end", "oldest answer blended (periods)",
-                       "last answer held (periods)", "max |theta| per run"], hand_rows) if hand_rows else "(not run)"))
+                       "last answer held (periods)", "blender silent (periods)", "max |theta| per run"], hand_rows) if hand_rows else "(not run)"))
     return {"results": results + by_hand, "markdown": body}
