@@ -148,6 +148,8 @@ def run_main(name: str, build, argv=None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        from quattro_ros.nodes.scheduling import drop_realtime_priority
+        drop_realtime_priority()           # out of the control loop: the teardown runs at normal priority
         node.destroy()
         middleware.shutdown()
     return 0

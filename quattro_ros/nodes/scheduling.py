@@ -6,9 +6,19 @@ at normal priority on purpose: its solves are long, and the blender's LQR covers
 for it when it is late. Linux only; it needs CAP_SYS_NICE or an rtprio limit
 (``ulimit -r``, ``/etc/security/limits.conf``). Without them the node logs why
 and runs with normal scheduling, as ros2_control's controller manager does.
+
+Real-time priority is for the control loop only. Before a node takes it, its
+set-up's objects (modules, models, the middleware: ~150,000 of them, alive as
+long as the process) are frozen out of Python's cyclic collector: a full
+collection over them took 70 to 430 ms, a core held at real-time priority for
+that long. And a node gives it up (:func:`drop_realtime_priority`) before it
+tears down: on two cores, the teardown of another graph's simulator and
+blender at SCHED_FIFO (200 to 300 ms of CPU each, both at once) held this
+graph's blender, at the same priority, off the CPU for 100 to 200 ms.
 """
 from __future__ import annotations
 
+import gc
 import os
 import sys
 
@@ -30,6 +40,8 @@ def apply_realtime_priority(priority: int, log) -> int:
     if sys.platform != "linux":
         log.warning(f"realtime_priority {priority}: SCHED_FIFO is set only on Linux; normal scheduling")
         return 0
+    gc.collect()
+    gc.freeze()          # later collections pass over the objects made since, not the whole set-up
     try:
         for tid in os.listdir("/proc/self/task"):
             try:
@@ -42,3 +54,21 @@ def apply_realtime_priority(priority: int, log) -> int:
         return 0
     log.info(f"SCHED_FIFO priority {priority} on all threads")
     return priority
+
+
+def drop_realtime_priority() -> None:
+    """Every thread of this process back to normal scheduling (a node leaving its control loop: what it
+    does on the way out, such as writing records or tearing the interpreter down, must not hold a core
+    at real-time priority). Lowering needs no privilege; a no-op where nothing was raised."""
+    if sys.platform != "linux":
+        return
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return
+    for tid in tids:
+        try:
+            if os.sched_getscheduler(int(tid)) in (os.SCHED_FIFO, os.SCHED_RR):
+                os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+        except (ProcessLookupError, PermissionError):
+            pass

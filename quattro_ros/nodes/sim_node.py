@@ -247,6 +247,7 @@ class SimNode:
         if self.done():
             self.publish_state()                          # the final state, for observers
             self.node.get_logger().info(f"done: {self.t:.3f} s simulated, {self.counts['steps']} periods")
+        scheduling.drop_realtime_priority()               # the record and the way out at normal priority
         self.diag.maybe_publish(self.diagnostic_values, force=True)
         self.write_record()
         end = time.monotonic() + 0.3                      # let reliable writers deliver the last samples

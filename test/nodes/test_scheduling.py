@@ -26,8 +26,14 @@ got = apply_realtime_priority(7, log)
 later = threading.Thread(target=stop.wait)           # and one made after it: inherits the policy
 later.start()
 policies = {t: os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")}
+import gc
+frozen = gc.get_freeze_count()
+from quattro_ros.nodes.scheduling import drop_realtime_priority
+drop_realtime_priority()                             # on the way out
+after = [os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")]
 stop.set()
 print(json.dumps({"got": got, "policies": list(policies.values()), "fifo": os.SCHED_FIFO,
+                  "other": os.SCHED_OTHER, "after_drop": after, "frozen": frozen,
                   "warnings": [r.getMessage() for r in records if r.levelno >= logging.WARNING]}))
 """
 
@@ -41,6 +47,9 @@ def test_every_thread_runs_fifo_or_the_node_says_why_not():
     else:                           # no CAP_SYS_NICE and no rtprio limit here
         assert r["got"] == 0 and all(p != r["fifo"] for p in r["policies"])
         assert "normal scheduling" in r["warnings"][0]
+    # the set-up's objects are out of the collector's full passes, and the way out is at normal priority
+    assert r["frozen"] > 1000
+    assert all(p == r["other"] for p in r["after_drop"])
 
 
 def test_a_refusal_is_a_warning_not_an_error(monkeypatch, caplog):
@@ -48,6 +57,7 @@ def test_a_refusal_is_a_warning_not_an_error(monkeypatch, caplog):
         raise PermissionError(1, "Operation not permitted")
 
     monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    monkeypatch.setattr(scheduling.gc, "freeze", lambda: None)     # not this test process's objects
     log = logging.getLogger("test_scheduling")
     with caplog.at_level(logging.WARNING, logger="test_scheduling"):
         assert scheduling.apply_realtime_priority(10, log) == 0
