@@ -74,6 +74,19 @@ def busy_cores(count: int | None = None):
             p.wait()
 
 
+def _run_to_end(g, duration: float, timeout: float) -> None:
+    g.wait_for(lambda: g.sim_time() >= duration - 0.05, timeout, "the end of the run")
+    time.sleep(0.6)                                   # the last diagnostics
+
+
+def _close_run(g):
+    """(summary, t, |theta|) of a fault run, its graph stopped."""
+    summary = g.summary() if g.monitor else {}
+    g.stop()
+    t, X = g.trajectory()
+    return summary, t, (np.abs(X[:, 2]) if len(t) else np.array([np.inf]))
+
+
 def fault_run(fault: str, middleware: str, fault_at: float, log_dir=None) -> dict:
     """One run; returns max |theta| before and after the fault, the blender's hand-overs and the nodes' counts."""
     if fault not in FAULTS:
@@ -92,15 +105,11 @@ def fault_run(fault: str, middleware: str, fault_at: float, log_dir=None) -> dic
             g.signal_node("mpc_node", signal.SIGCONT)
         else:
             g.kill_node("mpc_node", signal.SIGKILL)
-        g.wait_for(lambda: g.sim_time() >= duration - 0.05, duration * 4 + 60, "the end of the run")
-        time.sleep(0.6)                                   # the last diagnostics
+        _run_to_end(g, duration, duration * 4 + 60)
     except RuntimeError as exc:
         error = str(exc)[:500]
     finally:
-        summary = g.summary() if g.monitor else {}
-        g.stop()
-    t, X = g.trajectory()
-    theta = np.abs(X[:, 2]) if len(t) else np.array([np.inf])
+        summary, t, theta = _close_run(g)
     after = theta[t >= t_fault] if len(t) and np.isfinite(t_fault) else theta
     blender = summary.get("blender", {})
     return {"fault": fault, "middleware": middleware, "fault_at_s": float(t_fault),
@@ -188,15 +197,11 @@ def by_hand_run(middleware: str, kill, log_dir=None, keep=None) -> dict:
             g.kill_node("mpc_node", signal.SIGKILL)
             t_kill = g.sim_time()
             kill_note = f"after {kill} answers seen" if kill else "at the first state"
-        g.wait_for(lambda: g.sim_time() >= BY_HAND_DURATION - 0.05, BY_HAND_DURATION * 4 + 300, "the end of the run")
-        time.sleep(0.6)                                   # the last diagnostics
+        _run_to_end(g, BY_HAND_DURATION, BY_HAND_DURATION * 4 + 300)
     except RuntimeError as exc:
         error = str(exc)[:500]
     finally:
-        summary = g.summary() if g.monitor else {}
-        g.stop()
-    t, X = g.trajectory()
-    theta = np.abs(X[:, 2]) if len(t) else np.array([np.inf])
+        summary, t, theta = _close_run(g)
     out = {"fault": "sigkill by hand", "middleware": middleware, "kill": kill, "kill_note": kill_note,
            "fault_at_s": float(t_kill), "theta_max": float(theta.max()), "theta_end": float(theta[-1]),
            "error": error, "sim_time_s": float(t[-1]) if len(t) else None, "logs": str(log_dir)}
