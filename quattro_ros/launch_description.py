@@ -14,9 +14,11 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler, Shutdown
+from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 
 def graph_launch_description(system: str) -> LaunchDescription:
@@ -47,6 +49,10 @@ def graph_launch_description(system: str) -> LaunchDescription:
     ])
 
 
+# Launch arguments are strings; these become the nodes' double parameters.
+FLOAT_ARGUMENTS = {"duration": float, "mpc_wait": float}
+
+
 def task_launch_description() -> LaunchDescription:
     """`ros2 launch quattro_ros robot.launch.py task:=PATH`: a robot from its MJCF and task file.
 
@@ -63,12 +69,15 @@ def task_launch_description() -> LaunchDescription:
         def node(executable, *arguments):
             # An argument left empty is not passed: the node's default (the task's mpc:, if any) stands.
             given = {a: LaunchConfiguration(a).perform(context) for a in arguments}
+            values = {k: ParameterValue(v, value_type=FLOAT_ARGUMENTS.get(k, str)) for k, v in given.items() if v}
             return Node(package="quattro_ros", executable=executable, name=executable, namespace=namespace,
-                        parameters=[{"system": task.task_path, **{k: v for k, v in given.items() if v}}],
-                        output="screen")
+                        parameters=[{"system": task.task_path, **values}], output="screen")
 
-        return [node("sim_node", "sim_mode"), node("mpc_node", "solver", "inference_backend"),
-                node("blender_node", "mpc_wait")]
+        sim = node("sim_node", "sim_mode", "duration")
+        # The graph ends with its plant: after `duration` simulated seconds (its last diagnostics and log
+        # line give the missed periods), or when the simulator dies.
+        return [sim, node("mpc_node", "solver", "inference_backend"), node("blender_node", "mpc_wait"),
+                RegisterEventHandler(OnProcessExit(target_action=sim, on_exit=[Shutdown(reason="sim_node ended")]))]
 
     return LaunchDescription([
         DeclareLaunchArgument("task", description="path of the task file (a robot from its MJCF or URDF), or "
@@ -80,5 +89,7 @@ def task_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("inference_backend", default_value="", description="torch, onnxruntime or fpga"),
         DeclareLaunchArgument("mpc_wait", default_value="",
                               description="blender: wall s to wait for the MPC's answer (0.5 with lockstep)"),
+        DeclareLaunchArgument("duration", default_value="",
+                              description="simulated seconds to run, then end the launch (default: until Ctrl-C)"),
         OpaqueFunction(function=nodes),
     ])

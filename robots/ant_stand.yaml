@@ -8,7 +8,12 @@ goal:
 # Dropped from 5 cm higher, shifted, turned 0.2 rad about z, legs off their stance.
 start:
   qpos: [0.05, -0.05, 0.62, 0.995, 0.0, 0.0, 0.0998,  0.2, 0.8, -0.2, -0.8, 0.2, -1.1, -0.2, 1.1]
-horizon: 30
+# The MPC plans 0.3 s ahead in 20 ms steps of MuJoCo's implicitfast integrator (one evaluation per step
+# against RK4's four, and mjd_transitionFD's own differences): a quarter of the linearization, and the
+# plant stays the MJCF's RK4 at 10 ms. At 20 ms per period this is what fits in real time on 2 cores.
+horizon: 15
+plan_step: 0.02
+plan_integrator: implicitfast
 control_period: 0.02
 weights:
   qpos: {root: [5, 5, 10, 10, 10, 10], hip_1: 1, ankle_1: 1, hip_2: 1, ankle_2: 1, hip_3: 1, ankle_3: 1,
@@ -18,7 +23,6 @@ weights:
 success: {state_error: 0.1, hold_s: 1.0}
 duration: 4.0
 path_site: torso
-# Each solve starts with up to two steps on the last solve's derivatives (shifted): at the stance most
-# solves linearize nothing. Centred differences: forward ones through the foot contacts cost more
-# iterations than they save.
-mpc: {recycle_every: 1, recycle_steps: 2}
+# One iteration per solve (a real-time iteration): every other solve on the last solve's derivatives,
+# shifted, the others on a fresh forward-difference linearization.
+mpc: {fd_scheme: forward, max_iterations: 1, recycle_every: 2, threads: 2}

@@ -44,7 +44,8 @@ from quattro_ros.systems.base import InputError, QuadraticCost, System
 from .chart import ChartMap
 
 TASK_SUFFIXES = (".yaml", ".yml")
-KEYS = {"name", "mjcf", "actuators", "goal", "start", "horizon", "plan_step", "control_period", "prompt_len",
+KEYS = {"name", "mjcf", "actuators", "goal", "start", "horizon", "plan_step", "plan_integrator", "control_period",
+        "prompt_len",
         "weights", "residuals", "success", "blend", "duration", "path_site", "sensors", "mpc"}
 INTEGRATOR_NAMES = {int(mujoco.mjtIntegrator.mjINT_EULER): "euler", int(mujoco.mjtIntegrator.mjINT_RK4): "rk4",
                     int(mujoco.mjtIntegrator.mjINT_IMPLICIT): "implicit",
@@ -367,6 +368,9 @@ def _system(path: Path, spec: dict, model: mujoco.MjModel, mjcf: Path) -> TaskSy
     integrator = INTEGRATOR_NAMES.get(int(model.opt.integrator))
     if integrator is None:
         raise TaskError(path, "mjcf", f"integrator {model.opt.integrator} is not one of {', '.join(INTEGRATOR_NAMES.values())}")
+    integrator = spec.get("plan_integrator", integrator)
+    if integrator not in INTEGRATOR_NAMES.values():
+        raise TaskError(path, "plan_integrator", f"{integrator!r} is not one of {', '.join(INTEGRATOR_NAMES.values())}")
     actuators = _actuator_names(model)
     lo, hi = ctrl_range(model)
     unlimited = [a for a, lim in zip(actuators, model.actuator_ctrllimited) if not lim]
@@ -479,6 +483,8 @@ def _fingerprint(mjcf: Path, spec: dict, model, plan_step, x_goal, u_goal, cost,
                "Q": numbers(np.diag(cost.Q)), "R": numbers(np.diag(cost.R)), "Qf": numbers(np.diag(cost.Qf)),
                "horizon": horizon, "prompt_len": prompt_len,
                "residuals": [[r.sensor, r.weight, numbers(r.target)] for r in residuals]}
+    if "plan_integrator" in spec:          # only when given: the fingerprints of tasks without it stay as they were
+        problem["plan_integrator"] = spec["plan_integrator"]
     return hashlib.sha256(json.dumps(problem, sort_keys=True, default=str).encode()).hexdigest()
 
 

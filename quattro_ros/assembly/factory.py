@@ -76,7 +76,10 @@ def make_model(system: System, derivatives: str = "analytic", integrator: str | 
             from sim_bridge.mujoco_model import MujocoModel
         except ImportError as exc:
             raise InputError(f"derivatives 'mujoco' need MuJoCo and sim_bridge: {exc}") from exc
-        return MujocoModel(system, nthread=threads if threads > 1 else 0, centered=centered, rollouts=rollouts,
+        # A task plans with its plan_integrator (the MJCF's unless it says); a built-in system's MuJoCo
+        # overlay with its MJCF's.
+        return MujocoModel(system, integrator=system.integrator if is_task(system) else None,
+                           nthread=threads if threads > 1 else 0, centered=centered, rollouts=rollouts,
                            mj_timers=mj_timers)
     return core_model(system, derivatives, integrator, fd_scheme)
 

@@ -246,7 +246,8 @@ class SimNode:
             self.diag.maybe_publish(self.diagnostic_values)
         if self.done():
             self.publish_state()                          # the final state, for observers
-            self.node.get_logger().info(f"done: {self.t:.3f} s simulated, {self.counts['steps']} periods")
+            self.node.get_logger().info(f"done: {self.t:.3f} s simulated, {self.counts['steps']} periods, "
+                                       f"{self.counts['missed_periods']} missed, {self.counts['overruns']} overruns")
         scheduling.drop_realtime_priority()               # the record and the way out at normal priority
         self.diag.maybe_publish(self.diagnostic_values, force=True)
         self.write_record()

@@ -44,6 +44,17 @@ def test_the_goal_control_holds_the_goal_still(tmp_path):
     assert np.linalg.norm(sim.state() - s.x_goal) < 1e-6
 
 
+def test_the_plan_integrator_is_the_mpcs_alone(tmp_path):
+    """plan_integrator changes the MPC's copy of the model (and the task's fingerprint), not the plant."""
+    plain = load_task(write_task(tmp_path / "a", PENDULUM, PENDULUM_TASK))
+    fast = load_task(write_task(tmp_path / "b", PENDULUM, {**PENDULUM_TASK, "plan_integrator": "implicitfast"}))
+    assert plain.integrator == "rk4" and fast.integrator == "implicitfast"
+    assert make_model(plain).model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert make_model(fast).model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert Physics(fast).model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert fast.fingerprint != plain.fingerprint
+
+
 def test_a_free_base_round_trips_through_the_chart(tmp_path):
     s = load_task(write_task(tmp_path, FLOATER, {"goal": {"qpos": [0, 0, 1, 1, 0, 0, 0, 0]}}))
     assert (s.n, s.m) == (2 * 7, 3)
@@ -144,6 +155,7 @@ BAD_TASKS = [
     ("residuals[0].target", _change(PENDULUM_TASK, "residuals", [{"sensor": "tip_pos", "target": [0, 1]}]),
      "dimension, 3"),
     ("horizon", _change(PENDULUM_TASK, "horizon", 0), "positive integer"),
+    ("plan_integrator", _change(PENDULUM_TASK, "plan_integrator", "verlet"), "'verlet' is not one of"),
     ("colour", _change(PENDULUM_TASK, "colour", "red"), "unknown key"),
     ("sensors.x.framepos", _change(PENDULUM_TASK, "sensors", {"x": {"framepos": "elbow"}}), "no site or body"),
 ]
