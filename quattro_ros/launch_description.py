@@ -18,7 +18,6 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventH
 from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
 
 
 def graph_launch_description(system: str) -> LaunchDescription:
@@ -50,7 +49,16 @@ def graph_launch_description(system: str) -> LaunchDescription:
 
 
 # Launch arguments are strings; these become the nodes' double parameters.
-FLOAT_ARGUMENTS = {"duration": float, "mpc_wait": float}
+FLOAT_ARGUMENTS = ("duration", "mpc_wait")
+
+
+def typed_argument(name: str, value: str):
+    if name not in FLOAT_ARGUMENTS:
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        raise ValueError(f"launch argument {name}:={value!r} is not a number (seconds)") from None
 
 
 def task_launch_description() -> LaunchDescription:
@@ -69,7 +77,7 @@ def task_launch_description() -> LaunchDescription:
         def node(executable, *arguments):
             # An argument left empty is not passed: the node's default (the task's mpc:, if any) stands.
             given = {a: LaunchConfiguration(a).perform(context) for a in arguments}
-            values = {k: ParameterValue(v, value_type=FLOAT_ARGUMENTS.get(k, str)) for k, v in given.items() if v}
+            values = {k: typed_argument(k, v) for k, v in given.items() if v}
             return Node(package="quattro_ros", executable=executable, name=executable, namespace=namespace,
                         parameters=[{"system": task.task_path, **values}], output="screen")
 
