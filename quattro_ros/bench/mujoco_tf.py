@@ -120,7 +120,7 @@ def compare(system_name: str, configs, starts, duration: float, derivatives: str
                 log["iters"] += r.iterations
                 log["phase_ms"].update(r.timings_ms)
                 log["fallbacks"] += r.fallbacks
-                log["recycled"] += r.recycled_steps
+                log["recycled"] += r.recycled_fallbacks
                 log["recycled_first"] += r.recycled_first
                 log["predicted"] += r.predicted_iterations
                 log["refreshes"] += int(r.refresh)

@@ -18,36 +18,53 @@ last ``p`` steps, run the ``partial_backward_pass`` there (the exact "prompt"
 gains), let the predictor fill in the gains of steps 0..T-p-1, then the same
 forward pass. When it yields no step (the prompt's pass is not positive
 definite, the prediction fails - raises, is non-finite, has the wrong shape, is
-over its time budget - or no step size lowers the cost) ``solve`` counts a
-fallback and tries ``recycled_step`` first: the full backward pass on the
-newest derivatives it has for each step (this iteration's prompt, earlier
-iterations of the solve, earlier solves passed in as ``prior``), no new
-linearization. Only when that step is not accepted with a step size of at least
-``tf_min_alpha`` does it pay for ``exact_step``.
+over its time budget - or no step size lowers the cost) it is a ``Fallback``.
 
-``recycled_first`` (``SolverSettings.recycle_every``) starts a solve of either solver with
-``recycled_step`` on the ``prior``: consecutive MPC problems differ little, and with costly
-derivatives one backward and one forward pass on the last solve's derivatives often lands
-where a freshly linearized iteration would. Up to ``SolverSettings.recycle_steps`` such steps
-run in a row (a chord method) before the first that is not taken hands over; with
-``recycle_check`` a later one whose backward pass expects no decrease worth the stopping test
-ends the solve before its forward pass. After a rejected prediction in an iteration whose
-recycled step already failed, the exact pass answers at once (the recycled pass would run on
-the same derivatives again).
+``recycled_step`` is the full backward pass on the newest derivatives the solve
+has for each step (this iteration's prompt, earlier iterations, earlier solves
+passed in as ``prior``), no new linearization, and a forward pass; it is taken
+only with a step size of at least ``tf_min_alpha``.
 
-``solve`` stops when the cost change passes ``SolverSettings.converged``
-(after an iLQR-TF step, only if the exact prompt's expected decrease passes
-it too: a prediction that moves the front of the horizon too little must not
-end a solve whose tail still shows a gap), when no step size lowers the cost
-but the backward pass expects no decrease worth the test and the best trial is
-within ``tolerance_abs`` (``unimproved``: the plan is at the optimum, where
-rounding decides whether a trial lowers the cost), after ``max_iterations``, or
-when regularization exceeds ``mu_max`` without an accepted step.
+``solve`` is a short loop over a ``SolveState``: ``choose_steps`` orders the
+kinds of step (``StepKind``) the iteration tries, ``take_step`` runs them until
+one gives a step, ``stop_reason`` says whether the solve ends there (a
+``StopReason``) and ``advance`` moves the state to the step. The kinds:
+
+- ``CHORD``: with ``recycled_first`` (``SolverSettings.recycle_every``) the solve
+  begins with recycled steps on the ``prior`` (either solver): consecutive MPC
+  problems differ little, and with costly derivatives one backward and one
+  forward pass on the last solve's derivatives often lands where a freshly
+  linearized iteration would. Up to ``recycle_steps`` of them run in a row (a
+  chord method) until one is not taken; with ``recycle_check`` each after the
+  first starts with its backward pass alone, and when that expects no decrease
+  worth the stopping test the solve ends before its forward pass (``CHECKED``).
+- ``CONFIRM``: with ``tf_confirm``, a predicted step that passes the stopping
+  test ends the solve only when the recycled pass at the next iteration expects
+  no decrease worth the test either (``CONFIRMED``, no forward pass); otherwise
+  it is a recycled step like any other.
+- ``PREDICTED``: ``tf_step``, while iLQR-TF iterations are open (after
+  ``exact_first`` exact ones, up to ``tf_max_predicted`` of them).
+- ``RECYCLED``: after a ``Fallback``, ``recycled_step`` (``tf_recycle``),
+  unless a chord or confirm step of the same iteration has just failed on the
+  same derivatives.
+- ``EXACT``: ``exact_step``, which every iteration falls back on.
+
+The solve stops when the cost change passes ``SolverSettings.converged``
+(``CONVERGED``; after a predicted step only if the exact prompt's expected
+decrease passes it too: a prediction that moves the front of the horizon too
+little must not end a solve whose tail still shows a gap), when no step size
+lowers the cost but the backward pass expects no decrease worth the test and the
+best trial is within ``tolerance_abs`` (``AT_OPTIMUM``, see ``unimproved``: the
+plan is at the optimum, where rounding decides whether a trial lowers the cost),
+on a check (``CHECKED``, ``CONFIRMED``), after ``max_iterations``
+(``MAX_ITERATIONS``), or when no step is taken with regularization at ``mu_max``
+(``NO_DESCENT``).
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from enum import Enum, StrEnum
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -109,9 +126,9 @@ class ILQRResult:
     initial_cost: float
     iterations: int
     converged: bool
-    reason: str
+    reason: "StopReason"
     fallbacks: int = 0
-    recycled_steps: int = 0       # fallbacks answered by recycled derivatives (no exact iteration)
+    recycled_fallbacks: int = 0   # fallbacks answered by the recycled step (no exact iteration)
     recycled_first: bool = False  # the prior's derivatives answered the first iteration (step or stop)
     predicted_iterations: int = 0
     fallback_reasons: list = field(default_factory=list)
@@ -227,6 +244,55 @@ class Fallback(NamedTuple):
     """Why an iLQR-TF iteration gave no step (the exact pass then runs)."""
 
     reason: str
+
+
+class StepKind(Enum):
+    """The steps an iteration may take, as ``choose_steps`` orders them."""
+
+    CONFIRM = "confirm"      # a predicted stop stands only if the full pass on the derivatives at hand agrees
+    CHORD = "chord"          # the full pass on the prior's derivatives, at the start of a recycling solve
+    PREDICTED = "predicted"  # iLQR-TF: the exact prompt, the predicted rest (``tf_step``)
+    RECYCLED = "recycled"    # the full pass on the derivatives at hand, after a rejected prediction
+    EXACT = "exact"          # the whole horizon linearized, the full pass (``exact_step``)
+
+
+class StopReason(StrEnum):
+    """Why a solve stopped: ``ILQRResult.reason``, and the text the MPC's reports carry."""
+
+    CONVERGED = "converged"
+    AT_OPTIMUM = "converged (no step lowered the cost; all within tolerance_abs)"   # see ``unimproved``
+    CONFIRMED = "converged (predicted, confirmed by the recycled pass)"             # tf_confirm
+    CHECKED = "converged (the recycled pass expects no decrease worth the test)"    # recycle_check
+    NO_DESCENT = "no descent step (regularization at its maximum)"
+    MAX_ITERATIONS = "max_iterations"
+
+    @property
+    def converged(self) -> bool:
+        return self not in (StopReason.NO_DESCENT, StopReason.MAX_ITERATIONS)
+
+
+@dataclass(slots=True)
+class SolveState:
+    """One solve between its iterations: what it was given, the nominal trajectory with its gains,
+    derivatives and regularization, which steps are still open to it, and its result's counts."""
+
+    problem: Problem
+    settings: SolverSettings
+    timer: PhaseTimer
+    predictor: object
+    on_backward: object
+    exact_first: int
+    result: ILQRResult
+    X: np.ndarray
+    U: np.ndarray
+    J: float
+    k: np.ndarray
+    K: np.ndarray
+    jac: Jacobians
+    reg: Regularization
+    predicting: bool           # iLQR-TF iterations are still open (``tf_max_predicted``)
+    chording: bool             # chord steps are still open: each so far was taken
+    confirming: bool = False   # the last step was a predicted stop that the recycled pass must confirm
 
 
 def evaluate(problem: Problem, X: np.ndarray, U: np.ndarray) -> float:
@@ -367,19 +433,19 @@ def exact_gains(problem: Problem, X, U, mu: float, settings: SolverSettings):
 
 
 def recycled_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularization, k, K,
-                  settings: SolverSettings, timer: PhaseTimer, confirming: bool = False) -> Step | None:
+                  settings: SolverSettings, timer: PhaseTimer, check: bool = False) -> Step | None:
     """The full backward pass on the newest derivatives of each step (``Jacobians.known``), no new
     linearization; None when there are none, the pass is not positive definite, or no step size of
     at least ``tf_min_alpha`` lowers the cost (a tiny step of a stale model must not end a solve).
-    ``confirming``: when the pass expects no decrease worth the stopping test, the plan is kept as
-    optimal (``at_optimum``) without a forward pass."""
+    ``check``: when the pass expects no decrease worth the stopping test, the plan is kept as
+    optimal (``at_optimum``, ``checked``) without a forward pass."""
     if not jac.known:
         return None
     with timer.phase("backward"):
         ok, dV1, dV2, _, _ = backward(problem, jac.A, jac.B, X, U, reg.mu, 0, k, K)
     if not ok:
         return None
-    if confirming and settings.converged(dV1 + dV2, J):
+    if check and settings.converged(dV1 + dV2, J):
         return Step(X, U, J, at_optimum=True, checked=True)
     with timer.phase("forward"):
         accepted, Xn, Un, Jn, _ = forward_pass(problem, X, U, k, K, J, settings.tf_alphas)
@@ -416,6 +482,93 @@ def tf_step(problem: Problem, jac: Jacobians, X, U, J: float, reg: Regularizatio
     return Fallback(f"no step size >= {settings.tf_min_alpha} lowered the cost with the predicted gains")
 
 
+def choose_steps(s: SolveState, it: int) -> tuple[StepKind, ...]:
+    """The steps iteration ``it`` tries, in order, until one is taken; the exact step comes last.
+
+    After ``tf_max_predicted`` predicted iterations the solve predicts no more (counted as a fallback)."""
+    settings, result = s.settings, s.result
+    if s.predicting and result.predicted_iterations >= settings.tf_max_predicted:
+        s.predicting = False
+        result.fallbacks += 1
+        result.fallback_reasons.append(f"not converged after {settings.tf_max_predicted} predicted iterations; "
+                                       "finishing with exact iLQR")
+    first = ()
+    if s.confirming:
+        first = (StepKind.CONFIRM,)
+    elif s.chording and it < settings.recycle_steps:
+        first = (StepKind.CHORD,)
+    if not (s.predicting and it >= s.exact_first):
+        return first + (StepKind.EXACT,)
+    # The recycled pass answers a rejected prediction, unless it failed a moment ago on the same derivatives
+    # (only the prompt's are newer).
+    recycled = (StepKind.RECYCLED,) if settings.tf_recycle and not first else ()
+    return first + (StepKind.PREDICTED,) + recycled + (StepKind.EXACT,)
+
+
+def take_step(s: SolveState, kind: StepKind, it: int) -> Step | None:
+    """One kind of step from the nominal trajectory, or None when it gives none; counts what the
+    result reports of it (predicted iterations, fallbacks and their reasons, recycled answers)."""
+    settings, result = s.settings, s.result
+    at = (s.problem, s.jac, s.X, s.U, s.J, s.reg, s.k, s.K)
+    if kind is StepKind.EXACT:
+        return exact_step(*at, settings, s.timer, s.on_backward)
+    if kind is StepKind.PREDICTED:
+        step = tf_step(*at, s.predictor, settings, s.timer)
+        if isinstance(step, Fallback):
+            result.fallbacks += 1
+            result.fallback_reasons.append(step.reason)
+            return None
+        result.predicted_iterations += 1
+        return step
+    if kind is StepKind.RECYCLED:
+        step = recycled_step(*at, settings, s.timer)
+        result.recycled_fallbacks += step is not None
+        return step
+    # A chord step after a taken one (recycle_check), like a predicted stop (tf_confirm), first asks the
+    # backward pass: when it expects no decrease worth the stopping test, no forward pass runs.
+    check = kind is StepKind.CONFIRM or (it > 0 and settings.recycle_check)
+    step = recycled_step(*at, settings, s.timer, check=check)
+    if kind is StepKind.CHORD:
+        s.chording = step is not None
+        result.recycled_first = result.recycled_first or (it == 0 and step is not None)
+    return step
+
+
+def confirms(s: SolveState, kind: StepKind) -> bool:
+    """A step of this kind may end the solve only after the recycled pass agrees (``tf_confirm``): a
+    predicted step may have stalled short of the optimum (the exact tail says nothing of the front)."""
+    return kind is StepKind.PREDICTED and s.settings.tf_confirm and s.jac.known
+
+
+def stop_reason(s: SolveState, kind: StepKind, step: Step | None) -> StopReason | None:
+    """Why the solve ends with this iteration's step (taken by ``kind``, None when none was); None: it goes on."""
+    if step is None:
+        return StopReason.NO_DESCENT if s.reg.at_max else None
+    if step.checked:
+        return StopReason.CONFIRMED if kind is StepKind.CONFIRM else StopReason.CHECKED
+    if confirms(s, kind):
+        return None
+    if step.at_optimum:
+        return StopReason.AT_OPTIMUM
+    if s.settings.converged(s.J - step.J, step.J) and step.tail_converged:
+        return StopReason.CONVERGED
+    return None
+
+
+def advance(s: SolveState, kind: StepKind, step: Step | None) -> None:
+    """The state the next iteration starts from: the step taken, or without one a raised ``mu``.
+
+    A step that ends the solve at the optimum or on a check is the plan itself (``Step(X, U, J)``)."""
+    if step is None:
+        s.reg.increase()
+        s.confirming = False
+        return
+    s.confirming = confirms(s, kind) and s.settings.converged(s.J - step.J, step.J) and step.tail_converged
+    s.X, s.U, s.J = step.X, step.U, step.J
+    s.jac.invalidate()
+    s.reg.decrease()
+
+
 def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSettings,
           predictor=None, on_backward=None, exact_first: int = 0, prior=None,
           recycled_first: bool = False, on_iteration=None, X0=None) -> ILQRResult:
@@ -432,91 +585,37 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
     the states iLQR-TF visits with ``exact_gains`` there); it must leave them unchanged.
 
     ``prior``: (A, B) of an earlier solve for this horizon (``ILQRResult.jacobians.shifted``), which
-    ``recycled_step`` may use after a rejected prediction, and, with ``recycled_first``, as the
-    solve's first iteration(s) (either solver; ``settings.recycle_steps`` of them at most). Otherwise
+    the recycled step may use after a rejected prediction, and, with ``recycled_first``, the chord
+    steps that begin the solve (either solver; ``settings.recycle_steps`` of them at most). Otherwise
     exact iLQR never uses it.
 
     ``X0``: the rollout of U0 from x0, when the caller already has it.
     """
     T, m = U0.shape
-    n = x0.shape[0]
     timer = PhaseTimer()
     with timer.phase("forward"):
         U = np.ascontiguousarray(U0, dtype=np.float64).copy()
         X = problem.model.rollout(x0, U) if X0 is None else np.array(X0, dtype=np.float64)
         J = evaluate(problem, X, U)
-    use_tf = predictor is not None and settings.solver == "ilqr_tf"
-    jac = Jacobians(problem.model, T, prior if use_tf or recycled_first else None)
-    k, K = np.zeros((T, m)), np.zeros((T, m, n))
-    reg = Regularization(settings)
-    result = ILQRResult(X, U, k, K, J, J, 0, False, "max_iterations", timings_ms=timer.ms, jacobians=jac)
-
-    confirm = False       # a predicted step passed the stopping test: the recycled pass must agree
-    recycling = recycled_first   # the solve's first steps run on the prior, until one is not taken
+    predicting = predictor is not None and settings.solver == "ilqr_tf"
+    jac = Jacobians(problem.model, T, prior if predicting or recycled_first else None)
+    k, K = np.zeros((T, m)), np.zeros((T, m, x0.shape[0]))
+    result = ILQRResult(X, U, k, K, J, J, 0, False, StopReason.MAX_ITERATIONS, timings_ms=timer.ms, jacobians=jac)
+    s = SolveState(problem, settings, timer, predictor, on_backward, exact_first, result, X, U, J, k, K, jac,
+                   Regularization(settings), predicting, chording=recycled_first)
     for it in range(settings.max_iterations):
-        result.iterations = it + 1
-        if use_tf and result.predicted_iterations >= settings.tf_max_predicted:
-            use_tf = False
-            result.fallbacks += 1
-            result.fallback_reasons.append(f"not converged after {settings.tf_max_predicted} predicted iterations; "
-                                           "finishing with exact iLQR")
         if on_iteration is not None:
-            on_iteration(problem, X, U, reg.mu)
-        predicted_now = use_tf and it >= exact_first
-        step, predicted, recycled_failed = None, False, False
-        chord = recycling and it < settings.recycle_steps
-        if chord or confirm:
-            # A chord step after a taken one (recycle_check), like a predicted stop (tf_confirm), first asks
-            # the backward pass: when it expects no decrease worth the stopping test, no forward pass runs.
-            check = confirm or (chord and it > 0 and settings.recycle_check)
-            step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer, confirming=check)
-            result.recycled_first = result.recycled_first or (it == 0 and step is not None)
-            recycling = recycling and step is not None
-            recycled_failed = step is None
-            if step is not None and step.checked:
-                # A check, not an iteration: no step was taken (its backward pass is in the solve's time).
-                result.iterations = it
-                result.converged, result.reason = True, ("converged (predicted, confirmed by the recycled pass)"
-                                                         if confirm else "converged (the recycled pass expects "
-                                                         "no decrease worth the test)")
+            on_iteration(problem, s.X, s.U, s.reg.mu)
+        for kind in choose_steps(s, it):
+            step = take_step(s, kind, it)
+            if step is not None:
                 break
-            confirm = False
-        if step is None and predicted_now:
-            step = tf_step(problem, jac, X, U, J, reg, k, K, predictor, settings, timer)
-            if isinstance(step, Fallback):
-                result.fallbacks += 1
-                result.fallback_reasons.append(step.reason)
-                # The same pass failed a moment ago on the same derivatives (only the prompt's are newer).
-                step = recycled_step(problem, jac, X, U, J, reg, k, K, settings, timer) \
-                    if settings.tf_recycle and not recycled_failed else None
-                result.recycled_steps += step is not None
-            else:
-                result.predicted_iterations += 1
-                predicted = True
-        if step is None:
-            step = exact_step(problem, jac, X, U, J, reg, k, K, settings, timer, on_backward)
-        if step is None:
-            if reg.at_max:
-                result.reason = "no descent step (regularization at its maximum)"
-                break
-            reg.increase()
-            continue
-        # A predicted step that would end the solve may have stalled short of the optimum (the exact
-        # tail says nothing of the front): with tf_confirm the full pass on the derivatives at hand
-        # decides, nothing linearized (a forward pass only if it expects more decrease).
-        confirm = predicted and settings.tf_confirm and jac.known
-        if step.at_optimum and not confirm:
-            result.converged, result.reason = True, "converged (no step lowered the cost; all within tolerance_abs)"
+        reason = stop_reason(s, kind, step)
+        advance(s, kind, step)
+        # A check that ends the solve (no step was taken; its backward pass is in the solve's time) is no iteration.
+        result.iterations = it if step is not None and step.checked else it + 1
+        if reason is not None:
+            result.reason, result.converged = reason, reason.converged
             break
-        dJ = J - step.J
-        X, U, J = step.X, step.U, step.J
-        jac.invalidate()
-        reg.decrease()
-        if not (settings.converged(dJ, J) and step.tail_converged):
-            confirm = False
-        elif not confirm:
-            result.converged, result.reason = True, "converged"
-            break
-
-    result.X, result.U, result.k, result.K, result.cost = X, U, k, K, J
+    result.X, result.U, result.k, result.K, result.cost = s.X, s.U, k, K, s.J
     return result

@@ -43,10 +43,10 @@ class SolveReport:
     cost: float
     iterations: int
     converged: bool
-    reason: str
+    reason: ilqr.StopReason
     solver: str
     fallbacks: int
-    recycled_steps: int
+    recycled_fallbacks: int     # rejected predictions the recycled step answered (no exact iteration)
     recycled_first: bool
     lqr_start: bool       # the solve started from the LQR plan, not from the warm start
     predicted_iterations: int
@@ -174,7 +174,7 @@ class MPCController:
         return SolveReport(
             u=res.U[0].copy(), X=res.X, U=res.U, Xref=Xref, cost=float(res.cost), iterations=res.iterations,
             converged=res.converged, reason=res.reason, solver="ilqr_tf" if predictor is not None else "ilqr",
-            fallbacks=res.fallbacks, recycled_steps=res.recycled_steps, recycled_first=res.recycled_first,
+            fallbacks=res.fallbacks, recycled_fallbacks=res.recycled_fallbacks, recycled_first=res.recycled_first,
             lqr_start=lqr_start,
             predicted_iterations=res.predicted_iterations,
             fallback_reasons=res.fallback_reasons, timings_ms=dict(res.timings_ms), solve_ms=solve_ms,

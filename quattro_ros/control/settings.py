@@ -53,10 +53,11 @@ class SolverSettings:
     For either solver: with costly derivatives (MuJoCo finite differences) consecutive MPC
     problems differ little, and a solve that recycles costs one backward and one forward pass.
     ``recycle_steps``: how many iterations of a recycling solve may run on those derivatives
-    (a chord method: each a full backward pass on the same derivatives along the new
-    trajectory, and a forward pass); the first that is not taken, or the ``recycle_steps``-th,
-    hands over to the solver's usual iteration. A second recycled step is what a solve whose
-    first step fell just short of the stopping test needs, at a fraction of a linearization.
+    (chord steps, ``ilqr.StepKind.CHORD``: each a full backward pass on the same derivatives
+    along the new trajectory, and a forward pass); the first that is not taken, or the
+    ``recycle_steps``-th, hands over to the solver's usual iteration. A second chord step is what
+    a solve whose first step fell just short of the stopping test needs, at a fraction of a
+    linearization.
     ``recycle_check``: each of those steps after the first begins with its backward pass alone, and
     when that pass expects no decrease worth the stopping test the solve ends there, without the
     forward pass (the line search would find nothing worth a step; it is most of a chord step's time).

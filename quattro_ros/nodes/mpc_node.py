@@ -352,7 +352,7 @@ class MpcNode:
         self.last = report
         self.stats["solves"] += 1
         self.stats["fallbacks"] += report.fallbacks
-        self.stats["recycled_steps"] += report.recycled_steps
+        self.stats["recycled_steps"] += report.recycled_fallbacks    # its published name, read by the benches
         self.stats["recycled_first"] += report.recycled_first
         self.stats["lqr_starts"] += report.lqr_start
         self.stats["predicted_iterations"] += report.predicted_iterations

@@ -8,7 +8,7 @@ from quattro_ros.bench import mujoco_tf
 
 
 def record(ms):
-    return SimpleNamespace(solve_ms=ms, iterations=1, timings_ms={"forward": ms}, fallbacks=0, recycled_steps=0,
+    return SimpleNamespace(solve_ms=ms, iterations=1, timings_ms={"forward": ms}, fallbacks=0, recycled_fallbacks=0,
                            recycled_first=False, predicted_iterations=0, refresh=False, fallback_reasons=[])
 
 

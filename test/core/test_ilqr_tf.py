@@ -1,11 +1,13 @@
 """iLQR-TF in the solver: exact when the predictor is exact, and safe when it is not."""
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from quattro_ros.control import MPCController, PredictorError, Problem, SolverSettings, gains_to_tokens, solve
-from quattro_ros.control.ilqr import Fallback, Jacobians, PhaseTimer, Regularization, backward, tf_step
+from quattro_ros.control.ilqr import (Fallback, Jacobians, PhaseTimer, Regularization, StepKind, backward,
+                                      choose_steps, tf_step)
 from quattro_ros.systems import QuadraticCost, get_system, make_model
 
 
@@ -51,6 +53,36 @@ class BrokenPredictor:
         raise AssertionError(self.mode)
 
 
+CHORD, CONFIRM, PREDICTED, RECYCLED, EXACT = (StepKind.CHORD, StepKind.CONFIRM, StepKind.PREDICTED,
+                                             StepKind.RECYCLED, StepKind.EXACT)
+
+
+@pytest.mark.parametrize("state, it, expected", [
+    ({}, 0, (EXACT,)),
+    ({"chording": True}, 1, (CHORD, EXACT)),
+    ({"chording": True}, 2, (EXACT,)),                                # recycle_steps=2 chord steps at most
+    ({"predicting": True}, 0, (PREDICTED, RECYCLED, EXACT)),
+    ({"predicting": True, "tf_recycle": False}, 0, (PREDICTED, EXACT)),
+    ({"predicting": True, "exact_first": 1}, 0, (EXACT,)),
+    ({"predicting": True, "chording": True}, 0, (CHORD, PREDICTED, EXACT)),   # no second pass on those derivatives
+    ({"predicting": True, "confirming": True, "chording": True}, 1, (CONFIRM, PREDICTED, EXACT)),
+    ({"predicting": True, "predicted_iterations": 3}, 3, (EXACT,)),   # tf_max_predicted=3: finish exact
+])
+def test_choose_steps_orders_the_kinds_of_step(state, it, expected):
+    state = dict(state)
+    settings = SolverSettings(solver="ilqr_tf", recycle_steps=2, tf_max_predicted=3,
+                              tf_recycle=state.pop("tf_recycle", True))
+    result = SimpleNamespace(predicted_iterations=state.pop("predicted_iterations", 0), fallbacks=0,
+                             fallback_reasons=[])
+    s = SimpleNamespace(**{"settings": settings, "result": result, "predicting": False, "chording": False,
+                           "confirming": False, "exact_first": 0, **state})
+    assert choose_steps(s, it) == expected
+    if result.predicted_iterations >= settings.tf_max_predicted:     # counted as a fallback, with its reason
+        assert not s.predicting and result.fallbacks == 1 and "finishing with exact" in result.fallback_reasons[0]
+    else:
+        assert result.fallbacks == 0
+
+
 def cartpole_problem(T=30):
     system = get_system("cartpole")
     model = make_model(system)
@@ -81,7 +113,7 @@ def test_failing_predictions_fall_back_to_the_exact_pass(mode):
                               tf_recycle=False)
     exact = solve(prob, x0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
     res = solve(prob, x0, np.zeros((30, 1)), settings, BrokenPredictor(mode, 30, 5, 5))
-    assert res.fallbacks == res.iterations and res.predicted_iterations == 0 and res.recycled_steps == 0
+    assert res.fallbacks == res.iterations and res.predicted_iterations == 0 and res.recycled_fallbacks == 0
     assert len(res.fallback_reasons) == res.fallbacks
     # With every iteration on the exact pass, the result is exact iLQR's.
     np.testing.assert_allclose(res.U, exact.U, rtol=1e-9, atol=1e-12)
@@ -274,7 +306,7 @@ def test_a_rejected_prediction_is_answered_by_recycled_derivatives_without_linea
     first_exact = solve(prob, X0, np.zeros((30, 1)), settings.replace(solver="ilqr"))
     prior = first_exact.jacobians.shifted(0)               # linearized along the same initial rollout
     res = solve(counted, X0, np.zeros((30, 1)), settings, BrokenPredictor("raise", 30, 5, 5), prior=prior)
-    assert (res.fallbacks, res.recycled_steps, res.predicted_iterations) == (1, 1, 0)
+    assert (res.fallbacks, res.recycled_fallbacks, res.predicted_iterations) == (1, 1, 0)
     assert counted.model.linearized == 5
     np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)
 
@@ -289,7 +321,7 @@ def test_the_exact_pass_answers_when_recycling_cannot(case):
     if case == "recycling off":
         settings = settings.replace(tf_recycle=False)
     res = solve(counted, X0, np.zeros((30, 1)), settings, BrokenPredictor("raise", 30, 5, 5), prior=prior)
-    assert (res.fallbacks, res.recycled_steps) == (1, 0)
+    assert (res.fallbacks, res.recycled_fallbacks) == (1, 0)
     assert counted.model.linearized == 30                  # the prompt, then the 25 steps still missing
     np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)
 
@@ -300,7 +332,7 @@ def test_exact_ilqr_never_uses_a_prior():
     first_exact = solve(prob, X0, np.zeros((30, 1)), settings)
     A, B = first_exact.jacobians.shifted(0)
     res = solve(counted, X0, np.zeros((30, 1)), settings, prior=(A, -B))
-    assert counted.model.linearized == 30 and res.recycled_steps == 0
+    assert counted.model.linearized == 30 and res.recycled_fallbacks == 0
     np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)
 
 
@@ -311,14 +343,14 @@ def test_the_mpc_recycles_the_last_solves_derivatives_shifted_and_forgets_them_o
                         predictor=BrokenPredictor("raise", 30, 5, 5))
     first = mpc.solve(X0, 0.0)
     # Every prediction fails. The first iteration has nothing to recycle: the whole horizon is linearized.
-    assert first.fallbacks == first.iterations and first.recycled_steps < first.fallbacks
+    assert first.fallbacks == first.iterations and first.recycled_fallbacks < first.fallbacks
     model.linearized = 0
     second = mpc.solve(first.X[1], system.dt)
     # The last solve's derivatives, shifted by one step, answer the first rejected prediction.
-    assert second.recycled_steps >= 1 and model.linearized < 30 * second.iterations
+    assert second.recycled_fallbacks >= 1 and model.linearized < 30 * second.iterations
     mpc.reset()                                                # the plant jumped: nothing to recycle
     third = mpc.solve(X0, 0.0)
-    assert third.recycled_steps == first.recycled_steps
+    assert third.recycled_fallbacks == first.recycled_fallbacks
     np.testing.assert_allclose(third.U, first.U, rtol=1e-12, atol=1e-12)
 
 
@@ -423,7 +455,7 @@ def test_a_rejected_prediction_after_a_failed_chord_step_linearizes_without_retr
     A, B = first_exact.jacobians.shifted(0)
     res = solve(counted, X0, np.zeros((30, 1)), settings, BrokenPredictor("raise", 30, 5, 5), prior=(A, -B),
                 recycled_first=True)
-    assert not res.recycled_first and (res.fallbacks, res.recycled_steps) == (1, 0)
+    assert not res.recycled_first and (res.fallbacks, res.recycled_fallbacks) == (1, 0)
     assert counted.model.linearized == 30
     assert counted.model.rollouts == len(settings.tf_alphas) + exact_rollouts   # the chord step's, then the exact one's
     np.testing.assert_allclose(res.U, first_exact.U, rtol=1e-9, atol=1e-12)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from quattro_ros.control import MPCController, Problem, SolverSettings, solve
+from quattro_ros.control.ilqr import StopReason
 from quattro_ros.systems import get_system, make_model
 from quattro_ros.tools.collect import cartpole_grid_starts, quadrotor_lhs_starts
 
@@ -41,7 +42,8 @@ def run(system_name: str, start: int, solves: int, model: str | None = None, **s
     x, out = bench_start(system_name, start), []
     for i in range(solves):
         r = mpc.solve(x, i * system.dt)
-        out.append((r.iterations, repr(r.cost), r.reason, r.fallbacks, r.recycled_steps, r.recycled_first,
+        assert isinstance(r.reason, StopReason) and r.converged == r.reason.converged
+        out.append((r.iterations, repr(r.cost), r.reason, r.fallbacks, r.recycled_fallbacks, r.recycled_first,
                     r.predicted_iterations))
         x = plant.step(x, r.u) + (KICK if i % 3 == 2 else 0.0)
     return out
