@@ -19,5 +19,6 @@ success: {residual: 0.01, hold_s: 1.0}
 duration: 3.0
 path_site: tips_arm
 # Forward differences and one recycled step per solve (the last solve's derivatives, shifted): most
-# solves linearize nothing.
-mpc: {fd_scheme: forward, recycle_every: 1, recycle_steps: 2}
+# solves linearize nothing. A solve stops after the iteration that would overrun 25 ms of the 40 ms
+# period (its first iteration always runs): the reach's first solves take 5-7 iterations.
+mpc: {fd_scheme: forward, recycle_every: 1, recycle_steps: 2, time_budget_ms: 25}

@@ -265,10 +265,11 @@ class StopReason(StrEnum):
     CHECKED = "converged (the recycled pass expects no decrease worth the test)"    # recycle_check
     NO_DESCENT = "no descent step (regularization at its maximum)"
     MAX_ITERATIONS = "max_iterations"
+    TIME_BUDGET = "time_budget_ms (the next iteration would end after it)"
 
     @property
     def converged(self) -> bool:
-        return self not in (StopReason.NO_DESCENT, StopReason.MAX_ITERATIONS)
+        return self not in (StopReason.NO_DESCENT, StopReason.MAX_ITERATIONS, StopReason.TIME_BUDGET)
 
 
 @dataclass(slots=True)
@@ -569,6 +570,11 @@ def advance(s: SolveState, kind: StepKind, step: Step | None) -> None:
     s.reg.decrease()
 
 
+def over_budget(budget_ms: float, elapsed_s: float, iterations: int) -> bool:
+    """Would one more iteration, at the mean pace of the ``iterations`` so far, end after ``budget_ms``?"""
+    return budget_ms > 0 and elapsed_s * 1e3 * (iterations + 1) / iterations > budget_ms
+
+
 def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSettings,
           predictor=None, on_backward=None, exact_first: int = 0, prior=None,
           recycled_first: bool = False, on_iteration=None, X0=None) -> ILQRResult:
@@ -592,6 +598,7 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
     ``X0``: the rollout of U0 from x0, when the caller already has it.
     """
     T, m = U0.shape
+    started = time.perf_counter()
     timer = PhaseTimer()
     with timer.phase("forward"):
         U = np.ascontiguousarray(U0, dtype=np.float64).copy()
@@ -604,6 +611,9 @@ def solve(problem: Problem, x0: np.ndarray, U0: np.ndarray, settings: SolverSett
     s = SolveState(problem, settings, timer, predictor, on_backward, exact_first, result, X, U, J, k, K, jac,
                    Regularization(settings), predicting, chording=recycled_first)
     for it in range(settings.max_iterations):
+        if it and over_budget(settings.time_budget_ms, time.perf_counter() - started, it):
+            result.reason = StopReason.TIME_BUDGET
+            break
         if on_iteration is not None:
             on_iteration(problem, s.X, s.U, s.reg.mu)
         for kind in choose_steps(s, it):

@@ -68,6 +68,10 @@ class SolverSettings:
     ``tf_refresh_every`` repairs later, at the price of exact solves).
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
     the exact backward pass runs for that iteration (0 disables the budget).
+    ``time_budget_ms`` bounds a solve in wall time, as a real-time controller must: after
+    the first iteration (which always runs), the next one starts only if, at the mean pace of
+    those so far, it would end within the budget (0 = no budget: ``max_iterations`` alone).
+    A solve that stops there answers with its best plan so far; the next solve goes on from it.
     """
 
     horizon: int = 30
@@ -82,6 +86,7 @@ class SolverSettings:
     mu_factor: float = 10.0
     line_search_steps: int = 10
     predictor_budget_ms: float = 0.0
+    time_budget_ms: float = 0.0
     terminal_cost: str = "lqr"
     tf_min_alpha: float = 0.25
     tf_max_predicted: int = 3
@@ -128,8 +133,9 @@ class SolverSettings:
             raise InputError(f"line_search_steps must be in [1, 30], got {self.line_search_steps!r}")
         if not (0 < self.mu_min <= self.mu_init <= self.mu_max and self.mu_factor > 1):
             raise InputError("regularization needs 0 < mu_min <= mu_init <= mu_max and mu_factor > 1")
-        if self.predictor_budget_ms < 0:
-            raise InputError(f"predictor_budget_ms must be >= 0, got {self.predictor_budget_ms!r}")
+        for name in ("predictor_budget_ms", "time_budget_ms"):
+            if not getattr(self, name) >= 0:
+                raise InputError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("tf_recycle", "tf_confirm", "recycle_check"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}")

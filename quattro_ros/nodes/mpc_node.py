@@ -76,6 +76,8 @@ PARAMETERS = (
           value_range=(1e-12, 1.0)),
     Param("predictor_budget_ms", _SOLVER.predictor_budget_ms, "discard predictions slower than this (0 = no budget)",
           value_range=(0.0, 1e6)),
+    Param("time_budget_ms", _SOLVER.time_budget_ms, "wall ms a solve may take: after its first iteration the next "
+          "runs only if it would end within this, at the pace so far (0 = no budget)", value_range=(0.0, 1e6)),
     Param("tf_refresh_every", _SOLVER.tf_refresh_every, "iLQR-TF: every N-th solve is an exact refresh (0 = never)",
           value_range=(0, 1000000, 1)),
     Param("tf_refresh_iterations", _SOLVER.tf_refresh_iterations,
@@ -106,7 +108,7 @@ PARAMETERS = (
 )
 
 # The parameters that are SolverSettings fields of the same name (settable while running).
-SOLVER_PARAMETERS = ("max_iterations", "tolerance", "predictor_budget_ms", "tf_refresh_every", "tf_refresh_iterations",
+SOLVER_PARAMETERS = ("max_iterations", "tolerance", "predictor_budget_ms", "time_budget_ms", "tf_refresh_every", "tf_refresh_iterations",
                      "tf_recycle", "recycle_every", "recycle_steps", "recycle_check", "tf_confirm")
 DIAGNOSTIC_WINDOW = 1000      # solves the diagnostics' percentiles are over
 # More than this share of the window's solves over the control period is a warning: in realtime those answers

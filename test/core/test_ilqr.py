@@ -121,6 +121,29 @@ def test_solver_lowers_cost_monotonically_and_converges():
     assert set(res.timings_ms) == {"linearize", "backward", "predict", "forward"}
 
 
+def test_a_time_budget_ends_the_solve_after_the_iteration_that_fits():
+    system = get_system("cartpole")
+    prob = problem_for(system, 30)
+    x0, U0 = np.array([0.2, 0.0, 0.3, 0.0]), np.zeros((30, 1))
+    free = solve(prob, x0, U0, SolverSettings(max_iterations=50))
+    assert free.iterations > 2
+    # A budget below one iteration's time: the first iteration runs, no second starts.
+    tight = solve(prob, x0, U0, SolverSettings(max_iterations=50, time_budget_ms=1e-6))
+    assert (tight.iterations, tight.reason, tight.converged) == (1, "time_budget_ms (the next iteration would end "
+                                                                    "after it)", False)
+    assert tight.cost < tight.initial_cost
+    # A generous budget changes nothing.
+    loose = solve(prob, x0, U0, SolverSettings(max_iterations=50, time_budget_ms=1e6))
+    assert (loose.iterations, loose.cost, loose.reason) == (free.iterations, free.cost, free.reason)
+
+
+def test_over_budget_extrapolates_the_pace_so_far():
+    from quattro_ros.control.ilqr import over_budget
+    assert not over_budget(0.0, 10.0, 1)                 # no budget
+    assert over_budget(10.0, 0.006, 1)                   # 6 ms for one: a second would end at 12 ms
+    assert not over_budget(10.0, 0.006, 2)               # 6 ms for two: a third would end at 9 ms
+
+
 def test_control_limits_are_respected():
     system = get_system("quadrotor")
     prob = problem_for(system, 50)
@@ -160,7 +183,8 @@ def test_mpc_warm_start_shifts_the_plan():
                                           ({"solver": "magic"}, "solver must be one of ilqr, ilqr_tf"),
                                           ({"max_iterations": 0}, "max_iterations must be"),
                                           ({"tolerance": -1.0}, "tolerance must be > 0"),
-                                          ({"terminal_cost": "big"}, "terminal_cost must be one of")])
+                                          ({"terminal_cost": "big"}, "terminal_cost must be one of"),
+                                          ({"time_budget_ms": -1.0}, "time_budget_ms must be >= 0")])
 def test_bad_settings_are_refused_with_the_reason(kwargs, match):
     with pytest.raises(InputError, match=match):
         SolverSettings(**kwargs)
