@@ -7,6 +7,7 @@ launch = pytest.importorskip("launch", reason="ROS 2's launch packages are not o
 pytest.importorskip("launch_ros", reason="ROS 2's launch_ros is not on the path (source a ROS 2 setup)")
 
 from launch.actions import OpaqueFunction, RegisterEventHandler  # noqa: E402
+from launch.events.process import ProcessExited  # noqa: E402
 
 from quattro_ros.launch_description import task_launch_description  # noqa: E402
 
@@ -41,8 +42,12 @@ def test_duration_is_a_number_and_the_launch_ends_with_the_plant():
     assert "robots/double_pendulum.yaml" in sim["system"]
     blender = _parameters(nodes["blender_node"])
     assert blender["mpc_wait"] == 0.5 and isinstance(blender["mpc_wait"], float)
-    handlers = [a for a in actions if isinstance(a, RegisterEventHandler)]
-    assert len(handlers) == 1 and handlers[0].event_handler._OnActionEventBase__target_action is nodes["sim_node"]
+    (handler,) = [a.event_handler for a in actions if isinstance(a, RegisterEventHandler)]
+
+    def exited(node):
+        return ProcessExited(action=node, name=node.node_executable, cmd=[], cwd=None, env=None, pid=1, returncode=0)
+    assert handler.matches(exited(nodes["sim_node"]))
+    assert not handler.matches(exited(nodes["mpc_node"]))
 
 
 def test_an_argument_left_empty_is_not_passed():
