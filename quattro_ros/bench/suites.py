@@ -11,6 +11,8 @@ Suites:
   mpc         end-to-end MPC solve time of the paper's scenarios (cart-pole 15 s, quadrotor
               10 s / 500 solves), per solver and derivative provider
   robots      robots from their MJCF and a task file (``bench/robots.py``)
+  chain       n-link chains of growing size: exact iLQR, chord steps and iLQR-TF, time per iteration
+              against nv (``bench/chain.py``)
   generic     each built-in system (MuJoCo derivatives) beside its task file robots/<system>_mjcf.yaml
               in lockstep closed loops: the same cost (1 %) and time per iteration (10 %)
   dds_latency the DDS middleware's state -> command round trip, idle and busy (``bench/dds_latency.py``)
@@ -30,7 +32,7 @@ from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line,
 from quattro_ros.assembly.factory import is_task, make_mpc, resolve_system
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots",
-          "generic", "dds_latency")
+          "chain", "generic", "dds_latency")
 TASK_SUITES = ("iteration", "robots")     # the suites that take task files in --systems
 
 
@@ -248,6 +250,14 @@ def configure(p):
                    help="faults suite: runs per middleware of the by-hand case (the README's three ros2 run lines, "
                         "blender stale_timeout 0.1 s, both cores busy, the MPC killed in its first seconds)")
     p.add_argument("--minutes", type=float, default=30.0, help="soak suite: minutes per middleware")
+    from quattro_ros.bench.chain import COLLECT_STARTS, LINKS, TRAIN_MINUTES
+    p.add_argument("--links", type=int, nargs="+", default=None,
+                   help=f"chain suite: the chains' link counts (default {' '.join(map(str, LINKS))})")
+    p.add_argument("--collect-starts", type=int, default=COLLECT_STARTS,
+                   help="chain suite: starts of the data set of a chain that has no model yet")
+    p.add_argument("--train-minutes", type=float, default=TRAIN_MINUTES,
+                   help="chain suite: training time of a chain that has no model yet")
+    p.add_argument("--retrain", action="store_true", help="chain suite: collect and train every chain's model anew")
     p.add_argument("--out-dir", default="bench_results")
     p.add_argument("--no-markdown", action="store_true", help="do not touch BENCHMARKS.md")
 
