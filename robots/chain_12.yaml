@@ -1,6 +1,7 @@
 # Written by sim_bridge/chain_mjcf.py: a 12-link chain swings from hanging down to an arc
 # (every hinge at 1.2/12 rad) and holds it. Exact iLQR linearizes every solve (forward
-# differences, 24 + 12 steps per time step); `quattro bench chain` adds chord steps and iLQR-TF.
+# differences: 24 + 12 perturbed plan steps per plan step); `quattro bench chain` adds chord
+# steps and iLQR-TF.
 mjcf: chain_12.xml
 goal: {qpos: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]}
 start: {qpos: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]}

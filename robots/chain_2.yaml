@@ -1,6 +1,7 @@
 # Written by sim_bridge/chain_mjcf.py: a 2-link chain swings from hanging down to an arc
 # (every hinge at 1.2/2 rad) and holds it. Exact iLQR linearizes every solve (forward
-# differences, 4 + 2 steps per time step); `quattro bench chain` adds chord steps and iLQR-TF.
+# differences: 4 + 2 perturbed plan steps per plan step); `quattro bench chain` adds chord
+# steps and iLQR-TF.
 mjcf: chain_2.xml
 goal: {qpos: [0.6, 0.6]}
 start: {qpos: [0, 0]}

@@ -1,6 +1,7 @@
 # Written by sim_bridge/chain_mjcf.py: a 4-link chain swings from hanging down to an arc
 # (every hinge at 1.2/4 rad) and holds it. Exact iLQR linearizes every solve (forward
-# differences, 8 + 4 steps per time step); `quattro bench chain` adds chord steps and iLQR-TF.
+# differences: 8 + 4 perturbed plan steps per plan step); `quattro bench chain` adds chord
+# steps and iLQR-TF.
 mjcf: chain_4.xml
 goal: {qpos: [0.3, 0.3, 0.3, 0.3]}
 start: {qpos: [0, 0, 0, 0]}

@@ -1,6 +1,7 @@
 # Written by sim_bridge/chain_mjcf.py: a 8-link chain swings from hanging down to an arc
 # (every hinge at 1.2/8 rad) and holds it. Exact iLQR linearizes every solve (forward
-# differences, 16 + 8 steps per time step); `quattro bench chain` adds chord steps and iLQR-TF.
+# differences: 16 + 8 perturbed plan steps per plan step); `quattro bench chain` adds chord
+# steps and iLQR-TF.
 mjcf: chain_8.xml
 goal: {qpos: [0.15, 0.15, 0.15, 0.15, 0.15, 0.15, 0.15, 0.15]}
 start: {qpos: [0, 0, 0, 0, 0, 0, 0, 0]}

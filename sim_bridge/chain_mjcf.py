@@ -9,7 +9,7 @@ whatever ``n``) and holds it there. Each motor takes a control in [-1, 1] and it
 the goal's holding controls are inside the range for every ``n`` and one control weight fits all
 motors. Contacts are off (a chain's links only touch when it folds).
 
-``python -m sim_bridge.chain_mjcf --links 2 4 8 12 --out robots`` writes ``chain_<n>.xml`` and
+``python -m sim_bridge.chain_mjcf --links 2 4 8 12 16 --out robots`` writes ``chain_<n>.xml`` and
 ``chain_<n>.yaml``; the bytes depend on ``n`` alone, so a model card's task fingerprint stays valid
 when the files are written again.
 """
@@ -81,7 +81,8 @@ def chain_task(n: int) -> str:
     start = ", ".join("0" for _ in range(n))
     return (f"# Written by sim_bridge/chain_mjcf.py: a {n}-link chain swings from hanging down to an arc\n"
             f"# (every hinge at {ARC:g}/{n} rad) and holds it. Exact iLQR linearizes every solve (forward\n"
-            f"# differences, {2 * n} + {n} steps per time step); `quattro bench chain` adds chord steps and iLQR-TF.\n"
+            f"# differences: {2 * n} + {n} perturbed plan steps per plan step); `quattro bench chain` adds chord\n"
+            f"# steps and iLQR-TF.\n"
             f"mjcf: chain_{n}.xml\n"
             f"goal: {{qpos: [{goal}]}}\n"
             f"start: {{qpos: [{start}]}}\n"

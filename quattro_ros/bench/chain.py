@@ -1,17 +1,17 @@
-"""``quattro bench chain --links 2 4 8 12``: where learned gains start to pay, on a family of robots of
+"""``quattro bench chain --links 2 4 8 12 16``: where learned gains start to pay, on a family of robots of
 growing size (``sim_bridge.chain_mjcf``: an n-link hanging chain, ``nq = nv = nu = n``).
 
 MuJoCo's forward differences cost ``2 nv + nu`` perturbed steps per plan step, so exact iLQR's
-linearization grows as ``nv^2`` per iteration while iLQR-TF linearizes only its prompt's steps and
-pays one inference instead of most of the backward pass. For each n the suite takes the task
+linearization grows at least as ``nv^2`` per iteration while iLQR-TF linearizes only its prompt's
+steps and pays one inference instead of most of the backward pass. For each n the suite takes the task
 ``robots/chain_<n>.yaml`` (written by the generator when missing), the model ``models/chain_<n>``
 trained for it (when missing, or trained for another task, or with ``--retrain``: ``quattro collect``
 then ``quattro train`` with a small budget, ``--collect-starts`` and ``--train-minutes``), and runs the
 robots suite's closed loops (``bench.robots``): exact iLQR with the task's settings (a full
 linearization every iteration), exact iLQR with chord steps and iLQR-TF, from the same held-out
-starts, taking turns start by start. Reported per n: time per iteration and its phases, closed-loop
-cost, and the figure ``docs/bench/chain_per_iteration.png`` (time per iteration against nv).
-"""
+starts (``--starts``, default 4), taking turns start by start. Reported per n: time per iteration
+and its phases, closed-loop cost, and the figure ``docs/bench/chain_per_iteration.png`` (time per
+iteration against nv)."""
 from __future__ import annotations
 
 import json
@@ -21,7 +21,7 @@ from pathlib import Path
 from quattro_ros.bench.benchmarks_md import stamp_end, stamp_start, table
 from quattro_ros.bench.robots import closed_loops, configurations, held_out_starts
 
-LINKS = (2, 4, 8, 12)
+LINKS = (2, 4, 8, 12, 16)
 FIGURE = Path("docs/bench/chain_per_iteration.png")
 # The data set and the network: the double pendulum's shape (models/double_pendulum), one torch
 # thread (two threads on the shared two cores train several times slower than one).
@@ -34,12 +34,13 @@ PHASES = ("linearize", "backward", "predict", "forward")
 
 
 def chain_task(n: int) -> Path:
-    """``robots/chain_<n>.yaml``, written (with its MJCF) by the generator when missing."""
-    from quattro_ros.paths import data_dir
+    """``robots/chain_<n>.yaml``, written (with its MJCF) by the generator when missing; relative to the
+    working directory when inside it (the model cards record it as given)."""
+    from quattro_ros.paths import data_dir, shown_path
     from sim_bridge.chain_mjcf import write_chain
     robots = data_dir("robots")
     task = robots / f"chain_{n}.yaml"
-    return task if task.is_file() else write_chain(n, robots)
+    return Path(shown_path(task if task.is_file() else write_chain(n, robots)))
 
 
 def trained_for(path: Path, system) -> bool:
@@ -101,15 +102,16 @@ def plot(results: list, path: Path) -> None:
 
 def run_suite(args) -> dict:
     from quattro_ros.assembly.factory import default_model_path, resolve_system
+    from quattro_ros.paths import shown_path
 
     links = args.links or list(LINKS)
-    starts_per_n = args.starts or 3
+    starts_per_n = args.starts or 4
     cache = Path(".cache/chain")        # the data sets (git ignores .cache/); the models go to models/
     results = []
     for n in links:
         task = chain_task(n)
         system = resolve_system(task)
-        model = default_model_path(system.name)
+        model = Path(shown_path(default_model_path(system.name)))
         trained = args.retrain or not trained_for(model, system)
         if trained:
             train_model(n, task, model, cache, args.collect_starts, args.train_minutes)
@@ -121,7 +123,8 @@ def run_suite(args) -> dict:
                         "nq_nv_nu": [int(system.origin.size), system.n // 2, system.m],
                         "horizon": system.default_horizon, "trained_now": trained,
                         "model": {"samples": card["data"]["samples"], "val_mse": card["metrics"]["val_mse_normalized"],
-                                  "training_s": card["training_time_s"], "parameters": card["architecture"]["num_parameters"]},
+                                  "training_s": card["training_time_s"],
+                                  "parameters": card["architecture"]["num_parameters"]},
                         "configs": closed_loops(system, held_out_starts(system, starts_per_n, args.seed), configs)})
         results[-1]["stamp"] = stamp_end(stamp)
         print(f"chain_{n} done", file=sys.stderr)

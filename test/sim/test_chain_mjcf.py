@@ -15,7 +15,7 @@ from sim_bridge.closed_loop import run_closed_loop
 from sim_bridge.task import load_task
 
 ROBOTS = Path(__file__).resolve().parents[2] / "robots"
-SHIPPED = (2, 4, 8, 12)
+SHIPPED = (2, 4, 8, 12, 16)
 
 
 @pytest.mark.parametrize("n", [1, 3, 12])

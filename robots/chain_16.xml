@@ -1,0 +1,98 @@
+<mujoco model="chain_16">
+  <!-- Written by sim_bridge/chain_mjcf.py: 16 links hanging from a pivot, a motor on each hinge. -->
+  <option timestep="0.01" gravity="0 0 -9.81">
+    <flag contact="disable"/>
+  </option>
+  <default>
+    <joint type="hinge" axis="0 1 0" damping="0.02" armature="0.002"/>
+    <geom type="capsule" size="0.02"/>
+  </default>
+  <worldbody>
+    <body name="link0" pos="0 0 3.4">
+      <joint name="hinge0"/>
+      <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+      <body name="link1" pos="0 0 -0.2">
+        <joint name="hinge1"/>
+        <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+        <body name="link2" pos="0 0 -0.2">
+          <joint name="hinge2"/>
+          <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+          <body name="link3" pos="0 0 -0.2">
+            <joint name="hinge3"/>
+            <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+            <body name="link4" pos="0 0 -0.2">
+              <joint name="hinge4"/>
+              <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+              <body name="link5" pos="0 0 -0.2">
+                <joint name="hinge5"/>
+                <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                <body name="link6" pos="0 0 -0.2">
+                  <joint name="hinge6"/>
+                  <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                  <body name="link7" pos="0 0 -0.2">
+                    <joint name="hinge7"/>
+                    <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                    <body name="link8" pos="0 0 -0.2">
+                      <joint name="hinge8"/>
+                      <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                      <body name="link9" pos="0 0 -0.2">
+                        <joint name="hinge9"/>
+                        <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                        <body name="link10" pos="0 0 -0.2">
+                          <joint name="hinge10"/>
+                          <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                          <body name="link11" pos="0 0 -0.2">
+                            <joint name="hinge11"/>
+                            <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                            <body name="link12" pos="0 0 -0.2">
+                              <joint name="hinge12"/>
+                              <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                              <body name="link13" pos="0 0 -0.2">
+                                <joint name="hinge13"/>
+                                <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                                <body name="link14" pos="0 0 -0.2">
+                                  <joint name="hinge14"/>
+                                  <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                                  <body name="link15" pos="0 0 -0.2">
+                                    <joint name="hinge15"/>
+                                    <geom fromto="0 0 0 0 0 -0.2" mass="0.1"/>
+                                    <site name="tip" pos="0 0 -0.2"/>
+                                  </body>
+                                </body>
+                              </body>
+                            </body>
+                          </body>
+                        </body>
+                      </body>
+                    </body>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="motor0" joint="hinge0" gear="37.6704" ctrlrange="-1 1"/>
+    <motor name="motor1" joint="hinge1" gear="33.1088" ctrlrange="-1 1"/>
+    <motor name="motor2" joint="hinge2" gear="28.8414" ctrlrange="-1 1"/>
+    <motor name="motor3" joint="hinge3" gear="24.8684" ctrlrange="-1 1"/>
+    <motor name="motor4" joint="hinge4" gear="21.1896" ctrlrange="-1 1"/>
+    <motor name="motor5" joint="hinge5" gear="17.8052" ctrlrange="-1 1"/>
+    <motor name="motor6" joint="hinge6" gear="14.715" ctrlrange="-1 1"/>
+    <motor name="motor7" joint="hinge7" gear="11.9192" ctrlrange="-1 1"/>
+    <motor name="motor8" joint="hinge8" gear="9.4176" ctrlrange="-1 1"/>
+    <motor name="motor9" joint="hinge9" gear="7.21035" ctrlrange="-1 1"/>
+    <motor name="motor10" joint="hinge10" gear="5.2974" ctrlrange="-1 1"/>
+    <motor name="motor11" joint="hinge11" gear="3.67875" ctrlrange="-1 1"/>
+    <motor name="motor12" joint="hinge12" gear="2.3544" ctrlrange="-1 1"/>
+    <motor name="motor13" joint="hinge13" gear="1.32435" ctrlrange="-1 1"/>
+    <motor name="motor14" joint="hinge14" gear="0.5886" ctrlrange="-1 1"/>
+    <motor name="motor15" joint="hinge15" gear="0.14715" ctrlrange="-1 1"/>
+  </actuator>
+  <sensor>
+    <framepos name="tip_pos" objtype="site" objname="tip"/>
+  </sensor>
+</mujoco>
