@@ -305,14 +305,19 @@ def holding_control(model, qpos, qvel) -> np.ndarray:
     need = data.qfrc_inverse.copy()
     # qfrc_actuator is affine in ctrl for the usual actuators: its columns from unit controls.
     M = np.empty((model.nv, model.nu))
-    data.ctrl[:] = 0.0
-    mujoco.mj_forward(model, data)
-    base = data.qfrc_actuator.copy()
-    for j in range(model.nu):
+    flags = model.opt.disableflags
+    model.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL   # unit probes outside a ctrlrange too
+    try:
         data.ctrl[:] = 0.0
-        data.ctrl[j] = 1.0
         mujoco.mj_forward(model, data)
-        M[:, j] = data.qfrc_actuator - base
+        base = data.qfrc_actuator.copy()
+        for j in range(model.nu):
+            data.ctrl[:] = 0.0
+            data.ctrl[j] = 1.0
+            mujoco.mj_forward(model, data)
+            M[:, j] = data.qfrc_actuator - base
+    finally:
+        model.opt.disableflags = flags
     u = np.linalg.lstsq(M, need - base, rcond=None)[0] if model.nu else np.zeros(0)
     lo, hi = ctrl_range(model)
     return np.clip(u, lo, hi)

@@ -55,6 +55,21 @@ def test_the_plan_integrator_is_the_mpcs_alone(tmp_path):
     assert fast.fingerprint != plain.fingerprint
 
 
+def test_the_holding_control_probes_past_a_narrow_ctrlrange():
+    """A ctrlrange that excludes 1 (the probe's unit control) must not clamp the probe."""
+    from sim_bridge.task import holding_control
+    xml = """<mujoco><option gravity="0 0 -9.81"/><worldbody><body><joint name="j" type="hinge" axis="0 1 0"/>
+      <geom type="capsule" fromto="0 0 0 0.5 0 0" size="0.02" mass="1"/></body></worldbody>
+      <actuator><motor joint="j" gear="20" ctrlrange="-0.4 0.4"/></actuator></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    u = holding_control(model, np.array([0.3]), np.zeros(1))
+    data = mujoco.MjData(model)
+    data.qpos[:], data.ctrl[:] = [0.3], u
+    mujoco.mj_forward(model, data)
+    assert 0.05 < abs(u[0]) < 0.4 and abs(data.qacc[0]) < 1e-8
+    assert not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL     # the model is left as it was
+
+
 def test_a_free_base_round_trips_through_the_chart(tmp_path):
     s = load_task(write_task(tmp_path, FLOATER, {"goal": {"qpos": [0, 0, 1, 1, 0, 0, 0, 0]}}))
     assert (s.n, s.m) == (2 * 7, 3)
