@@ -17,7 +17,10 @@ API (both implementations)::
     Node.declare_parameter(name, default, description="", read_only=False, choices=None, value_range=None) -> value
     Node.get_parameter(name) -> value;  Node.has_parameter(name) -> bool
     Node.set_parameters({name: value}) -> (ok, reason)
-    Node.add_on_set_parameters_callback(cb)            # cb({name: new value}) -> (ok, reason); rejected = unchanged
+    Node.add_on_set_parameters_callback(cb)            # cb({name: new value}) -> (ok, reason): checks only;
+                                                       # rejected = unchanged. Runs after each value's checks
+                                                       # (read-only, type, choices, range), in the order added
+    Node.add_post_set_parameters_callback(cb)          # cb({name: new value}) once the set succeeded: applies
     Node.create_publisher(type_key, topic, qos=None) -> pub   # pub.publish(msg), pub.get_subscription_count(),
                                                        # pub.subscriber_nodes() -> {"/ns/node", ...}
     Node.create_subscription(type_key, topic, callback, qos=None, with_source_time=False) -> sub

@@ -261,6 +261,9 @@ class DdsNode:
     def add_on_set_parameters_callback(self, callback) -> None:
         self._params.add_callback(callback)
 
+    def add_post_set_parameters_callback(self, callback) -> None:
+        self._params.add_post_set_callback(callback)
+
     def get_logger(self) -> logging.Logger:
         return self._logger
 

@@ -8,8 +8,14 @@
   overrides for names that are never declared are kept (ROS semantics).
 - ``choices`` and ``value_range = (lo, hi[, step])`` are enforced at
   declaration and on every set; ``read_only`` parameters reject every set.
-- On-set callbacks get ``{name: new value}`` and return ``(ok, reason)``
-  (or a bare bool); a rejected set leaves every old value in place.
+- A set is checked whole before anything changes: each value (declared,
+  read-only, type, choices, range), then the on-set callbacks in the order
+  they were added, which get ``{name: new value}`` and return ``(ok, reason)``
+  (or a bare bool) and only check; a rejected set leaves every old value in
+  place. Then the values are stored, the parameter event goes out, and the
+  post-set callbacks (``{name: new value}``, in the order added) apply them:
+  rclpy's order (its on-set callbacks run newest first, but the rclpy
+  adapter registers one that runs ours in this order).
 
 Also here: the ``rcl_interfaces/ParameterValue`` and ``ParameterDescriptor``
 conversions, duck-typed over the message classes, shared by the parameter
@@ -123,7 +129,7 @@ class ParameterStore:
     def __init__(self, overrides: dict | None = None):
         self.overrides = dict(overrides or {})
         self._params: dict[str, Parameter] = {}
-        self._callbacks = []
+        self._callbacks, self._post_set = [], []
         self.on_change = None   # called with [Parameter] after every successful set (parameter events)
 
     def declare(self, name: str, default, description: str = "", read_only: bool = False, choices=None,
@@ -164,8 +170,16 @@ class ParameterStore:
     def names(self) -> list[str]:
         return sorted(self._params)
 
+    # The node API's name, so that a store stands in for a node in a run without the graph.
+    declare_parameter = declare
+
     def add_callback(self, callback) -> None:
+        """A check of every set, after the per-value checks; it must change nothing."""
         self._callbacks.append(callback)
+
+    def add_post_set_callback(self, callback) -> None:
+        """Called with ``{name: new value}`` once a set succeeded and the values are stored."""
+        self._post_set.append(callback)
 
     def set(self, values: dict) -> tuple[bool, str]:
         """Set several parameters at once (all or none). Returns ``(ok, reason)``."""
@@ -192,6 +206,8 @@ class ParameterStore:
             self._params[name].value = value
         if self.on_change and new:
             self.on_change([self._params[n] for n in new])
+        for callback in self._post_set:
+            callback(dict(new))
         return True, ""
 
 

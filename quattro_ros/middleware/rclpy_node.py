@@ -203,7 +203,12 @@ class RclpyNode:
         self.fully_qualified_name = self._node.get_fully_qualified_name()
         self.types = types
         self._constraints: dict[str, Parameter] = {}
-        self._node.add_on_set_parameters_callback(self._check_choices)
+        self._checks, self._post_set = [], []
+        # One rclpy callback of each kind, added here once: rclpy runs on-set callbacks newest first, so ours
+        # run through these two in the DDS middleware's order (each value's choices and range, then the
+        # checks in the order they were added; after a successful set, the post-set callbacks in that order).
+        self._node.add_on_set_parameters_callback(self._on_set)
+        self._node.add_post_set_parameters_callback(self._on_post_set)
 
     # ------------------------------------------------------------ parameters
     def declare_parameter(self, name, default, description="", read_only=False, choices=None, value_range=None):
@@ -269,20 +274,30 @@ class RclpyNode:
         result = self._node.set_parameters_atomically([_RclpyParameter(n, value=v) for n, v in values.items()])
         return result.successful, result.reason
 
-    def _check_choices(self, params):
+    def _on_set(self, params):
         for p in params:
             spec = self._constraints.get(p.name)
             problem = spec.check(p.value) if spec is not None else None
             if problem:
                 return SetParametersResult(successful=False, reason=problem)
+        changes = {p.name: p.value for p in params}
+        for check in self._checks:
+            result = check(dict(changes))
+            ok, reason = (result, "") if isinstance(result, bool) else result
+            if not ok:
+                return SetParametersResult(successful=False, reason=str(reason) or "rejected by the node")
         return SetParametersResult(successful=True)
 
+    def _on_post_set(self, params) -> None:
+        changes = {p.name: p.value for p in params}
+        for callback in self._post_set:
+            callback(dict(changes))
+
     def add_on_set_parameters_callback(self, callback) -> None:
-        def wrapped(params):
-            result = callback({p.name: p.value for p in params})
-            ok, reason = (result, "") if isinstance(result, bool) else result
-            return SetParametersResult(successful=bool(ok), reason=str(reason))
-        self._node.add_on_set_parameters_callback(wrapped)
+        self._checks.append(callback)
+
+    def add_post_set_parameters_callback(self, callback) -> None:
+        self._post_set.append(callback)
 
     # ------------------------------------------------------------ graph
     # rclpy gives every publisher and subscription QoS-event handlers that only log a mismatch; each is one

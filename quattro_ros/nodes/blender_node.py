@@ -43,7 +43,8 @@ import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.nodes import scheduling
-from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
+from quattro_ros.nodes.common import Diagnostics, Rejections, input_qos, run_main, stamp_of
+from quattro_ros.nodes.parameters import NodeParameters, Param, Table, declare_settings
 from quattro_ros.nodes.records import Ring
 from quattro_ros.systems import SYSTEMS
 
@@ -59,7 +60,24 @@ STALE_PERIODS = 2
 # did once from 0.5 rad (an MPC 2 periods late, not killed), up to 4 from 0.5 rad, up to 5 from the default start.
 MAX_STALE_PERIODS = 2
 
-PARAMETERS = (
+
+def thresholds(settings, system) -> tuple[float, float]:
+    """(eps_low, eps_high) with -1 standing for the system's own; ValueError unless 0 <= low < high."""
+    own_lo, own_hi = system.blend_thresholds
+    lo, hi = settings.eps_low, settings.eps_high
+    lo, hi = (own_lo if lo < 0 else lo), (own_hi if hi < 0 else hi)
+    if not hi > lo >= 0:
+        raise ValueError(f"need 0 <= eps_low < eps_high, got eps_low={lo}, eps_high={hi}")
+    return lo, hi
+
+
+def _rules(settings, system) -> None:
+    from quattro_ros.assembly.factory import make_reference
+    thresholds(settings, system)
+    make_reference(system, settings.reference)
+
+
+PARAMETERS = Table("blender_node", (
     Param("system", "cartpole", f"system to control: {' or '.join(SYSTEMS)}, or the path of a task file",
           read_only=True),
     Param("eps_low", -1.0, "MPC cost J at or below which only LQR acts (-1 = the system's threshold)",
@@ -78,7 +96,7 @@ PARAMETERS = (
           "the age of the MPC answer used, and u, u_lqr, u_mpc, to this .npz at exit ('' = off; the newest "
           "RECORD_LIMIT commands are kept)", read_only=True),
     scheduling.PARAM,
-)
+), rules=_rules)
 
 RECORD_LIMIT = 1_000_000      # commands kept for record_path (1.5 to 3 h at 100 Hz): a node must not grow
 # What record_path holds per command sent, one column each, in this order; then u, u_lqr and u_mpc (m columns
@@ -96,23 +114,23 @@ class BlenderNode:
         from quattro_ros import middleware
         from quattro_msgs_py.robot import contract_for
         from quattro_ros.control import LQRController
-        from quattro_ros.assembly.factory import make_model, make_reference, resolve_system
+        from quattro_ros.assembly.factory import make_model, make_reference
 
         self.node = middleware.create_node("blender_node", argv=argv)
-        p = declare_all(self.node, PARAMETERS)
-        s = self.system = resolve_system(p["system"])
-        self.eps = self._thresholds(p["eps_low"], p["eps_high"])
+        p, s = declare_settings(self.node, PARAMETERS)
+        self.system = s
+        self.eps = thresholds(p, s)
         self.contract = contract_for(s)
-        names = [n for n in p["command_joints"] if n]
+        names = [n for n in p.command_joints if n]
         self.command_order = names or None
         if names:
             self.contract.order(names)                       # every actuator once, or a clear error now
         self.lqr = LQRController(make_model(s), s.lqr_cost, s.x_goal, s.u_goal, s.u_min, s.u_max)
         self.lqr.command(s.x_goal)                           # first call outside the control loop
-        self.reference = make_reference(s, p["reference"])
+        self.reference = make_reference(s, p.reference)
         self.actuators = self.contract.actuators
         self.rejections = Rejections(self.node.get_logger())
-        self.stale_timeout = self._stale_timeout(p["stale_timeout"])
+        self.stale_timeout = self._stale_timeout(p.stale_timeout)
         self.counts = {"outputs": 0, "lqr_outputs": 0, "to_lqr": 0, "to_blend": 0, "mpc_wait_timeouts": 0,
                        "mpc_solutions": 0, "refined_outputs": 0}
         self.J = math.nan
@@ -124,11 +142,11 @@ class BlenderNode:
         self.mode = "lqr"
         self.transition_t = None             # state time of the last blend <-> LQR transition
         self.w_last, self.w_sum = 0.0, 0.0
-        self.record = (Ring(RECORD_LIMIT, (len(RECORD_FIELDS) + 3 * s.m,)) if p["record_path"] else None)
+        self.record = (Ring(RECORD_LIMIT, (len(RECORD_FIELDS) + 3 * s.m,)) if p.record_path else None)
 
         self.pub = self.node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, qos.COMMAND)
         self.diag = Diagnostics(self.node)
-        self.node.add_on_set_parameters_callback(self.on_set_parameters)
+        self.params = NodeParameters(self.node, PARAMETERS, p, s, apply=self.apply_parameters)
         # Cost before solution: when both are pending, the cost of a solve is read before its solution.
         self.node.create_subscription(topics.FLOAT64, topics.MPC_COST, self.on_cost, qos.COST)
         self.node.create_subscription(topics.JOINT_STATE, topics.MPC_SOLUTION, self.on_solution,
@@ -143,15 +161,7 @@ class BlenderNode:
         # inside the control loop holds the plant on an old command for several periods.
         self.node.get_logger().info(f"{s.name}: LQR blended with the MPC by cost (eps {self.eps[0]:g} to "
                                     f"{self.eps[1]:g}), stale_timeout {self.stale_timeout:.3f} s of state time")
-        self.realtime_priority = scheduling.apply_realtime_priority(p["realtime_priority"], self.node.get_logger())
-
-    def _thresholds(self, lo, hi) -> tuple[float, float]:
-        """(eps_low, eps_high) with -1 standing for the system's own; ValueError unless 0 <= low < high."""
-        own_lo, own_hi = self.system.blend_thresholds
-        lo, hi = (own_lo if lo < 0 else lo), (own_hi if hi < 0 else hi)
-        if not hi > lo >= 0:
-            raise ValueError(f"need 0 <= eps_low < eps_high, got eps_low={lo}, eps_high={hi}")
-        return lo, hi
+        self.realtime_priority = scheduling.apply_realtime_priority(p.realtime_priority, self.node.get_logger())
 
     def _stale_timeout(self, value: float) -> float:
         """The stale_timeout in force for the parameter's ``value``: 0 is the default, and more than
@@ -169,22 +179,14 @@ class BlenderNode:
         return value
 
     # ------------------------------------------------------------ callbacks
-    def on_set_parameters(self, changes: dict):
+    def apply_parameters(self, old, new, changed: set) -> None:
+        """After a successful set (the table's rules checked it whole): what the new settings change."""
         from quattro_ros.assembly.factory import make_reference
-        lo = changes.get("eps_low", self.node.get_parameter("eps_low"))
-        hi = changes.get("eps_high", self.node.get_parameter("eps_high"))
-        try:
-            eps = self._thresholds(lo, hi)
-            reference = make_reference(self.system, changes["reference"]) if "reference" in changes else None
-        except ValueError as exc:
-            return False, str(exc)
-        # Applied only once every check passed: a refused set changes nothing.
-        self.eps = eps
-        if "stale_timeout" in changes:
-            self.stale_timeout = self._stale_timeout(changes["stale_timeout"])
-        if reference is not None:
-            self.reference = reference
-        return True, ""
+        self.eps = thresholds(new, self.system)
+        if "stale_timeout" in changed:
+            self.stale_timeout = self._stale_timeout(new.stale_timeout)
+        if "reference" in changed:
+            self.reference = make_reference(self.system, new.reference)
 
     def on_reference(self, msg) -> None:
         from quattro_ros.control import ConstantReference
@@ -213,7 +215,7 @@ class BlenderNode:
         answers_current = self.stamp is not None and abs(stamp - self.stamp) <= STAMP_TOLERANCE_S
         if self.waiting_until is not None and answers_current:
             self.output()
-        elif answers_current and not self.state_pending and self.node.get_parameter("mpc_wait") == 0 \
+        elif answers_current and not self.state_pending and self.params.values.mpc_wait == 0 \
                 and not self.refined:
             # Realtime: the command for this state went out at once with the previous state's solution; the
             # plant applies the newest command it has at the end of the period, so send the exact one too.
@@ -240,7 +242,7 @@ class BlenderNode:
 
     def on_new_state(self) -> None:
         self.state_pending = False
-        wait = self.node.get_parameter("mpc_wait")
+        wait = self.params.values.mpc_wait
         answered = self.solution is not None and abs(self.solution[0] - self.stamp) <= STAMP_TOLERANCE_S
         if wait > 0 and not answered and self._worth_waiting():
             self.waiting_until = time.monotonic() + wait
@@ -268,7 +270,7 @@ class BlenderNode:
         # answer: a restarted MPC starts on a state the plant has long left, and if the blender did not wait
         # for it, lockstep would run ahead on LQR at full speed and the MPC could never catch up.
         return (self.stamp - self.solution[0] <= timeout + STAMP_TOLERANCE_S
-                or time.monotonic() - self.solution[2] <= self.node.get_parameter("mpc_wait"))
+                or time.monotonic() - self.solution[2] <= self.params.values.mpc_wait)
 
     def output(self) -> None:
         self.waiting_until = None
@@ -340,7 +342,7 @@ class BlenderNode:
         return values, level, message
 
     def write_record(self) -> None:
-        path = self.node.get_parameter("record_path")
+        path = self.params.values.record_path
         if not path or self.record is None:
             return
         rows, k, m = self.record.values(), len(RECORD_FIELDS), self.system.m

@@ -1,56 +1,14 @@
-"""Small pieces every node of the graph shares: parameter tables, counters, diagnostics, main().
+"""Small pieces every node of the graph shares: input QoS, counters, diagnostics, main().
 
-Each node module lists its parameters in a module-level ``PARAMETERS`` tuple
-of :class:`Param`. The table is plain data, importable without loading the
-node's heavy dependencies, so ``quattro launch`` can route ``-p name:=value``
-to the nodes that declare ``name``.
+The parameter tables and settings are in :mod:`quattro_ros.nodes.parameters`.
 """
 from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 from quattro_msgs_py import conversions as cv, qos, topics
-
-
-@dataclass(frozen=True)
-class Param:
-    """One ROS parameter: its default fixes the type (ROS static typing)."""
-
-    name: str
-    default: object
-    description: str
-    read_only: bool = False
-    choices: tuple | None = None
-    value_range: tuple | None = None
-
-
-def declare_all(node, params, defaults: dict | None = None) -> dict:
-    """Declare every :class:`Param` on ``node``; returns ``{name: value}`` after overrides.
-
-    ``defaults``: declared defaults in place of the table's (a task file's ``mpc:`` settings); the
-    command line and params files still override them. A name the table lacks is an error.
-    """
-    defaults = dict(defaults or {})
-    unknown = sorted(set(defaults) - {p.name for p in params})
-    if unknown:
-        raise ValueError(f"{node.name} has no parameter {unknown[0]!r} (named in the task file's mpc:); "
-                         f"its parameters: {', '.join(p.name for p in params)}")
-    return {p.name: node.declare_parameter(p.name, _typed(p, defaults.get(p.name, p.default)), p.description,
-                                           read_only=p.read_only, choices=list(p.choices) if p.choices else None,
-                                           value_range=p.value_range)
-            for p in params}
-
-
-def _typed(param: Param, value):
-    """A default from a task file as the parameter's type (YAML's 1 for a float parameter is 1.0)."""
-    if isinstance(param.default, float) and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if type(value) is not type(param.default) and not (isinstance(param.default, list) and isinstance(value, list)):
-        raise ValueError(f"parameter {param.name} is a {type(param.default).__name__}, the task file gives "
-                         f"{value!r}")
-    return value
 
 
 # Reader-side history of the nodes' input topics (state, command, mpc/solution, reference, reset). The

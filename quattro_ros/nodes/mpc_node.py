@@ -43,34 +43,53 @@ import numpy as np
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.assembly import DERIVATIVES
 from quattro_ros.inference import fpga_params
-from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
+from quattro_ros.nodes.common import Diagnostics, Rejections, input_qos, run_main, stamp_of
+from quattro_ros.nodes.parameters import NodeParameters, Param, Table, declare_settings
 from quattro_ros.control.settings import SolverSettings
 from quattro_ros.nodes.records import Ring, RunningMean, percentiles
 from quattro_ros.systems import FD_SCHEMES, SYSTEMS
 
 BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
 TRANSPORTS = ("cosim", "pynq", "xrt", "emulate")
-RELOAD_ON = ("solver", "inference_backend", "model_path", "fpga_transport", *fpga_params.FPGA_PARAMETER_NAMES)
-
 _SOLVER = SolverSettings()    # the solver parameters' defaults are the solver's own
+# The parameters that are SolverSettings fields of the same name (settable while running).
+SOLVER_PARAMETERS = ("max_iterations", "tolerance", "predictor_budget_ms", "tf_refresh_every", "tf_refresh_iterations",
+                     "tf_recycle", "recycle_every", "recycle_steps", "recycle_check", "tf_confirm")
 
-PARAMETERS = (
+
+def _rules(settings, system) -> None:
+    """The checks of the values together (at start, and of every set before anything is applied)."""
+    from quattro_ros.assembly.factory import make_reference
+    from quattro_ros.inference.registry import list_backends
+
+    if settings.dt and abs(settings.dt - system.dt) > 1e-12:
+        raise ValueError(f"dt={settings.dt} s but the {system.name} model steps dt={system.dt} s; the MPC's "
+                         f"model dt is fixed by the system: set dt:={system.dt} or leave it out")
+    if settings.inference_backend not in list_backends():
+        raise ValueError(f"unknown inference_backend '{settings.inference_backend}'; available: "
+                         f"{', '.join(list_backends())}")
+    _SOLVER.replace(**{name: getattr(settings, name) for name in SOLVER_PARAMETERS})
+    make_reference(system, settings.reference)
+
+
+PARAMETERS = Table("mpc_node", (
     Param("system", "cartpole", f"system to control: {' or '.join(SYSTEMS)}, or the path of a task file",
           read_only=True),
     Param("horizon", 0, "MPC horizon in model steps (0 = the system's default)", read_only=True,
           value_range=(0, 1000, 1)),
     Param("dt", 0.0, "model step in s; must equal the system's model dt (0 = the system's)", read_only=True),
     Param("solver", "ilqr_tf", "ilqr (exact) or ilqr_tf (transformer-predicted backward pass)",
-          choices=("ilqr", "ilqr_tf")),
+          choices=("ilqr", "ilqr_tf"), reload=True),
     Param("prompt_len", 0, "exact final steps prompting the predictor (0 = the system's default)",
           read_only=True, value_range=(0, 1000, 1)),
-    Param("inference_backend", "torch", "gain predictor backend: torch, onnxruntime or fpga", choices=BACKENDS),
+    Param("inference_backend", "torch", "gain predictor backend: torch, onnxruntime or fpga", choices=BACKENDS,
+          reload=True),
     Param("fpga_transport", "cosim",
           "fpga backend transport: cosim (C simulation), pynq, xrt or emulate (bit-exact ap_fixed emulation)",
-          choices=TRANSPORTS),
-    *(Param(name, default, description, choices=choices, value_range=value_range)
+          choices=TRANSPORTS, reload=True),
+    *(Param(name, default, description, choices=choices, value_range=value_range, reload=True)
       for name, default, description, choices, value_range, _keyword in fpga_params.FPGA_PARAMETERS),
-    Param("model_path", "", "checkpoint directory ('' = the shipped models/<system>)"),
+    Param("model_path", "", "checkpoint directory ('' = the shipped models/<system>)", reload=True),
     Param("max_iterations", _SOLVER.max_iterations, "iLQR iterations per solve", value_range=(1, 1000, 1)),
     Param("tolerance", _SOLVER.tolerance, "relative cost change that ends the iterations",
           value_range=(1e-12, 1.0)),
@@ -103,11 +122,9 @@ PARAMETERS = (
     Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
     Param("record_path", "", "write per-solve timings, iteration counts and costs to this .npz at exit "
           "('' = off; the newest RECORD_LIMIT solves are kept)", read_only=True),
-)
-
-# The parameters that are SolverSettings fields of the same name (settable while running).
-SOLVER_PARAMETERS = ("max_iterations", "tolerance", "predictor_budget_ms", "tf_refresh_every", "tf_refresh_iterations",
-                     "tf_recycle", "recycle_every", "recycle_steps", "recycle_check", "tf_confirm")
+), rules=_rules)
+# A change of one of these loads a new predictor, on a worker thread.
+RELOAD_ON = PARAMETERS.names(reload=True)
 DIAGNOSTIC_WINDOW = 1000      # solves the diagnostics' percentiles are over
 # More than this share of the window's solves over the control period is a warning: in realtime those answers
 # come a period or more late, and on the quadrotor's figure-eight with MuJoCo derivatives such runs were the ones
@@ -126,31 +143,26 @@ class MpcNode:
         from quattro_ros import middleware
         from quattro_msgs_py.robot import contract_for
         from quattro_ros.inference.swap import BackgroundLoader
-        from quattro_ros.assembly.factory import make_mpc, make_reference, resolve_system
+        from quattro_ros.assembly.factory import make_mpc, make_reference
 
         self.node = middleware.create_node("mpc_node", argv=argv)
         log = self.node.get_logger()
-        system = declare_all(self.node, PARAMETERS[:1])["system"]
-        self.system = resolve_system(system)
         # A task file's mpc: settings are this robot's defaults; the command line still wins.
-        p = {"system": system, **declare_all(self.node, PARAMETERS[1:], getattr(self.system, "mpc_params", None))}
+        p, self.system = declare_settings(self.node, PARAMETERS, task_defaults=True)
         self.contract = contract_for(self.system)
-        if p["dt"] and abs(p["dt"] - self.system.dt) > 1e-12:
-            raise ValueError(f"dt={p['dt']} s but the {self.system.name} model steps dt={self.system.dt} s; "
-                             f"the MPC's model dt is fixed by the system: set dt:={self.system.dt} or leave it out")
-        self.derivatives = p["derivatives"]
-        self.mpc, notes = make_mpc(self.system, "ilqr", self.derivatives, horizon=p["horizon"] or None,
-                                   prompt_len=p["prompt_len"] or None, reference=make_reference(
-                                       self.system, p["reference"]), threads=p["threads"],
-                                   fd_scheme=p["fd_scheme"],
-                                   **{name: p[name] for name in SOLVER_PARAMETERS})
+        self.derivatives = p.derivatives
+        self.mpc, notes = make_mpc(self.system, "ilqr", self.derivatives, horizon=p.horizon or None,
+                                   prompt_len=p.prompt_len or None, reference=make_reference(
+                                       self.system, p.reference), threads=p.threads,
+                                   fd_scheme=p.fd_scheme,
+                                   **{name: getattr(p, name) for name in SOLVER_PARAMETERS})
         self.rejections = Rejections(log)
         self.stats = {"solves": 0, "stale_states": 0, "solve_errors": 0, "warm_start_resets": 0, "fallbacks": 0,
                       "recycled_steps": 0, "recycled_first": 0, "lqr_starts": 0, "predicted_iterations": 0, "swaps": 0, "load_failures": 0,
                       "reference_updates": 0}
         self.solve_ms, self.callback_ms = Ring(DIAGNOSTIC_WINDOW), Ring(DIAGNOSTIC_WINDOW)
         self.iterations = RunningMean()
-        self.record = Ring(RECORD_LIMIT, (len(RECORD_FIELDS),)) if p["record_path"] else None
+        self.record = Ring(RECORD_LIMIT, (len(RECORD_FIELDS),)) if p.record_path else None
         self.phase_sum = {}
         self.last = None
         self.last_solved = None            # (stamp, perf_counter) of the last state solved
@@ -163,8 +175,7 @@ class MpcNode:
         self.delays = Ring(DELAY_WINDOW)   # publication -> take delays (s, sender's clock vs ours)
 
         # Load the requested predictor now (blocking is fine before we subscribe), then warm up.
-        config = self._config({})
-        result = self._load(config)
+        result = self._load(self._config(p))
         self._apply(result, initial=True)
         warm_s = self.mpc.warmup()
         log.info(f"warmed up in {warm_s:.2f} s: solver {self.mpc.settings.solver}, backend {self.backend_status}")
@@ -176,13 +187,13 @@ class MpcNode:
         self.path_pub = (self.node.create_publisher(topics.PATH, topics.PREDICTED_PATH, qos.PATH)
                          if self.contract.path(self.system.x_goal[None]) is not None else None)
         self.diag = Diagnostics(self.node)
-        self.node.add_on_set_parameters_callback(self.on_set_parameters)
+        self.params = NodeParameters(self.node, PARAMETERS, p, self.system, apply=self.apply_parameters)
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
                                       input_qos(qos.REFERENCE))
         # A plant reset makes the warm start (the plan from the old state) worthless: forget it.
         self.reset_pending = False
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, input_qos(qos.RESET))
-        rate = p["rate_hz"]
+        rate = p.rate_hz
         self.period_ms = 1e3 / rate if rate > 0 else 1e3 * self.system.control_period
         if rate > 0:
             self.node.create_timer(1.0 / rate, self.on_timer)
@@ -192,9 +203,9 @@ class MpcNode:
             self.node.create_subscription(kind, topic, self.on_state, input_qos(qos.STATE), with_source_time=True)
 
     # ------------------------------------------------------------ predictor loading
-    def _config(self, changes: dict) -> dict:
-        get = self.node.get_parameter
-        return {k: changes.get(k, get(k)) for k in RELOAD_ON}
+    @staticmethod
+    def _config(settings) -> dict:
+        return {k: getattr(settings, k) for k in RELOAD_ON}
 
     @staticmethod
     def _describe(config: dict) -> str:
@@ -250,29 +261,20 @@ class MpcNode:
             self._apply(result)
 
     # ------------------------------------------------------------ callbacks
-    def on_set_parameters(self, changes: dict):
-        from quattro_ros.inference.registry import list_backends
+    def apply_parameters(self, old, new, changed: set) -> None:
+        """After a successful set (the table's rules checked it whole): what the new settings change."""
         from quattro_ros.assembly.factory import make_reference
 
-        backend = changes.get("inference_backend")
-        if backend is not None and backend not in list_backends():
-            return False, f"unknown inference_backend '{backend}'; available: {', '.join(list_backends())}"
-        settings = {k: changes[k] for k in SOLVER_PARAMETERS if k in changes}
-        try:
-            new_settings = self.mpc.settings.replace(**settings) if settings else None
-            reference = make_reference(self.system, changes["reference"]) if "reference" in changes else None
-        except ValueError as exc:
-            return False, str(exc)
-        if new_settings is not None:
-            self.mpc.set_settings(new_settings)
-        if reference is not None:
-            self.mpc.set_reference(reference)
+        solver = {k: getattr(new, k) for k in SOLVER_PARAMETERS if k in changed}
+        if solver:
+            self.mpc.set_settings(self.mpc.settings.replace(**solver))
+        if "reference" in changed:
+            self.mpc.set_reference(make_reference(self.system, new.reference))
             self.stats["reference_updates"] += 1
-        if any(k in changes for k in RELOAD_ON):
-            config = self._config(changes)
+        if changed & set(RELOAD_ON):
+            config = self._config(new)
             self.node.get_logger().info(f"loading {self._describe(config)} in the background")
             self.loader.request(config, self._describe(config))
-        return True, ""
 
     def on_reference(self, msg) -> None:
         from quattro_ros.control import ConstantReference
@@ -310,7 +312,7 @@ class MpcNode:
         self.delays.append(delay)
         self.latest_state = (x, stamp_of(msg), delay - float(self.delays.values().min()), taken)
         # rate_hz = 0: solved by run() once the samples at hand are all taken, the newest only.
-        self.state_pending = self.node.get_parameter("rate_hz") == 0
+        self.state_pending = self.params.values.rate_hz == 0
 
     def on_timer(self) -> None:
         self.control()
@@ -319,7 +321,7 @@ class MpcNode:
         if self.latest_state is None:
             return
         x, stamp, waited, taken = self.latest_state
-        stale_timeout = self.node.get_parameter("stale_timeout")
+        stale_timeout = self.params.values.stale_timeout
         # A timer solves the newest state again and again: its age grows from when it was taken.
         age = waited + time.perf_counter() - taken
         if age > stale_timeout:
@@ -371,17 +373,18 @@ class MpcNode:
         if self.last_solved is None:
             return False
         last_stamp, last_wall = self.last_solved
-        timeout = self.node.get_parameter("stale_timeout")
+        timeout = self.params.values.stale_timeout
         return (stamp - last_stamp > timeout or stamp < last_stamp
                 or time.perf_counter() - last_wall > max(timeout, 1.0))
 
     # ------------------------------------------------------------ diagnostics
     def diagnostic_values(self):
         s = self.mpc.settings
-        values = {"system": self.system.name, "solver": s.solver, "solver_requested": self.node.get_parameter(
-            "solver"), "backend": self.mpc.predictor.name if (self.mpc.predictor is not None and s.solver ==
-                                                               "ilqr_tf") else "none",
-                  "backend_requested": self.node.get_parameter("inference_backend"),
+        requested = self.params.values
+        values = {"system": self.system.name, "solver": s.solver, "solver_requested": requested.solver,
+                  "backend": self.mpc.predictor.name if (self.mpc.predictor is not None and s.solver ==
+                                                         "ilqr_tf") else "none",
+                  "backend_requested": requested.inference_backend,
                   "backend_status": self.backend_status, "horizon": s.horizon, **self.stats,
                   **self.rejections.values()}
         if self.loader.loading:
@@ -427,7 +430,7 @@ class MpcNode:
             self.diag.maybe_publish(self.diagnostic_values)
 
     def destroy(self) -> None:
-        path = self.node.get_parameter("record_path")
+        path = self.params.values.record_path
         if path and self.record is not None:
             rows = self.record.values()
             np.savez(path, **{name: rows[:, i] for i, name in enumerate(RECORD_FIELDS)}, dropped=self.record.dropped)

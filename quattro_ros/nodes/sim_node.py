@@ -39,13 +39,14 @@ import numpy as np
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.middleware import ros_args
 from quattro_ros.nodes import scheduling
-from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main
+from quattro_ros.nodes.common import Diagnostics, Rejections, input_qos, run_main
+from quattro_ros.nodes.parameters import NodeParameters, Param, Table, declare_settings
 from quattro_ros.nodes.records import Ring
 from quattro_ros.systems import SYSTEMS
 
 MODES = ("realtime", "lockstep")
 
-PARAMETERS = (
+PARAMETERS = Table("sim_node", (
     Param("system", "cartpole", f"plant to simulate: {' or '.join(SYSTEMS)}, or the path of a task file",
           read_only=True),
     Param("initial_state", [], "start state in our state order, for a task robot qpos then qvel "
@@ -65,7 +66,7 @@ PARAMETERS = (
     Param("record_path", "", "write t, X, U and round-trip latencies to this .npz at exit ('' = off; the "
           "newest RECORD_LIMIT periods are kept)", read_only=True),
     scheduling.PARAM,
-)
+))
 
 RECORD_LIMIT = 1_000_000      # periods kept for record_path (about 3 h at 100 Hz): a node must not grow
 WAIT_LOG_S = 5.0              # while waiting for the controllers, say so this often
@@ -74,21 +75,20 @@ LATENCY_WINDOW = 2000         # round trips the diagnostics' percentiles are ove
 class SimNode:
     def __init__(self, argv=None):
         from quattro_ros import middleware
-        from quattro_ros.assembly.factory import resolve_system
         from quattro_msgs_py.robot import contract_for
         from sim_bridge.closed_loop import steps_per_period
         from sim_bridge.physics import Physics
 
         self.node = middleware.create_node("sim_node", argv=argv)
-        p = declare_all(self.node, PARAMETERS)
-        self.system = resolve_system(p["system"])
+        p, self.system = declare_settings(self.node, PARAMETERS)
+        self.params = NodeParameters(self.node, PARAMETERS, p, self.system)
         self.contract = contract_for(self.system)
         self.physics = Physics(self.system)
         self.n, self.m = self.physics.n, self.physics.m
-        x0 = p["initial_state"]
+        x0 = p.initial_state
         self.x0 = self.contract.user_state(x0) if list(x0) else self.system.start.copy()
-        self.mode = p["sim_mode"]
-        self.every = p["control_every"] or steps_per_period(self.system, self.physics.timestep)
+        self.mode = p.sim_mode
+        self.every = p.control_every or steps_per_period(self.system, self.physics.timestep)
         self.period = self.every * self.physics.timestep
 
         self.rejections = Rejections(self.node.get_logger())
@@ -101,7 +101,7 @@ class SimNode:
         self.latency_ms, self._published_at = Ring(LATENCY_WINDOW), None
         # t, x, u, round trip (NaN: none), wake lateness per period, and every round trip: only kept when
         # a record is asked for
-        self.record = (Ring(RECORD_LIMIT, (3 + self.n + self.m,)), Ring(RECORD_LIMIT)) if p["record_path"] else None
+        self.record = (Ring(RECORD_LIMIT, (3 + self.n + self.m,)), Ring(RECORD_LIMIT)) if p.record_path else None
         self._round_trip_ms = math.nan       # this period's round trip (NaN until a command), for the record
         self.x = np.empty(self.n)
         self.physics.reset(self.x0)
@@ -115,7 +115,7 @@ class SimNode:
                                       input_qos(qos.COMMAND))
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, input_qos(qos.RESET))
         self.diag = Diagnostics(self.node)
-        self.realtime_priority = scheduling.apply_realtime_priority(p["realtime_priority"], self.node.get_logger())
+        self.realtime_priority = scheduling.apply_realtime_priority(p.realtime_priority, self.node.get_logger())
 
     # ------------------------------------------------------------ callbacks
     def on_command(self, msg) -> None:
@@ -180,9 +180,9 @@ class SimNode:
 
     def wait_for_graph(self, ok) -> None:
         want = {ros_args.resolve_name(n, self.node.namespace, self.node.name)
-                for n in self.node.get_parameter("wait_for_nodes") if n}
+                for n in self.params.values.wait_for_nodes if n}
         topic, log = self.state_pub.topic_name, self.node.get_logger()
-        timeout = self.node.get_parameter("start_timeout")
+        timeout = self.params.values.start_timeout
         start = time.monotonic()
         next_log = start + 1.0                # quiet when the controllers are there at once
         while ok():
@@ -206,7 +206,7 @@ class SimNode:
             self.node.spin_once(0.05)
 
     def done(self) -> bool:
-        duration = self.node.get_parameter("duration")
+        duration = self.params.values.duration
         return duration > 0 and self.physics.time + self.t_offset >= duration - 1e-9
 
     def run(self) -> None:
@@ -223,14 +223,14 @@ class SimNode:
             self.publish_state()
             late_ms = 0.0
             if self.mode == "lockstep":
-                deadline = time.monotonic() + self.node.get_parameter("lockstep_timeout")
+                deadline = time.monotonic() + self.params.values.lockstep_timeout
                 while ok() and not self.fresh and time.monotonic() < deadline:
                     self.node.spin_once(max(0.0, min(0.05, deadline - time.monotonic())))
                 if not self.fresh and ok():
                     self.counts["timeouts"] += 1
             else:
                 k += 1
-                due = wall0 + k * self.period / self.node.get_parameter("realtime_factor")
+                due = wall0 + k * self.period / self.params.values.realtime_factor
                 while ok():
                     rest = due - time.monotonic()
                     if rest <= 0:
@@ -272,7 +272,7 @@ class SimNode:
         return values, level, msg
 
     def write_record(self) -> None:
-        path = self.node.get_parameter("record_path")
+        path = self.params.values.record_path
         if not path or self.record is None:
             return
         rows = self.record[0].values()

@@ -80,9 +80,9 @@ def test_a_shorter_stale_timeout_and_runtime_changes_are_honoured_up_to_the_cap(
     node = blender(stale_timeout=0.015)
     period = node.system.control_period
     assert node.stale_timeout == pytest.approx(0.015)
-    assert node.on_set_parameters({"stale_timeout": 0.0}) == (True, "")
+    assert node.node.set_parameters({"stale_timeout": 0.0}) == (True, "")
     assert node.stale_timeout == pytest.approx(STALE_PERIODS * period)
-    assert node.on_set_parameters({"stale_timeout": 60.0}) == (True, "")
+    assert node.node.set_parameters({"stale_timeout": 60.0}) == (True, "")
     assert node.stale_timeout == pytest.approx(MAX_STALE_PERIODS * period)
 
 

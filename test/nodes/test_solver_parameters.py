@@ -14,10 +14,10 @@ def test_every_solver_parameter_is_declared_with_the_solver_default():
 def test_recycle_steps_at_start_and_while_running(mpc_node):
     node = mpc_node(solver="ilqr", recycle_every=1, recycle_steps=3)
     assert node.mpc.settings.recycle_steps == 3 and node.mpc.settings.recycle_every == 1
-    ok, why = node.on_set_parameters({"recycle_steps": 2})
+    ok, why = node.node.set_parameters({"recycle_steps": 2})
     assert ok, why
     assert node.mpc.settings.recycle_steps == 2
-    ok, why = node.on_set_parameters({"recycle_steps": 0})
+    ok, why = node.node.set_parameters({"recycle_steps": 0})
     assert not ok and "recycle_steps" in why
     assert node.mpc.settings.recycle_steps == 2             # a refused change leaves the controller as it was
 
@@ -25,10 +25,10 @@ def test_recycle_steps_at_start_and_while_running(mpc_node):
 def test_recycle_check_at_start_and_while_running(mpc_node):
     node = mpc_node(solver="ilqr", recycle_every=1, recycle_steps=3, recycle_check=False)
     assert node.mpc.settings.recycle_check is False
-    ok, why = node.on_set_parameters({"recycle_check": True})
+    ok, why = node.node.set_parameters({"recycle_check": True})
     assert ok, why
     assert node.mpc.settings.recycle_check is True
-    ok, why = node.on_set_parameters({"recycle_check": "no"})
+    ok, why = node.node.set_parameters({"recycle_check": "no"})
     assert not ok and "recycle_check" in why
     assert node.mpc.settings.recycle_check is True
 
