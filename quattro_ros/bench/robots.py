@@ -46,17 +46,21 @@ def configurations(system, has_model: bool):
     return out
 
 
-def closed_loops(system, starts, configs) -> list[dict]:
+def closed_loops(task: str, system, starts, configs) -> list[dict]:
     from quattro_ros.assembly.factory import make_policy
     from quattro_ros.control.metrics import closed_loop_cost
-    from quattro_ros.tools.sim import SIM_DEFAULTS
+    from quattro_ros.nodes import blender_node, mpc_node
+    from quattro_ros.nodes.parameters import settings_from_args
+    from quattro_ros.tools.sim import policy_options
     from sim_bridge.closed_loop import run_closed_loop
 
-    base = {**SIM_DEFAULTS, **{k: v for k, v in system.mpc_params.items() if k in SIM_DEFAULTS}}
-    task_solver = {k: v for k, v in system.mpc_params.items() if k not in SIM_DEFAULTS and k != "solver"}
+    # mpc_node's settings for this task (its table, then the task file's mpc:), as quattro sim takes them
+    mpc_settings = settings_from_args(mpc_node.PARAMETERS, task_defaults=True, given={"system": task})[0]
+    blender_settings = settings_from_args(blender_node.PARAMETERS, given={"system": task})[0]
+    base = policy_options(mpc_settings, blender_settings, fpga=False)
     policies = []
     for label, controller, settings in configs:
-        policy, mpc, notes = make_policy(system, controller, **{**base, **task_solver, **settings})
+        policy, mpc, notes = make_policy(system, controller, **{**base, **settings})
         policies.append((label, policy, mpc, notes))
     logs = {label: {"runs": [], "solves": []} for label, *_ in configs}
     for x0 in starts:                    # configurations take turns start by start: drift hits all alike
@@ -117,7 +121,7 @@ def run_suite(args) -> dict:
         starts = held_out_starts(system, starts_per_task, args.seed)
         entry = {"task": task, "system": system.name, "nq_nv_nu": [int(system.origin.size), system.n // 2, system.m],
                  "horizon": system.default_horizon, "control_period": system.control_period,
-                 "configs": closed_loops(system, starts, configurations(system, has_model))}
+                 "configs": closed_loops(task, system, starts, configurations(system, has_model))}
         if args.graph_duration:
             entry["realtime"] = realtime_graph(task, args.graph_duration)
         results.append(entry)

@@ -149,13 +149,10 @@ def declare_settings(target, table: Table, task_defaults: bool = False):
     return settings, system
 
 
-def settings_from_args(table: Table, params_files=(), assignments=(), task_defaults: bool = False):
-    """``(settings, system)`` of ``table``'s node from ``--params-file FILE`` and ``-p NAME:=VALUE`` as
-    ROS reads them, with the node's checks, for a run without the graph (``quattro sim``, the benches).
-
-    ParameterError / ValueError say what is wrong; a name the node does not declare is refused (a node
-    would keep it unused, silently).
-    """
+def overrides_from_args(table: Table, params_files=(), assignments=()) -> dict:
+    """``{name: value}`` that ``--params-file FILE`` and ``-p NAME:=VALUE`` set for ``table``'s node, as ROS
+    reads them (``-p`` wins; a node key such as ``/**/mpc_node`` matches). A name the node does not declare
+    is refused: a node would keep it unused, silently."""
     from quattro_ros.middleware import ros_args
 
     argv = ["--ros-args"] + [a for f in params_files for a in ("--params-file", str(f))] \
@@ -168,6 +165,15 @@ def settings_from_args(table: Table, params_files=(), assignments=(), task_defau
     if unknown:
         raise ParameterError(f"{table.node_name} has no parameter {unknown[0]!r}; its parameters: "
                              f"{', '.join(table.names())}")
+    return overrides
+
+
+def settings_from_args(table: Table, params_files=(), assignments=(), task_defaults: bool = False,
+                       given: dict | None = None):
+    """``(settings, system)`` of ``table``'s node from ``--params-file`` and ``-p`` (:func:`overrides_from_args`)
+    and then ``given`` (``{name: value}``, a tool's own flags), with the node's checks, for a run without the
+    graph (``quattro sim``, the benches). ParameterError / ValueError say what is wrong."""
+    overrides = {**overrides_from_args(table, params_files, assignments), **(given or {})}
     return declare_settings(ParameterStore(overrides), table, task_defaults)
 
 

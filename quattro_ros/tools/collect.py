@@ -247,14 +247,22 @@ def configure(p):
     p.add_argument("--every", type=int, default=1, help="log every N-th MPC step (subsampling)")
     p.add_argument("--seed", type=int, default=0)
     add_executor_arguments(p, default_workers=max(1, (mp.cpu_count() or 1)))
-    p.add_argument("--max-iterations", type=int, default=10)
+    p.add_argument("--params-file", action="append", default=[], metavar="FILE",
+                   help="a ROS params file of the graph (config/<system>.yaml, an overlay; repeatable): the "
+                        "driver takes mpc_node's derivatives, model_path, reference and solver settings from it, "
+                        "checked as the node checks them")
+    p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
+                   help="one of those mpc_node parameters, as the node takes it (wins over --params-file; the "
+                        "flags below win over it)")
+    p.add_argument("--max-iterations", type=int, default=None, help="default 10 (mpc_node's)")
     p.add_argument("--driver", choices=DRIVERS, default="ilqr",
                    help="the MPC solver that drives the plant; the labels are exact iLQR's either way "
                         "(ilqr_tf: an exact full backward pass beside every iteration)")
     p.add_argument("--model", default=None, help="--driver ilqr_tf: the checkpoint (default: the shipped model)")
-    p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic",
-                   help="derivative provider of the driver and of the labels (a task robot: always mujoco)")
-    p.add_argument("--reference", choices=REFERENCES, default="hover")
+    p.add_argument("--derivatives", choices=DERIVATIVES, default=None,
+                   help="derivative provider of the driver and of the labels (default analytic; a task robot: "
+                        "always mujoco)")
+    p.add_argument("--reference", choices=REFERENCES, default=None, help="default hover")
     p.add_argument("--tf-refresh-every", type=int, default=None,
                    help="--driver ilqr_tf: every N-th solve exact (0: never; default the solver's)")
     p.add_argument("--tf-refresh-iterations", type=int, default=None,
@@ -291,18 +299,49 @@ def collect_jobs(system, starts: np.ndarray, duration: float, every: int, max_it
     return [(system, i, starts[i], duration, every, options) for i in range(len(starts))]
 
 
+# collect's flags that are mpc_node's parameters: flag (argparse dest) -> parameter
+FLAG_PARAMETERS = {"max_iterations": "max_iterations", "derivatives": "derivatives", "model": "model_path",
+                   "reference": "reference", "tf_refresh_every": "tf_refresh_every",
+                   "tf_refresh_iterations": "tf_refresh_iterations"}
+TF_ONLY = ("model_path", "tf_refresh_every", "tf_refresh_iterations", "tf_recycle", "tf_confirm",
+           "predictor_budget_ms")
+
+
+def driver_settings(args):
+    """``(mpc_node settings, parameters given)`` of the driver: ``--params-file``, ``-p``, then the flags
+    given, read and checked as mpc_node reads and checks them. Only the parameters the driver uses may be
+    given. Writes ``max_iterations``, ``derivatives`` and ``reference`` back into ``args``."""
+    from quattro_ros.nodes.mpc_node import PARAMETERS, SOLVER_PARAMETERS
+    from quattro_ros.nodes.parameters import overrides_from_args, settings_from_args
+
+    flags = {FLAG_PARAMETERS[f]: v for f, v in vars(args).items() if f in FLAG_PARAMETERS and v is not None}
+    try:
+        given = {**overrides_from_args(PARAMETERS, args.params_file, args.params), **flags}
+        given.pop("system", None)                    # --system's, or the file's for the same system
+        unused = sorted(set(given) - {"derivatives", "model_path", "reference", *SOLVER_PARAMETERS})
+        if unused:
+            raise InputError(f"quattro collect does not use mpc_node's {', '.join(unused)}")
+        settings, _ = settings_from_args(PARAMETERS, args.params_file, args.params,
+                                         given={**flags, "system": args.system})
+    except ValueError as exc:          # ParameterError, a node's rule: what the node would say
+        raise InputError(str(exc)) from None
+    args.max_iterations, args.reference = settings.max_iterations, settings.reference
+    args.derivatives = args.derivatives if args.derivatives == "mujoco" else settings.derivatives
+    return settings, given
+
+
 def driver_options(args, system) -> tuple[dict, object]:
     """The driver of ``args`` and one MPC built from it: checked before any job starts (a bad option
     is one clear error, a model that does not load too)."""
-    tf_only = {"--model": args.model, "--tf-refresh-every": args.tf_refresh_every,
-               "--tf-refresh-iterations": args.tf_refresh_iterations}
-    given = [flag for flag, value in tf_only.items() if value is not None]
-    if args.driver != "ilqr_tf" and given:
-        raise InputError(f"{', '.join(given)} only apply to --driver ilqr_tf")
-    settings = {key: value for key, value in (("tf_refresh_every", args.tf_refresh_every),
-                                              ("tf_refresh_iterations", args.tf_refresh_iterations))
-                if value is not None}
-    options = {"driver": args.driver, "derivatives": args.derivatives, "model": args.model,
+    from quattro_ros.nodes.mpc_node import SOLVER_PARAMETERS
+    params, given = driver_settings(args)
+    flag_of = {name: "--" + dest.replace("_", "-") for dest, name in FLAG_PARAMETERS.items()
+               if getattr(args, dest) is not None}
+    tf_only = [flag_of.get(name, name) for name in TF_ONLY if name in given]
+    if args.driver != "ilqr_tf" and tf_only:
+        raise InputError(f"{', '.join(tf_only)} only apply to --driver ilqr_tf")
+    settings = {k: getattr(params, k) for k in SOLVER_PARAMETERS if k in given and k != "max_iterations"}
+    options = {"driver": args.driver, "derivatives": args.derivatives, "model": params.model_path or None,
                "reference": args.reference, "settings": settings}
     mpc = make_driver(system, {**options, "settings": {**settings, "max_iterations": args.max_iterations}})
     return options, mpc

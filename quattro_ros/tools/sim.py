@@ -9,7 +9,7 @@ import numpy as np
 from quattro_ros.control.metrics import closed_loop_cost
 from quattro_ros.inference.fpga_params import EMULATE_NEEDS_FIXED, backend_options
 from quattro_ros.systems import FD_SCHEMES, SYSTEMS, InputError
-from quattro_ros.assembly.factory import CONTROLLERS, DERIVATIVES, REFERENCES, is_task, make_policy, resolve_system
+from quattro_ros.assembly.factory import CONTROLLERS, DERIVATIVES, REFERENCES, is_task, make_policy
 
 VECTOR_OPTIONS = ("--x0", "--fpga-fixed", "--fpga-par")  # values may start with '-'
 
@@ -37,33 +37,68 @@ def parse_x0(system, text: str) -> np.ndarray:
     return system.state_from_mj(values[:smap.nq], values[smap.nq:])
 
 
-# quattro sim's flags that a task file's mpc: may set, with their defaults for the built-in systems.
-SIM_DEFAULTS = {"fd_scheme": "centered", "threads": 1, "max_iterations": 10, "tolerance": 1e-4}
+# quattro sim's flags that are mpc_node's or blender_node's parameters: flag (argparse dest) -> parameter.
+# A flag given wins over -p, which wins over --params-file; then the task file's mpc:, then the table.
+MPC_FLAGS = {"derivatives": "derivatives", "fd_scheme": "fd_scheme", "threads": "threads",
+             "backend": "inference_backend", "model": "model_path", "reference": "reference", "horizon": "horizon",
+             "prompt_len": "prompt_len", "max_iterations": "max_iterations", "tolerance": "tolerance"}
+BLENDER_FLAGS = {"eps_low": "eps_low", "eps_high": "eps_high"}
 
 
-def resolve_defaults(system, args) -> dict:
-    """The solver settings of this run: each flag given, else the task file's ``mpc:`` value, else
-    ``SIM_DEFAULTS``; a task's other ``mpc:`` keys that are solver settings (``recycle_every``, ...) too.
-    Writes the chosen flags back into ``args`` (the summary reports them)."""
-    from quattro_ros.control.settings import SolverSettings
+def node_settings(args):
+    """``(mpc_node settings, blender_node settings, system, mpc parameters given)`` of this run: the nodes'
+    tables read as the nodes read them (``--params-file``, ``-p``, then the flags given), with the nodes'
+    checks. Writes the flags back into ``args`` (the summary reports them)."""
+    from quattro_ros.nodes import blender_node, mpc_node
+    from quattro_ros.nodes.parameters import overrides_from_args, settings_from_args
+    from quattro_ros.tools.launch.routing import route_overrides
 
-    task = dict(getattr(system, "mpc_params", {}))
+    try:
+        if any(a.partition(":=")[0].rpartition(":")[2] == "system" for a in args.params):
+            raise InputError("the system is --system, not a -p")
+        routed = route_overrides(args.params, nodes=("mpc_node", "blender_node"))
+        given = {"mpc_node": {MPC_FLAGS[f]: v for f, v in vars(args).items() if f in MPC_FLAGS and v is not None},
+                 "blender_node": {BLENDER_FLAGS[f]: v for f, v in vars(args).items()
+                                  if f in BLENDER_FLAGS and v is not None}}
+        given["mpc_node"].update(fpga_flag_values(args))
+        out = []
+        for module, task_defaults in ((mpc_node, True), (blender_node, False)):
+            table = module.PARAMETERS
+            values = {"system": args.system, **given[table.node_name]}
+            out.append(settings_from_args(table, args.params_file, routed[table.node_name], task_defaults,
+                                          values))
+        mpc_given = {**overrides_from_args(mpc_node.PARAMETERS, args.params_file, routed["mpc_node"]),
+                     **given["mpc_node"]}
+    except ValueError as exc:         # ParameterError, LaunchError, a node's rule: what the node would say
+        raise InputError(str(exc)) from None
+    (mpc, system), (blender, _) = out
     if is_task(system):
-        args.derivatives = "mujoco"        # MuJoCo is a task robot's only model
+        mpc = mpc.replace(derivatives="mujoco")      # MuJoCo is a task robot's only model
     if args.duration is None:
         args.duration = system.scenario_s if is_task(system) else 5.0
-    out = {}
-    for name, default in SIM_DEFAULTS.items():
-        if getattr(args, name) is None:
-            setattr(args, name, task.get(name, default))
-        out[name] = getattr(args, name)
-    solver_fields = set(SolverSettings.__dataclass_fields__)
-    out.update({k: v for k, v in task.items() if k in solver_fields and k not in out})
-    return out
+    args.derivatives, args.fd_scheme, args.threads = mpc.derivatives, mpc.fd_scheme, mpc.threads
+    args.backend, args.reference = mpc.inference_backend, mpc.reference
+    return mpc, blender, system, mpc_given
 
 
-def fpga_options(args) -> dict | None:
-    """Backend options for the fpga backend from the --fpga-* flags (None when none is given)."""
+def policy_options(mpc, blender, fpga: bool) -> dict:
+    """``make_policy``'s keywords (all but the system and the controller) for the nodes' settings;
+    ``fpga``: pass the fpga parameters as backend options (else the backend's own defaults)."""
+    from quattro_ros.inference.fpga_params import FPGA_PARAMETER_NAMES
+    from quattro_ros.nodes.mpc_node import SOLVER_PARAMETERS
+
+    options = None
+    if fpga:
+        options = backend_options({k: getattr(mpc, k) for k in ("fpga_transport", *FPGA_PARAMETER_NAMES)})
+    return dict(derivatives=mpc.derivatives, backend=mpc.inference_backend, model_path=mpc.model_path or None,
+                reference=mpc.reference, eps_low=None if blender.eps_low < 0 else blender.eps_low,
+                eps_high=None if blender.eps_high < 0 else blender.eps_high, backend_options=options,
+                horizon=mpc.horizon or None, prompt_len=mpc.prompt_len or None, threads=mpc.threads,
+                fd_scheme=mpc.fd_scheme, **{k: getattr(mpc, k) for k in SOLVER_PARAMETERS})
+
+
+def fpga_flag_values(args) -> dict:
+    """mpc_node's fpga parameters that the --fpga-* flags give, ``{parameter: value}``."""
     values = {}
     if args.fpga_transport:
         values["fpga_transport"] = args.fpga_transport
@@ -80,20 +115,35 @@ def fpga_options(args) -> dict | None:
     for flag in ("bitstream", "xclbin", "kernel_config"):
         if getattr(args, f"fpga_{flag}"):
             values[f"fpga_{flag}"] = getattr(args, f"fpga_{flag}")
+    return values
+
+
+def fpga_options(args) -> dict | None:
+    """Backend options for the fpga backend from the --fpga-* flags (None when none is given)."""
+    values = fpga_flag_values(args)
     return backend_options(values) if values else None
 
 
 def configure(p):
     p.add_argument("--system", default="cartpole", metavar="SYSTEM",
                    help=f"{' or '.join(SYSTEMS)}, or the path of a task file (a robot from its MJCF or URDF)")
-    p.add_argument("--controller", choices=CONTROLLERS, default="ilqr")
-    p.add_argument("--derivatives", choices=DERIVATIVES, default="analytic")
+    p.add_argument("--params-file", action="append", default=[], metavar="FILE",
+                   help="a ROS params file of the graph (config/<system>.yaml, an overlay such as "
+                        "config/<system>_mujoco.yaml; repeatable, later files win): mpc_node's and blender_node's "
+                        "parameters, read and checked as the nodes read and check them")
+    p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
+                   help="a parameter of mpc_node or blender_node (node:name:=value for one of them), as the "
+                        "node takes it; wins over --params-file, and the flags below win over it")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="default: mpc_node's solver where --params-file or -p gives it, else ilqr")
+    p.add_argument("--derivatives", choices=DERIVATIVES, default=None, help="mpc_node's derivatives (analytic)")
     p.add_argument("--fd-scheme", choices=FD_SCHEMES, default=None,
                    help="finite differences of --derivatives fd and mujoco "
                         "(forward: about half the linearization time; default centered, or the task file's)")
     p.add_argument("--threads", type=int, default=None,
                    help="threads of MuJoCo's finite differences (--derivatives mujoco), as mpc_node's threads")
-    p.add_argument("--backend", default="torch", help="inference backend for ilqr_tf / blend")
+    p.add_argument("--backend", default=None, help="inference backend for ilqr_tf / blend (mpc_node's "
+                   "inference_backend, torch)")
     p.add_argument("--fpga-transport", default=None,
                    help=f"transport of the fpga backend (cosim, pynq, xrt, emulate); {EMULATE_NEEDS_FIXED}")
     p.add_argument("--fpga-fixed", default=None, metavar="W,I",
@@ -110,7 +160,7 @@ def configure(p):
                    "for a task robot nq + nv (qpos, then qvel) (default: the system's start state)")
     p.add_argument("--duration", type=float, default=None,
                    help="simulated seconds (default 5, or the task file's duration)")
-    p.add_argument("--reference", choices=REFERENCES, default="hover")
+    p.add_argument("--reference", choices=REFERENCES, default=None, help="hover, or figure8 (quadrotor)")
     p.add_argument("--horizon", type=int, default=None)
     p.add_argument("--prompt-len", type=int, default=None)
     p.add_argument("--max-iterations", type=int, default=None, help="default 10, or the task file's mpc:")
@@ -203,18 +253,16 @@ def run(args) -> int:
     from sim_bridge.closed_loop import run_closed_loop
     from sim_bridge.render import check_video, write_video
     try:
-        system = resolve_system(args.system)
+        mpc_settings, blender_settings, system, given = node_settings(args)
         x0 = parse_x0(system, args.x0) if args.x0 else system.start.copy()
-        settings = resolve_defaults(system, args)
+        if args.controller is None:
+            args.controller = mpc_settings.solver if "solver" in given else "ilqr"
         if not args.duration > 0:
             raise InputError(f"--duration must be > 0 s, got {args.duration}")
-        options = fpga_options(args)
+        fpga = any(k.startswith("fpga_") for k in given)
         video = check_video(args.video, args.video_fps, args.video_size) if args.video else None
-        policy, mpc, notes = make_policy(
-            system, args.controller, derivatives=args.derivatives, backend=args.backend,
-            model_path=args.model, reference=args.reference, eps_low=args.eps_low, eps_high=args.eps_high,
-            backend_options=options, horizon=args.horizon, prompt_len=args.prompt_len,
-            terminal_cost=args.terminal_cost, **settings)
+        policy, mpc, notes = make_policy(system, args.controller, terminal_cost=args.terminal_cost,
+                                         **policy_options(mpc_settings, blender_settings, fpga))
         ref = mpc.reference if mpc is not None else policy.reference
         run_ = run_closed_loop(system, policy, x0, args.duration, reference=ref)
         if video:
@@ -223,6 +271,7 @@ def run(args) -> int:
         print(f"quattro sim: error: {exc}", file=sys.stderr)
         return 2
     summary = summarize(system, run_, run_.infos, args.controller, args, notes)
+    summary["mpc_parameters"] = given
     if args.plot:
         plot_run(system, run_, args.plot, tracking=args.reference != "hover", label=args.controller)
         summary["plot"] = args.plot

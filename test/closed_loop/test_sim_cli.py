@@ -32,7 +32,7 @@ def test_sim_json_and_plot(tmp_path):
     (["--system", "cartpole", "--x0", "a,b,c,d"], "comma-separated numbers"),
     (["--system", "cartpole", "--horizon", "1"], "horizon must be an integer >= 2"),
     (["--system", "cartpole", "--duration", "0"], "--duration must be > 0"),
-    (["--system", "cartpole", "--derivatives", "mujoco", "--threads", "0"], "threads must be an integer >= 1"),
+    (["--system", "cartpole", "--derivatives", "mujoco", "--threads", "0"], "'threads' = 0 is out of range [1, 64]"),
     (["--system", "cartpole", "--fd-scheme", "central"], "invalid choice: 'central'"),
 ])
 def test_sim_bad_input_is_named(args, needle):
@@ -69,3 +69,48 @@ def test_sim_figure8_plot_and_tracking_error(tmp_path):
     assert 0 < out["tracking_rms_error"] < 0.05, out["tracking_rms_error"]
     assert r.returncode == 0, r.stderr
     assert png.stat().st_size > 10_000
+
+
+def test_sim_takes_the_nodes_parameters_as_the_nodes_do(tmp_path):
+    """--params-file and -p: mpc_node's and blender_node's tables, their checks, and the precedence
+    params file < -p < flag; the MuJoCo overlay's solver settings reach the MPC."""
+    import argparse
+
+    from quattro_ros.paths import data_dir
+    from quattro_ros.tools import sim
+
+    config = data_dir("config")
+
+    def options(*argv):
+        parser = argparse.ArgumentParser()
+        sim.configure(parser)
+        args = parser.parse_args(list(argv))
+        mpc, blender, _system, given = sim.node_settings(args)
+        return sim.policy_options(mpc, blender, fpga=False), given
+
+    opts, given = options("--params-file", str(config / "cartpole.yaml"),
+                          "--params-file", str(config / "cartpole_mujoco.yaml"), "-p", "max_iterations:=4",
+                          "-p", "blender_node:eps_high:=2.0")
+    assert opts["derivatives"] == "mujoco" and opts["recycle_every"] == 1 and opts["tf_confirm"] is True
+    assert opts["max_iterations"] == 4 and opts["eps_low"] == 0.05 and opts["eps_high"] == 2.0
+    assert given["solver"] == "ilqr"                            # the overlay's: the default controller
+    assert options("-p", "max_iterations:=4", "--max-iterations", "6")[0]["max_iterations"] == 6
+    assert options()[0]["recycle_every"] == 0 and options()[1] == {}
+
+    r = quattro("sim", "--system", "cartpole", "--params-file", str(config / "cartpole_mujoco.yaml"),
+                "--duration", "1", "--json")
+    assert r.returncode in (0, 1), r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["controller"] == "ilqr" and out["derivatives"] == "mujoco"
+    assert out["mpc_parameters"]["recycle_every"] == 1
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["-p", "solver:=ILQR"], "'solver' = 'ILQR' is not one of"),
+    (["-p", "recycle_evry:=1"], "no node declares parameter 'recycle_evry'"),
+    (["-p", "system:=quadrotor"], "the system is --system"),
+    (["--eps-low", "2", "--eps-high", "1"], "need 0 <= eps_low < eps_high"),
+])
+def test_sim_refuses_what_the_nodes_refuse(args, needle):
+    r = quattro("sim", "--system", "cartpole", *args)
+    assert r.returncode == 2 and needle in r.stderr, r.stderr[-2000:]

@@ -120,7 +120,10 @@ def test_sidecar_names_the_driver(tmp_path):
     (["--model", MODEL], "--model only apply to --driver ilqr_tf"),
     (["--tf-refresh-every", "0"], "--tf-refresh-every only apply to --driver ilqr_tf"),
     (["--driver", "ilqr_tf", "--model", "/nonexistent/model"], "inference backend 'torch' unavailable"),
-    (["--driver", "ilqr_tf", "--model", MODEL, "--tf-refresh-every", "-1"], "tf_refresh_every must be"),
+    (["--driver", "ilqr_tf", "--model", MODEL, "--tf-refresh-every", "-1"], "'tf_refresh_every' = -1 is out of range"),
+    (["--driver", "ilqr_tf", "-p", "tf_confirm:=maybe"], "parameter 'tf_confirm' is of type bool"),
+    (["-p", "horizon:=20"], "quattro collect does not use mpc_node's horizon"),
+    (["-p", "tf_confirm:=true"], "tf_confirm only apply to --driver ilqr_tf"),
     (["--range-scale", "0"], "--range-scale must be > 0"),
 ])
 def test_bad_options_say_why(tmp_path, args, message):
