@@ -4,8 +4,8 @@ Only imported when ``QUATTRO_MIDDLEWARE=rclpy`` (or by default when rclpy is
 importable). Like the DDS middleware it keeps to loopback unless ``CYCLONEDDS_URI``
 is set (:mod:`.loopback`; rmw_cyclonedds reads that variable). Everything ROS does itself (argument parsing, parameter
 services, ``use_sim_time``, discovery) is left to rclpy; this layer maps our
-plain-data QoS, the ``(ok, reason)`` on-set callbacks, ``choices`` and
-``value_range`` onto rclpy's API.
+plain-data QoS, the ``(ok, reason)`` on-set checks and the post-set callbacks (run in the DDS
+middleware's order), ``choices`` and ``value_range`` onto rclpy's API.
 """
 from __future__ import annotations
 

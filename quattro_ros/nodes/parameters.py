@@ -4,7 +4,7 @@ Each node module lists its parameters in a module-level ``PARAMETERS``
 :class:`Table` of :class:`Param`. The table is plain data, importable without
 loading the node's heavy dependencies, so ``quattro launch`` can route
 ``-p name:=value`` to the nodes that declare ``name``, and ``quattro sim``,
-``quattro collect`` and the benches can take a node's settings the node's way
+``quattro collect`` and the robots bench can take a node's settings the node's way
 (:func:`settings_from_args`).
 
 From the table a frozen settings type is made (one field per parameter, of the
@@ -13,8 +13,8 @@ object, never a parameter by name. :class:`NodeParameters` keeps that object
 in step with the middleware's parameters:
 
 1. the middleware checks each value (declared, read-only, type, choices, range);
-2. then, for the whole set at once, the table's cross-field ``rules`` and the
-   node's own ``check`` run on the settings the set would make;
+2. then, for the whole set at once, the table's cross-field ``rules`` run on
+   the settings the set would make;
 3. only after every check passed, the values are stored and the post-set
    callback makes the new settings object and calls the node's ``apply``.
 
@@ -53,7 +53,6 @@ class Table:
 
     def __init__(self, node_name: str, params, rules=None):
         self.node_name, self.params, self.rules = node_name, tuple(params), rules
-        self._by_name = {p.name: p for p in self.params}
         self._types = {p.name: type_of(p.default) for p in self.params}
         self.Settings = dataclasses.make_dataclass(
             "".join(w.title() for w in node_name.split("_")) + "Settings",
@@ -62,12 +61,6 @@ class Table:
 
     def __iter__(self):
         return iter(self.params)
-
-    def __len__(self) -> int:
-        return len(self.params)
-
-    def __getitem__(self, name: str) -> Param:
-        return self._by_name[name]
 
     def names(self, reload: bool | None = None) -> tuple[str, ...]:
         """Every parameter's name, or those whose change does (``reload=True``) or does not need a reload."""
@@ -181,13 +174,12 @@ class NodeParameters:
     """A node's settings, in step with its parameters on the middleware.
 
     ``values``: the frozen settings; replaced (never changed) after every successful set.
-    ``check(new)``: the node's own checks beyond the table's rules (raise ValueError to refuse).
     ``apply(old, new, changed)``: after a successful set, with the names that were set.
     """
 
-    def __init__(self, node, table: Table, settings, system, check=None, apply=None):
+    def __init__(self, node, table: Table, settings, system, apply=None):
         self.table, self.values, self.system = table, settings, system
-        self._check_fn, self._apply_fn = check, apply
+        self._apply_fn = apply
         node.add_on_set_parameters_callback(self._check)
         node.add_post_set_parameters_callback(self._apply)
 
@@ -198,8 +190,6 @@ class NodeParameters:
         try:
             new = self._candidate(changes)
             self.table.check(new, self.system)
-            if self._check_fn is not None:
-                self._check_fn(new)
         except ValueError as exc:
             return False, str(exc)
         return True, ""

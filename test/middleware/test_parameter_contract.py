@@ -38,6 +38,9 @@ def node(request, monkeypatch):
     yield made
     if kind != "rclpy_standin":
         made.destroy()
+    if kind == "rclpy":
+        from quattro_ros.middleware import rclpy_node
+        rclpy_node.shutdown()          # the next test's node gets a fresh rclpy.init on its own domain
 
 
 @pytest.fixture
