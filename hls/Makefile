@@ -11,8 +11,9 @@
 HERE       := $(dir $(abspath $(lastword $(MAKEFILE_LIST))))
 CONFIG_DIR ?= $(HERE)configs/cartpole_paper
 NUMTYPE    ?= float
-W          ?= 16
-I          ?= 6
+# ap_fixed<W, I> of NUMTYPE=fixed, by default quattro_ros/inference/fpga/params.py's DEFAULT_FIXED
+W          ?= 12
+I          ?= 5
 PAR        ?= 16
 PAR_OUT    ?= 1
 CXX        ?= g++

@@ -4,7 +4,7 @@
     python hls/cycle_model.py --json     one JSON object per configuration
     python hls/cycle_model.py --write-readme   the table into hls/README.md
 
-The model itself is quattro_ros.inference.fpga_cycles: it reads the loops,
+The model itself is quattro_ros.inference.fpga.cycles: it reads the loops,
 pipelines and partitions of hls/include/*.h and hls/src/qk_decoder.cpp. Every
 number is an ESTIMATE, not a synthesis result.
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source tree without installing
 
-from quattro_ros.inference import fpga_cycles  # noqa: E402
+from quattro_ros.inference.fpga import cycles as fpga_cycles  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -61,14 +61,14 @@ import hashlib
 import logging
 import os
 import shutil
-import subprocess
-import tempfile
 import threading
 import warnings
 from pathlib import Path
 
 import mujoco
 import numpy as np
+
+from quattro_ros import shared_library
 
 log = logging.getLogger("quattro")
 
@@ -115,11 +115,7 @@ def find_compiler() -> str:
 
 
 def cache_root() -> Path:
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "quattro_ros" / "mj_rollout"
+    return shared_library.cache_root(CACHE_ENV, "mj_rollout")
 
 
 def build(cache_dir=None) -> Path:
@@ -134,10 +130,7 @@ def build(cache_dir=None) -> Path:
         raise BuildError(f"the mujoco wheel has no headers ({header} is missing)")
     libmj = mujoco_library()
     cc = find_compiler()
-    try:
-        version = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
-    except (OSError, subprocess.SubprocessError) as exc:
-        raise BuildError(f"the C compiler {cc} does not run: {exc}") from exc
+    version = shared_library.compiler_version(cc, "C compiler", BuildError)
     h = hashlib.sha256()
     for part in (SOURCE.read_bytes(), header.read_bytes(), " ".join(FLAGS).encode(), cc.encode(), version.encode(),
                  str(libmj).encode(), mujoco.__version__.encode()):
@@ -148,22 +141,10 @@ def build(cache_dir=None) -> Path:
     lib = out_dir / "libquattro_mj_rollout.so"
     if lib.is_file():
         return lib
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=out_dir)
-    os.close(fd)
-    cmd = [cc, *FLAGS, f"-I{include}", str(SOURCE), "-o", tmp, f"-L{libmj.parent}", f"-l:{libmj.name}",
-           f"-Wl,-rpath,{libmj.parent}", "-lm"]
-    (out_dir / "build_command.txt").write_text(" ".join(cmd) + "\n")
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    except (OSError, subprocess.SubprocessError) as exc:
-        os.unlink(tmp)
-        raise BuildError(f"compiling {SOURCE.name} failed to run: {exc}") from exc
-    if proc.returncode != 0:
-        os.unlink(tmp)
-        raise BuildError(f"compiling {SOURCE.name} failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
-    os.replace(tmp, lib)
-    return lib
+    return shared_library.compile_into(
+        lib, lambda out: [cc, *FLAGS, f"-I{include}", str(SOURCE), "-o", out, f"-L{libmj.parent}",
+                          f"-l:{libmj.name}", f"-Wl,-rpath,{libmj.parent}", "-lm"],
+        SOURCE.name, BuildError, timeout=300)
 
 
 def _load(path: Path):

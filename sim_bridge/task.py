@@ -39,7 +39,7 @@ import mujoco
 import numpy as np
 import yaml
 
-from quattro_ros.systems.base import InputError, QuadraticCost, System
+from quattro_ros.systems.base import BLEND_THRESHOLDS, InputError, QuadraticCost, System
 
 from .chart import ChartMap
 
@@ -445,7 +445,8 @@ def _system(path: Path, spec: dict, model: mujoco.MjModel, mjcf: Path) -> TaskSy
         raise TaskError(path, "success.residual", "the task has no residuals")
     hold = _positive(path, success, "hold_s", 1.0, prefix="success.")
     blend = spec.get("blend") or {}
-    eps = (_positive(path, blend, "eps_low", 0.05, prefix="blend."), _positive(path, blend, "eps_high", 1.0, prefix="blend."))
+    eps = tuple(_positive(path, blend, key, default, prefix="blend.")
+                for key, default in zip(("eps_low", "eps_high"), BLEND_THRESHOLDS))
     if not eps[0] < eps[1]:
         raise TaskError(path, "blend", f"eps_low must be below eps_high, got {eps}")
     site = spec.get("path_site")

@@ -36,7 +36,7 @@
 //   normalise one reciprocal per query row and head, hd multiplies each,
 //            spread over norm_reuse cycles (fewer float multipliers).
 // Every sum runs over j in increasing order, as in the sequential loops of
-// fpga_emulation.py, so the reordering of the loops changes no bit.
+// quattro_ros/inference/fpga/emulation.py, so the reordering of the loops changes no bit.
 #ifndef QK_ATTENTION_H
 #define QK_ATTENTION_H
 

@@ -32,11 +32,10 @@
 
 #if defined(QK_FIXED) && QK_FIXED
 #include <ap_fixed.h>
-#ifndef QK_W
-#define QK_W 16
-#endif
-#ifndef QK_I
-#define QK_I 6
+// No default width here: every build passes QK_W and QK_I (Makefile, scripts/vitis_hls.tcl, the
+// cosim transport), and their default is quattro_ros/inference/fpga/params.py's DEFAULT_FIXED.
+#if !defined(QK_W) || !defined(QK_I)
+#error "QK_FIXED=1 needs -DQK_W=<width> -DQK_I=<integer bits>"
 #endif
 namespace qk {
 typedef ap_fixed<QK_W, QK_I, AP_RND_CONV, AP_SAT> data_t;

@@ -68,6 +68,6 @@ if {"csim" in $steps}   { csim_design -argv $tb_args }
 if {"csynth" in $steps} { csynth_design }
 if {"cosim" in $steps}  { cosim_design -argv $tb_args -trace_level none }
 # The IP's driver header (impl/ip/drivers/.../x*_hw.h) holds the register
-# offsets the pynq transport assumes (fpga_transports.DEFAULT_REGISTERS).
+# offsets the pynq transport assumes (quattro_ros/inference/fpga/transports.py: DEFAULT_REGISTERS).
 if {"export" in $steps} { export_design -format ip_catalog -rtl verilog }
 exit

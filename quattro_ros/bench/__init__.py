@@ -5,7 +5,8 @@
 ``run_suite(args)``: ``tf``, ``tracking``, ``graph``, ``faults``, ``soak``, ``fpga``,
 ``peers``, ``robots``, ``dds_latency``. ``mujoco_tf`` (exact iLQR against iLQR-TF with one derivative
 provider) runs as ``python -m quattro_ros.bench.mujoco_tf``. The measurements
-they share: ``inference_latency`` (a predictor's call time), ``fpga_kernel``
-(the kernel without a board), ``echo_node`` (the other end of ``dds_latency``'s
-round trip), and ``benchmarks_md`` (the tables in BENCHMARKS.md).
+they share: ``fpga_kernel`` (the kernel without a board), ``echo_node`` (the other
+end of ``dds_latency``'s round trip), and ``benchmarks_md`` (the sections of
+BENCHMARKS.md and the machine they ran on); those they share with ``quattro sweep``
+are in ``quattro_ros.evaluation``.
 """

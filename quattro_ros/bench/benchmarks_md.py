@@ -59,12 +59,6 @@ def stamp_end(stamp: dict) -> dict:
     return {**stamp, "utc_end": utc_now(), "load_end": load_average()}
 
 
-def table(headers, rows) -> str:
-    out = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
-    return "\n".join(out)
-
-
 def write_section(suite: str, body: str, path: Path = Path("BENCHMARKS.md")) -> Path:
     """Replace (or append) the section of ``suite`` in BENCHMARKS.md."""
     start, end = f"<!-- bench:{suite}:start -->", f"<!-- bench:{suite}:end -->"

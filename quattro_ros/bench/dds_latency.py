@@ -86,7 +86,8 @@ def within_target(result: dict) -> bool:
 def run_suite(args) -> dict:
     """``quattro bench dds_latency``: 2000 round trips at 100 Hz, idle and with every core busy (the
     target is the idle row's)."""
-    from quattro_ros.bench.benchmarks_md import load_average, table
+    from quattro_ros.bench.benchmarks_md import load_average
+    from quattro_ros.markdown import table
     from quattro_ros.bench.faults import busy_cores
 
     results = []

@@ -264,7 +264,7 @@ def run_matrix(runs: int, mws=None, loads=("quiet", "busy"), faults=FAULTS) -> l
 
 
 def run_suite(args) -> dict:
-    from quattro_ros.bench.benchmarks_md import table
+    from quattro_ros.markdown import table
     runs = getattr(args, "runs", None)
     runs = 5 if runs is None else runs
     by_hand_runs = getattr(args, "by_hand_runs", None)

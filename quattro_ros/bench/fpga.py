@@ -4,7 +4,7 @@ Per shipped model: C-simulation wall time per call (a SIMULATION on this CPU),
 the fixed-point error of each width against torch (and whether the bit-exact
 emulation transport reproduces the C simulation's bits on the same inputs),
 the cycle and resource ESTIMATE of the latency-oriented build
-(quattro_ros/inference/fpga_cycles.py; ``python hls/cycle_model.py``) beside
+(quattro_ros/inference/fpga/cycles.py; ``python hls/cycle_model.py``) beside
 the paper's latencies.
 
 Width search (the default models of each system): iLQR-TF with the fpga
@@ -34,8 +34,8 @@ import numpy as np
 
 from quattro_ros.bench.fpga_kernel import DEFAULT_WIDTHS, run_fpga_bench
 from quattro_ros.bench.tf import CLOSED_LOOP_S, closed_loop, closed_loop_starts, shipped_models
-from quattro_ros.bench.benchmarks_md import (load_average, machine, machine_line, stamp_end, stamp_start,
-                                             table, utc_now)
+from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, stamp_end, stamp_start, utc_now
+from quattro_ros.markdown import table
 
 
 SAFETY_NET_NOTE = ("Success includes the work of the safety net: an iteration whose predicted gains do not lower "
@@ -268,9 +268,9 @@ def markdown(out: list, search: dict | None, runs: dict | None = None) -> str:
     md = ["## FPGA kernel (no board: C simulation, emulation and estimates)\n",
           "`quattro bench fpga`. The C simulation is the HLS C++ compiled with g++ -O3 and run on this CPU: "
           "its wall time is a SIMULATION, not FPGA latency. Cycle counts are an ESTIMATE from loop trip counts "
-          "and pragmas read from the kernel sources (quattro_ros/inference/fpga_cycles.py), not synthesis "
+          "and pragmas read from the kernel sources (quattro_ros/inference/fpga/cycles.py), not synthesis "
           "results. The emulation "
-          "(`fpga_transport=emulate`, quattro_ros/inference/fpga_emulation.py) recomputes the ap_fixed C "
+          "(`fpga_transport=emulate`, quattro_ros/inference/fpga/emulation.py) recomputes the ap_fixed C "
           "simulation's arithmetic in numpy/numba; the column 'emulation = C-sim' says whether its outputs "
           "were bit-identical to the C simulation's on the inputs of that row.\n"]
     cfgs = {"ap_fixed<{width},{int_bits}>, {par}x{par_out}".format(**r["cycle_estimate"]["config"]) for r in out}

@@ -6,8 +6,8 @@
 - fixed-point error: MSE and max |error| of ap_fixed<W,I> builds against
   PyTorch's float32 ``decode`` on the same inputs (decoder output, i.e. the
   normalized hidden states the head reads), and of the final gains.
-- the cycle and resource ESTIMATE (``fpga_cycles``) for the model's shape,
-  at the latency-oriented build (ap_fixed<12,5>, 32 x 16 MACs per cycle), at
+- the cycle and resource ESTIMATE (``inference.fpga.cycles``) for the model's shape,
+  at the latency-oriented build (the default ap_fixed, ``fpga.params.DEFAULT_FIXED``, 32 x 16 MACs per cycle), at
   80 and 200 MHz, beside the paper's FPGA latencies.
 """
 from __future__ import annotations
@@ -39,9 +39,9 @@ def run_fpga_bench(model_path, widths=DEFAULT_WIDTHS, n_timing: int = 20, n_fixe
     """
     import torch
 
-    from quattro_ros.inference.fpga import FpgaBackend
-    from quattro_ros.inference.fpga_layout import dims_from_model
-    from quattro_ros.inference.hls_export import sample_decoder_inputs
+    from quattro_ros.inference.fpga.backend import FpgaBackend
+    from quattro_ros.inference.fpga.layout import dims_from_model
+    from quattro_ros.inference.fpga.export import sample_decoder_inputs
 
     model, card = _load(model_path)
     dims = dims_from_model(model)
@@ -117,9 +117,10 @@ def run_fpga_bench(model_path, widths=DEFAULT_WIDTHS, n_timing: int = 20, n_fixe
         be.close()
     result["fixed_point"] = fixed
 
-    from quattro_ros.inference import fpga_cycles
+    from quattro_ros.inference.fpga import cycles as fpga_cycles
+    from quattro_ros.inference.fpga.params import DEFAULT_FIXED
 
-    w, i = fpga_cycles.TARGET_WIDTH
+    w, i = DEFAULT_FIXED
     cfg = fpga_cycles.Config(fpga_cycles.Shape.of(dims), w, i, *fpga_cycles.LATENCY_BUILD)
     est = fpga_cycles.estimate(dims, cfg=cfg)
     result["cycle_estimate"] = {"label": est["label"], "config": est["config"], "total_cycles": est["total_cycles"],
@@ -133,7 +134,9 @@ if __name__ == "__main__":  # python -m quattro_ros.bench.fpga_kernel [CHECKPOIN
     import json
 
     arg = sys.argv[1] if len(sys.argv) > 1 else "cartpole"
-    if arg in ("cartpole", "quadrotor"):
+    from quattro_ros.systems import SYSTEMS
+
+    if arg in SYSTEMS:
         import torch
 
         from quattro_ros.network.model import GainTransformer

@@ -22,7 +22,8 @@ import time
 import numpy as np
 
 from quattro_ros.assembly.factory import make_policy
-from quattro_ros.bench.benchmarks_md import load_average, table, utc_now
+from quattro_ros.bench.benchmarks_md import load_average, utc_now
+from quattro_ros.markdown import table
 from quattro_ros.control.ilqr import PHASES
 from quattro_ros.control.metrics import closed_loop_cost
 from quattro_ros.paths import data_dir

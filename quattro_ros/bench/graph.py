@@ -246,7 +246,7 @@ def fallback_cell(r: dict) -> str:
 
 
 def sustained_table(rows) -> str:
-    from quattro_ros.bench.benchmarks_md import table
+    from quattro_ros.markdown import table
     return table(["system", "middleware", "solver (backend)", "-p", "rate Hz", "periods", "missed %", "overruns",
                   "solve ms p50 / p99", "iters/solve", "fallbacks (recycled)", "CPU sim / mpc / blender %",
                   "final state error", "success"],
@@ -261,7 +261,7 @@ def sustained_table(rows) -> str:
 
 
 def markdown(parts: dict, mws) -> str:
-    from quattro_ros.bench.benchmarks_md import table
+    from quattro_ros.markdown import table
     body = ("## ROS graph\n\n`quattro bench graph`: the three nodes as processes on each middleware "
             f"({', '.join(mws)}; loopback). Overhead = simulator-timed round trip state -> command minus the MPC's "
             "solve time of the same state (lockstep, exact iLQR, one pair per control period). The first row is the "

@@ -27,9 +27,9 @@ from collections import Counter
 
 import numpy as np
 
-from quattro_ros.systems import get_system
+from quattro_ros.systems import SYSTEMS, get_system
 from quattro_ros.bench.benchmarks_md import load_average
-from quattro_ros.assembly.factory import make_mpc, make_reference
+from quattro_ros.assembly.factory import REFERENCES, make_mpc, make_reference
 
 SETTLE_SOLVES = 10   # a start's first solves, its transient (about 0.2 s at 50 Hz)
 
@@ -187,7 +187,7 @@ def summary_lines(out: dict) -> list:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--system", default="quadrotor", choices=("cartpole", "quadrotor"))
+    ap.add_argument("--system", default="quadrotor", choices=SYSTEMS)
     ap.add_argument("--derivatives", default="mujoco")
     ap.add_argument("--starts", type=int, default=4, help="closed-loop starts: the scenario start, then held-out ones")
     ap.add_argument("--seed", type=int, default=12345,
@@ -196,7 +196,7 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, nargs="+", default=[1])
     ap.add_argument("--refresh", type=int, nargs="+", default=[5], help="tf_refresh_every values for iLQR-TF")
     ap.add_argument("--model-path", default=None)
-    ap.add_argument("--reference", default="hover", choices=("hover", "figure8"))
+    ap.add_argument("--reference", default="hover", choices=REFERENCES)
     ap.add_argument("--solvers", nargs="+", default=["ilqr", "ilqr_tf"])
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="iLQR-TF solver settings")
     ap.add_argument("--variant", nargs="*", default=[], metavar="NAME:KEY=VALUE,...",

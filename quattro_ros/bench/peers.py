@@ -26,7 +26,7 @@ from quattro_ros.control.policies import MPCPolicy
 from quattro_ros.peers import PEERS, missing
 from quattro_ros.peers.problem import OCP
 from quattro_ros.systems import InputError, get_system
-from quattro_ros.bench.benchmarks_md import table
+from quattro_ros.markdown import table
 from quattro_ros.assembly.factory import make_mpc, make_reference
 
 MATCH_STATES = 5

@@ -15,7 +15,7 @@ import sys
 
 import numpy as np
 
-from quattro_ros.bench.benchmarks_md import table
+from quattro_ros.markdown import table
 
 SHOWCASE = ("robots/double_pendulum.yaml", "robots/pusher_reach.yaml", "robots/ant_stand.yaml")
 HELD_OUT_SEED = 4242       # + args.seed: the collector's starts come from its own --seed

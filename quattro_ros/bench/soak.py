@@ -83,7 +83,7 @@ def saved_results(out_dir) -> list[dict]:
 
 
 def run_suite(args) -> dict:
-    from quattro_ros.bench.benchmarks_md import table
+    from quattro_ros.markdown import table
     minutes = getattr(args, "minutes", None) or 30.0
     new = [soak(mw, minutes) for mw in (getattr(args, "middlewares", None) or middlewares())]
     ran = {r["middleware"] for r in new}

@@ -26,29 +26,15 @@ from pathlib import Path
 import numpy as np
 
 from quattro_ros.systems import SYSTEMS, get_system
-from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, table, write_section
+from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, write_section
+from quattro_ros.bench.fpga_kernel import DEFAULT_WIDTHS
+from quattro_ros.markdown import table
 from quattro_ros.assembly.factory import is_task, make_mpc, resolve_system
+from quattro_ros.evaluation.recorded_run import record_states
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots",
           "generic", "dds_latency")
 TASK_SUITES = ("iteration", "robots")     # the suites that take task files in --systems
-
-
-def record_states(system_name: str, count: int):
-    """States and times of a closed-loop exact-iLQR run on the analytic model (a task robot's: MuJoCo),
-    the replay script."""
-    system = resolve_system(system_name)
-    mpc, _ = make_mpc(system, "ilqr")
-    model = mpc.model
-    dt, sub = system.control_period, int(round(system.control_period / system.dt))
-    x, xs, ts = system.start.copy(), [], []
-    for i in range(count):
-        xs.append(x.copy())
-        ts.append(i * dt)
-        u = mpc.solve(x, i * dt).u
-        for _ in range(sub):
-            x = model.step(x, u)
-    return np.array(xs), np.array(ts)
 
 
 def replay(mpc, xs, ts) -> dict:
@@ -230,8 +216,9 @@ def configure(p):
     p.add_argument("--duration", type=float, default=0.0,
                    help="generic suite: s per closed-loop run (0: the system's scenario length)")
     p.add_argument("--skip-closed-loop", action="store_true")
+    widths = " ".join(f"{w},{i}" for w, i in DEFAULT_WIDTHS)
     p.add_argument("--widths", nargs="+", default=None, metavar="W,I",
-                   help="fpga suite: ap_fixed widths to search (default 12,5 16,6 24,10 32,12)")
+                   help=f"fpga suite: ap_fixed widths to search (default {widths})")
     p.add_argument("--fpga-transport", default="emulate", choices=("emulate", "cosim"),
                    help="fpga suite: transport of the closed-loop sets (emulate: the bit-exact emulation)")
     p.add_argument("--confirm-starts", type=int, default=2,

@@ -24,7 +24,7 @@ import numpy as np
 from quattro_ros.control.policies import MPCPolicy
 from quattro_ros.paths import models_dir
 from quattro_ros.systems import InputError, get_system
-from quattro_ros.bench.benchmarks_md import table
+from quattro_ros.markdown import table
 from quattro_ros.assembly.factory import make_mpc, make_reference
 
 SYSTEM = "quadrotor"

@@ -1,12 +1,12 @@
-"""``quattro export-hls``: a checkpoint -> the HLS kernel's weights and config (``inference.hls_export``)."""
+"""``quattro export-hls``: a checkpoint -> the HLS kernel's weights and config (``inference.fpga.export``)."""
 from __future__ import annotations
 
 import argparse
 import sys
 from pathlib import Path
 
-from quattro_ros.inference.fpga_layout import FpgaError, KernelDims, dims_from_model
-from quattro_ros.inference.hls_export import check_round_trip, export
+from quattro_ros.inference.fpga.layout import FpgaError, KernelDims, dims_from_model
+from quattro_ros.inference.fpga.export import check_round_trip, export
 
 
 def _fixed_pair(text: str) -> tuple[int, int]:

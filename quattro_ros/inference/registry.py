@@ -14,7 +14,7 @@ from quattro_ros.control.predictor import PredictorError
 BACKENDS: dict[str, str] = {
     "torch": "quattro_ros.inference.torch_backend:TorchBackend",
     "onnxruntime": "quattro_ros.inference.onnx_backend:OnnxBackend",
-    "fpga": "quattro_ros.inference.fpga:FpgaBackend",
+    "fpga": "quattro_ros.inference.fpga.backend:FpgaBackend",
 }
 
 

@@ -15,6 +15,7 @@ from quattro_msgs_py import qos as q
 from quattro_msgs_py.dds import message_class
 from quattro_msgs_py.type_hash import user_data
 
+from .dds_qos import dds_qos
 from .ros_args import fully_qualified_name
 
 TOPIC = "ros_discovery_info"
@@ -25,8 +26,6 @@ HISTORY = q.QoS(q.RELIABLE, q.TRANSIENT_LOCAL, 1000)
 
 class GraphView:
     def __init__(self, participant, topic: Topic | None = None):
-        from .dds_node import dds_qos
-
         topic = topic or Topic(participant, TOPIC, message_class(TYPE))
         # rmw_cyclonedds logs a warning for every endpoint without a type hash, this reader included
         self._reader = DataReader(participant, topic, qos=dds_qos(HISTORY, user_data(TYPE)))

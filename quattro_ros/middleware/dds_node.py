@@ -21,8 +21,7 @@ import sys
 import threading
 import time
 
-from cyclonedds.core import GuardCondition, InstanceState, Qos, Policy, ReadCondition, SampleState, ViewState, \
-    WaitSet
+from cyclonedds.core import GuardCondition, InstanceState, ReadCondition, SampleState, ViewState, WaitSet
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
@@ -34,25 +33,12 @@ from quattro_msgs_py.type_hash import user_data
 
 from . import dds_graph, ros_args
 from .dds_domain import delete_entity as _delete_entity, participant
+from .dds_qos import dds_qos
 from .logs import node_logger
 from .params import ParameterStore, to_parameter_value
 
 _shutdown = threading.Event()
 _nodes: "set[DdsNode]" = set()
-
-
-def dds_qos(profile: q.QoS, userdata: bytes | None = None) -> Qos:
-    """Our QoS profile -> Cyclone Qos, the policies rmw_cyclonedds sets for the same ROS profile."""
-    policies = [
-        Policy.Reliability.Reliable(duration(milliseconds=100)) if profile.reliability == q.RELIABLE
-        else Policy.Reliability.BestEffort,
-        Policy.Durability.TransientLocal if profile.durability == q.TRANSIENT_LOCAL else Policy.Durability.Volatile,
-        Policy.History.KeepLast(int(profile.depth)),
-        Policy.WriterDataLifecycle(autodispose=False),
-    ]
-    if userdata is not None:
-        policies.append(Policy.Userdata(userdata))
-    return Qos(*policies)
 
 
 def wake_all() -> None:

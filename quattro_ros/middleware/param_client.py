@@ -29,7 +29,7 @@ from quattro_msgs_py.type_hash import user_data
 from quattro_ros.middleware import params as P
 from quattro_ros.middleware.dds_graph import GraphView
 from quattro_ros.middleware.dds_domain import delete_entity as _delete_entity, domain_id_from_env, participant
-from quattro_ros.middleware.dds_node import dds_qos
+from quattro_ros.middleware.dds_qos import dds_qos
 from quattro_ros.middleware.dds_params import PARAMETER_SERVICES, new_endpoint_id, wire_topic_names
 from quattro_ros.middleware.ros_args import parse_value
 

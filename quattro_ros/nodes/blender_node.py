@@ -42,6 +42,7 @@ import time
 import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
+from quattro_ros.assembly import REFERENCES
 from quattro_ros.nodes import scheduling
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
 from quattro_ros.nodes.records import Ring
@@ -73,7 +74,7 @@ PARAMETERS = (
           "cut to that, with a warning)", value_range=(0.0, 3600.0)),
     Param("mpc_wait", 0.0, "wall s to wait for the MPC's answer to each state (lockstep; 0 = do not wait)",
           value_range=(0.0, 60.0)),
-    Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
+    Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=REFERENCES),
     Param("record_path", "", "write per command sent (one or two per state): the state's t, mode, blend weight, "
           "the age of the MPC answer used, and u, u_lqr, u_mpc, to this .npz at exit ('' = off; the newest "
           "RECORD_LIMIT commands are kept)", read_only=True),

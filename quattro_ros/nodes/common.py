@@ -9,21 +9,10 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 from quattro_msgs_py import conversions as cv, qos, topics
-
-
-@dataclass(frozen=True)
-class Param:
-    """One ROS parameter: its default fixes the type (ROS static typing)."""
-
-    name: str
-    default: object
-    description: str
-    read_only: bool = False
-    choices: tuple | None = None
-    value_range: tuple | None = None
+from quattro_ros.nodes.param import Param
 
 
 def declare_all(node, params, defaults: dict | None = None) -> dict:

@@ -41,15 +41,17 @@ import time
 import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
-from quattro_ros.assembly import DERIVATIVES
-from quattro_ros.inference import fpga_params
+from quattro_ros.assembly import DERIVATIVES, REFERENCES
+from quattro_ros.inference.fpga import params as fpga_params
+from quattro_ros.inference.fpga.transports import TRANSPORTS as FPGA_TRANSPORTS
+from quattro_ros.inference.registry import BACKENDS as REGISTERED_BACKENDS
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
 from quattro_ros.control.settings import SolverSettings
 from quattro_ros.nodes.records import Ring, RunningMean, percentiles
 from quattro_ros.systems import FD_SCHEMES, SYSTEMS
 
-BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
-TRANSPORTS = ("cosim", "pynq", "xrt", "emulate")
+BACKENDS = tuple(REGISTERED_BACKENDS)    # the names alone: a backend's module is imported when it is made
+TRANSPORTS = tuple(FPGA_TRANSPORTS)
 RELOAD_ON = ("solver", "inference_backend", "model_path", "fpga_transport", *fpga_params.FPGA_PARAMETER_NAMES)
 
 _SOLVER = SolverSettings()    # the solver parameters' defaults are the solver's own
@@ -102,7 +104,7 @@ PARAMETERS = (
           "and the warm start is dropped after such a gap", value_range=(1e-4, 3600.0)),
     Param("derivatives", "analytic", "Jacobians: analytic, fd or mujoco", read_only=True,
           choices=DERIVATIVES),
-    Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=("hover", "figure8")),
+    Param("reference", "hover", "hover (the system's goal) or figure8 (quadrotor)", choices=REFERENCES),
     Param("record_path", "", "write per-solve timings, iteration counts and costs to this .npz at exit "
           "('' = off; the newest RECORD_LIMIT solves are kept)", read_only=True),
 )

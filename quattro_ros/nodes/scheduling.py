@@ -22,7 +22,7 @@ import gc
 import os
 import sys
 
-from quattro_ros.nodes.common import Param
+from quattro_ros.nodes.param import Param
 
 # Low among real-time priorities: above every normal process, below the kernel's and any RT driver's.
 DEFAULT_PRIORITY = 10

@@ -94,6 +94,11 @@ class DynamicsModel(ABC):
         return X, U
 
 
+# The blend law's (eps_low, eps_high) on the MPC's optimized cost J: the paper's, for both systems, and a
+# task file's unless its blend: says otherwise (docs/reference.md).
+BLEND_THRESHOLDS = (0.05, 1.0)
+
+
 @dataclass
 class System:
     """One robot's description: the plant, its MPC problem and the facts everyone reads.

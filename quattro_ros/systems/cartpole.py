@@ -10,7 +10,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .base import QuadraticCost, System
+from .base import BLEND_THRESHOLDS, QuadraticCost, System
 
 # p = [cart mass, pole mass, pole half-length, gravity]
 PARAMS = np.array([1.0, 0.1, 0.15, 9.81])
@@ -88,6 +88,6 @@ def make_system() -> System:
         scenario_s=15.0,
         default_horizon=30,
         default_prompt_len=5,
-        blend_thresholds=(0.05, 1.0),
+        blend_thresholds=BLEND_THRESHOLDS,
         integrator="rk4",
     )

@@ -18,7 +18,7 @@ import numba as nb
 import numpy as np
 
 from ..paths import mjcf_path
-from .base import QuadraticCost, System
+from .base import BLEND_THRESHOLDS, QuadraticCost, System
 
 GRAVITY = 9.81
 HOVER_HEIGHT = 0.5
@@ -175,6 +175,6 @@ def make_system(mjcf: Path | None = None) -> System:
         scenario_s=10.0,
         default_horizon=50,
         default_prompt_len=1,
-        blend_thresholds=(0.05, 1.0),
+        blend_thresholds=BLEND_THRESHOLDS,
         integrator="rk4",
     )

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 
 from quattro_ros.control.metrics import closed_loop_cost
-from quattro_ros.inference.fpga_params import EMULATE_NEEDS_FIXED, backend_options
+from quattro_ros.inference.fpga.params import EMULATE_NEEDS_FIXED, backend_options
 from quattro_ros.systems import FD_SCHEMES, SYSTEMS, InputError
 from quattro_ros.assembly.factory import CONTROLLERS, DERIVATIVES, REFERENCES, is_task, make_policy, resolve_system
 

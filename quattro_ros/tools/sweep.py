@@ -12,7 +12,7 @@ Each cell trains with the same budget (``--steps`` optimizer steps of
 through ``learning.train``, then measures where it ran: the validation MSE
 (normalized gains, held-out starts) and the paper's control MSE, one iLQR-TF
 iteration against one exact iteration from the same warm start at the states of
-a recorded closed-loop run (``bench.tf.control_mse``). A cell hands its
+a recorded closed-loop run (``evaluation.control_mse``). A cell hands its
 checkpoint back as bytes, so on a cluster they all land here; batch-1 inference
 latency (torch, and onnxruntime where the export works) is then measured here,
 after the grid, every cell in turns on this one machine, where the cells'
@@ -111,7 +111,7 @@ def cell_name(cell: dict) -> str:
 
 def run_cell(job: dict) -> dict:
     """Worker: train one cell in a scratch folder, measure its accuracy; metrics and the checkpoint's bytes."""
-    from quattro_ros.bench.tf import control_mse
+    from quattro_ros.evaluation.control_mse import control_mse
     from quattro_ros.learning.train import TrainConfig, train
 
     scratch = Path(tempfile.mkdtemp(prefix=f"quattro_sweep_{cell_name(job['cell'])}_"))
@@ -139,7 +139,7 @@ def run_cell(job: dict) -> dict:
 def measure_latencies(system_name: str, cells: list[dict], backends, calls: int) -> None:
     """Batch-1 latency per cell and backend, in ``LATENCY_ROUNDS`` turns over the cells; into each cell's dict."""
     from quattro_ros.assembly.factory import make_predictor
-    from quattro_ros.bench.inference_latency import measure_latency
+    from quattro_ros.evaluation.latency import measure_latency
     from quattro_ros.control import SolverSettings
 
     system = get_system(system_name)
@@ -176,7 +176,7 @@ def run(args) -> int:
 def _run(args) -> int:
     from tqdm import tqdm
 
-    from quattro_ros.bench.suites import record_states
+    from quattro_ros.evaluation.recorded_run import record_states
     from quattro_ros.learning.dataset import read_sidecar
     from quattro_ros.learning.train import SYSTEM_DEFAULTS
 
@@ -248,7 +248,7 @@ def _latency_text(cell: dict, backend: str) -> str:
 
 
 def markdown(report: dict) -> str:
-    from quattro_ros.bench.benchmarks_md import table
+    from quattro_ros.markdown import table
 
     b, m = report["budget"], report["machine"]
     head = (f"`{report['command']}`: {report['system']}, {len(report['cells'])} cells, each {b['steps']} steps of "

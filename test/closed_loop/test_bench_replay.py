@@ -3,7 +3,8 @@ solve exactly as they would alone (their own warm starts), with the time split p
 import numpy as np
 
 from quattro_ros.systems import get_system
-from quattro_ros.bench.suites import record_states, replay, replay_side_by_side
+from quattro_ros.bench.suites import replay, replay_side_by_side
+from quattro_ros.evaluation.recorded_run import record_states
 from quattro_ros.assembly.factory import make_mpc
 
 

@@ -16,7 +16,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 # Bottom up. A module may import its own floor and every floor below it.
 FLOORS = [
-    ("quattro_ros", "quattro_ros.paths"),            # the package's version and where its files are
+    # the package's version, where its files are, a markdown table, building a native library into a cache
+    ("quattro_ros", "quattro_ros.paths", "quattro_ros.markdown", "quattro_ros.shared_library"),
     ("quattro_ros.systems",),                        # descriptions, dynamics, Jacobians (numpy, numba)
     ("quattro_ros.control",),                        # iLQR, LQR, the blend law, MPC
     ("quattro_ros.network",),                        # the transformer and its checkpoints (torch)
@@ -26,8 +27,10 @@ FLOORS = [
     ("quattro_msgs_py",),                            # the graph's contract: topics, QoS, types, conversions
     ("quattro_ros.middleware",),                     # the only code that touches rclpy or DDS
     ("quattro_ros.nodes",),                          # sim, MPC, blender nodes
-    ("quattro_ros.tools", "quattro_ros.learning", "quattro_ros.bench", "quattro_ros.cli",
-     "quattro_ros.launch_description", "hls", "launch"),   # applications and entry points
+    ("quattro_ros.learning", "quattro_ros.evaluation"),  # training; measurements of a predictor
+    ("quattro_ros.tools", "quattro_ros.launch_description", "launch"),  # sim, collect, sweep, launch
+    ("quattro_ros.bench",),                          # every benchmark suite
+    ("quattro_ros.cli", "hls"),                      # the `quattro` command, hls/cycle_model.py
 ]
 PACKAGES = ("quattro_ros", "quattro_msgs_py", "sim_bridge", "hls", "launch")
 CONTROL_CORE = ("quattro_ros.systems", "quattro_ros.control")
@@ -137,3 +140,82 @@ def test_only_the_middleware_touches_ros_or_dds():
                     name == "quattro_msgs_py.dds" and within(target, "cyclonedds.idl")):
                 bad.append(f"{path.relative_to(ROOT)}:{line} imports {target}")
     assert not bad, "ROS or DDS outside the middleware:\n  " + "\n  ".join(bad)
+
+
+def resolved(target: str) -> str | None:
+    """The module of ours that an import of ``target`` runs: itself, or the package a name is taken from."""
+    while target and target not in ALL:
+        target = target.rpartition(".")[0]
+    return target or None
+
+
+def import_graph(group=lambda module: module) -> dict[str, set[str]]:
+    """``{importer: imported}`` over our modules, every import counted (also those inside functions).
+
+    A module's import of its own package (``from . import x``) is left out: Python has begun running
+    the package's ``__init__`` before any of its modules, so that arrow closes no circle."""
+    graph: dict[str, set[str]] = {group(name): set() for name in ALL}
+    for name, path in ALL.items():
+        for _line, target in imports(name, path):
+            target = resolved(target)
+            if target is None or target == name or name.startswith(target + "."):
+                continue
+            if group(target) != group(name):
+                graph[group(name)].add(group(target))
+    return graph
+
+
+def circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The groups of nodes that reach each other (strongly connected components of more than one)."""
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def package_of(module: str) -> str:
+    """``quattro_ros.bench.tf`` -> ``quattro_ros.bench``; ``sim_bridge.task`` -> ``sim_bridge``."""
+    parts = module.split(".")
+    return ".".join(parts[:2]) if parts[0] == "quattro_ros" and len(parts) > 1 else parts[0]
+
+
+def test_circles_find_a_circle():
+    assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert circles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_module_imports_itself_through_others():
+    """No circle of imports between modules (the floors allow one within a floor): a module that needs
+    another's helper and is needed by it takes the helper from a module below both."""
+    found = circles(import_graph())
+    assert not found, "modules that import each other, through these circles:\n  " + "\n  ".join(map(str, found))
+
+
+def test_no_package_imports_itself_through_others():
+    """No circle between packages either (``quattro_ros.tools`` -> ``quattro_ros.bench`` -> ``quattro_ros.tools``):
+    the helpers two packages share sit on a floor below both."""
+    found = circles(import_graph(package_of))
+    assert not found, "packages that import each other, through these circles:\n  " + "\n  ".join(map(str, found))

@@ -16,7 +16,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from quattro_ros.inference.fpga_layout import KernelDims  # noqa: E402
+from quattro_ros.inference.fpga.layout import KernelDims  # noqa: E402
 
 from fpga_helpers import REPO, TINY, ap_types_or_skip, float_backend, needs_compiler, recorded_inputs  # noqa: E402,F401
 

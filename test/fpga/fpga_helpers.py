@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quattro_ros.inference.fpga_layout import KernelDims
+from quattro_ros.inference.fpga.layout import KernelDims
 
 REPO = Path(__file__).resolve().parents[2]
 TINY = KernelDims(seq_len=11, d_model=32, n_head=4, d_ff=64, n_layers=2)
@@ -20,8 +20,8 @@ needs_compiler = pytest.mark.skipif(not (shutil.which("g++") or shutil.which("c+
 
 def ap_types_or_skip():
     """The ap_types folder for fixed-point builds, or skip the test saying why there is none."""
-    from quattro_ros.inference.fpga_layout import FpgaError
-    from quattro_ros.inference.fpga_build import ap_types_dir
+    from quattro_ros.inference.fpga.layout import FpgaError
+    from quattro_ros.inference.fpga.build import ap_types_dir
 
     try:
         return ap_types_dir()
@@ -34,7 +34,7 @@ _BACKENDS: dict = {}
 
 def float_backend(model):
     """One float cosim backend per model for the whole session."""
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga.backend import FpgaBackend
 
     key = id(model)
     if key not in _BACKENDS:
@@ -43,7 +43,7 @@ def float_backend(model):
 
 
 def recorded_inputs(model, count: int = N_RECORDED, seed: int = 123) -> np.ndarray:
-    from quattro_ros.inference.hls_export import sample_decoder_inputs
+    from quattro_ros.inference.fpga.export import sample_decoder_inputs
 
     return sample_decoder_inputs(model, count, seed)
 

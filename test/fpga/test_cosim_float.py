@@ -37,7 +37,7 @@ def test_predict_matches_torch_predict_gains(system_model):
 
 def test_two_libraries_in_one_process(tiny_model, system_model):
     """Two kernel shapes loaded side by side do not interpose each other's symbols."""
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga.backend import FpgaBackend
 
     small = FpgaBackend(model=tiny_model)
     big = float_backend(system_model)
@@ -55,7 +55,7 @@ def test_same_library_two_models_reloads_weights(tiny_model):
     """One library, two checkpoints of the same shape: each call uses its own weights."""
     import copy
 
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga.backend import FpgaBackend
 
     other = copy.deepcopy(tiny_model)
     with torch.no_grad():

@@ -8,9 +8,9 @@ pytestmark = needs_compiler
 
 
 def _decode(model, width, int_bits, h, extra_flags=()):
-    from quattro_ros.inference.fpga_layout import dims_from_model, flatten_weights
-    from quattro_ros.inference.fpga_build import build_cosim_library
-    from quattro_ros.inference.fpga_transports import CosimTransport
+    from quattro_ros.inference.fpga.layout import dims_from_model, flatten_weights
+    from quattro_ros.inference.fpga.build import build_cosim_library
+    from quattro_ros.inference.fpga.transports import CosimTransport
 
     dims = dims_from_model(model)
     lib = build_cosim_library(dims, "fixed", width, int_bits, extra_flags=extra_flags)
@@ -35,8 +35,8 @@ def test_fast_path_is_bit_identical_to_the_plain_loops(tiny_model, width, int_bi
 
 def test_fast_path_refuses_widths_it_cannot_hold(tiny_model):
     """QK_CSIM_FAST=1 with W > 32 is a compile error, not a wrong answer."""
-    from quattro_ros.inference.fpga_layout import FpgaError, dims_from_model
-    from quattro_ros.inference.fpga_build import build_cosim_library
+    from quattro_ros.inference.fpga.layout import FpgaError, dims_from_model
+    from quattro_ros.inference.fpga.build import build_cosim_library
 
     ap_types_or_skip()
     with pytest.raises(FpgaError, match="QK_CSIM_FAST needs"):

@@ -1,4 +1,4 @@
-"""The cycle and resource ESTIMATE (quattro_ros.inference.fpga_cycles) follows the kernel's sources."""
+"""The cycle and resource ESTIMATE (quattro_ros.inference.fpga.cycles) follows the kernel's sources."""
 import json
 import shutil
 import subprocess
@@ -7,7 +7,8 @@ import sys
 import pytest
 
 from fpga_helpers import REPO
-from quattro_ros.inference import fpga_cycles as fc
+from quattro_ros.inference.fpga import cycles as fc
+from quattro_ros.inference.fpga.params import DEFAULT_FIXED
 
 CARTPOLE = fc.Shape.of(fc.PAPER_SHAPES["cartpole"])
 QUADROTOR = fc.Shape.of(fc.PAPER_SHAPES["quadrotor"])
@@ -145,7 +146,7 @@ def test_the_vitis_script_builds_the_configuration_the_estimate_describes():
     defaults = {name: int(v) for name, v in re.findall(r"\[env_or (QK_\w+) (\d+)\]", tcl)}
     cfg = fc.Config(CARTPOLE)
     assert defaults == {"QK_PAR": fc.LATENCY_BUILD[0], "QK_PAR_OUT": fc.LATENCY_BUILD[1], "QK_LN_PAR": cfg.ln_par}
-    assert re.search(r"set fixed_w \[arg 3 (\d+)\]", tcl).group(1) == str(fc.TARGET_WIDTH[0])
-    assert re.search(r"set fixed_i \[arg 4 (\d+)\]", tcl).group(1) == str(fc.TARGET_WIDTH[1])
+    assert re.search(r"set fixed_w \[arg 3 (\d+)\]", tcl).group(1) == str(DEFAULT_FIXED[0])
+    assert re.search(r"set fixed_i \[arg 4 (\d+)\]", tcl).group(1) == str(DEFAULT_FIXED[1])
     part = re.search(r'set part\s+\[arg \$rest "([^"]+)"\]', tcl).group(1)
     assert fc.PART.name.startswith(part + " ")

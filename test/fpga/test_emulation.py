@@ -12,7 +12,7 @@ WIDTHS = [(4, 2), (8, 4), (12, 5), (16, 6), (24, 10), (32, 12)]
 
 
 def _pair(model, width, int_bits):
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga.backend import FpgaBackend
 
     cosim = FpgaBackend(model=model, number_type="fixed", fixed_width=width, fixed_int_bits=int_bits)
     emu = FpgaBackend(model=model, number_type="fixed", fixed_width=width, fixed_int_bits=int_bits,
@@ -43,7 +43,7 @@ def test_emulation_is_bit_identical_to_the_c_simulation(tiny_model, width, int_b
 @needs_compiler
 def test_int64_matmul_path_is_bit_identical_too(tiny_model, monkeypatch):
     """The exact-integer fallback (taken when the float64 bound fails) gives the same bits."""
-    from quattro_ros.inference import fpga_emulation
+    from quattro_ros.inference.fpga import emulation as fpga_emulation
 
     ap_types_or_skip()
     h = recorded_inputs(tiny_model, 3)
@@ -56,8 +56,8 @@ def test_int64_matmul_path_is_bit_identical_too(tiny_model, monkeypatch):
 
 def test_rounding_helpers_agree_with_each_other():
     """accum_t -> data_t: the float64 path (rint) and the integer path round half to even alike."""
-    from quattro_ros.inference.fpga_emulation import FixedPointEmulator, _rne_sat
-    from quattro_ros.inference.fpga_layout import KernelDims
+    from quattro_ros.inference.fpga.emulation import FixedPointEmulator, _rne_sat
+    from quattro_ros.inference.fpga.layout import KernelDims
 
     emu = FixedPointEmulator(KernelDims(11, 32, 4, 64, 2), 8, 4)
     acc = np.concatenate([np.arange(-300, 300), [8, 24, -8, -24, 4088, 4096, -4104, 10 ** 6, -10 ** 6]])
@@ -74,7 +74,7 @@ def test_rounding_helpers_agree_with_each_other():
 
 def test_emulated_exp_is_the_c_library_expf():
     """The softmax's exp: the emulation's _expf gives the C library's expf, which the C simulation calls."""
-    from quattro_ros.inference.fpga_emulation import _expf
+    from quattro_ros.inference.fpga.emulation import _expf
 
     libm = ctypes.CDLL(ctypes.util.find_library("m"))
     libm.expf.restype, libm.expf.argtypes = ctypes.c_float, [ctypes.c_float]
@@ -85,8 +85,8 @@ def test_emulated_exp_is_the_c_library_expf():
 
 
 def test_emulation_refuses_what_it_does_not_model(tiny_model):
-    from quattro_ros.inference.fpga import FpgaBackend
-    from quattro_ros.inference.fpga_layout import FpgaError
+    from quattro_ros.inference.fpga.backend import FpgaBackend
+    from quattro_ros.inference.fpga.layout import FpgaError
 
     with pytest.raises(FpgaError, match="ap_fixed kernel only"):
         FpgaBackend(model=tiny_model, transport="emulate")

@@ -16,7 +16,7 @@ def checkpoint(tmp_path, tiny_model):
 
 
 def test_flatten_unflatten_round_trip(system_model):
-    from quattro_ros.inference.fpga_layout import dims_from_model, flatten_weights, unflatten_weights
+    from quattro_ros.inference.fpga.layout import dims_from_model, flatten_weights, unflatten_weights
 
     dims = dims_from_model(system_model)
     flat = flatten_weights(system_model, dims)
@@ -30,7 +30,7 @@ def test_flatten_unflatten_round_trip(system_model):
 
 def test_cli_writes_and_checks(checkpoint, tmp_path, capsys):
     from quattro_ros import cli
-    from quattro_ros.inference.fpga_layout import dims_from_header, read_tensor, read_weights
+    from quattro_ros.inference.fpga.layout import dims_from_header, read_tensor, read_weights
 
     out = tmp_path / "hls"
     rc = cli.main(["export-hls", "--model", str(checkpoint), "--out", str(out), "--check", "--fixed", "16,6",
@@ -50,8 +50,8 @@ def test_cli_writes_and_checks(checkpoint, tmp_path, capsys):
 
 
 def test_round_trip_detects_a_changed_tensor(checkpoint, tmp_path, tiny_model):
-    from quattro_ros.inference.fpga_layout import dims_from_model, flatten_weights, write_weights
-    from quattro_ros.inference.hls_export import check_round_trip
+    from quattro_ros.inference.fpga.layout import dims_from_model, flatten_weights, write_weights
+    from quattro_ros.inference.fpga.export import check_round_trip
 
     dims = dims_from_model(tiny_model)
     flat = flatten_weights(tiny_model, dims)

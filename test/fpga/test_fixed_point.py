@@ -8,7 +8,7 @@ pytestmark = needs_compiler
 
 
 def test_fixed_point_builds_are_finite_and_bounded(tiny_model):
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga.backend import FpgaBackend
 
     ap_types_or_skip()
     h = recorded_inputs(tiny_model, 8)
@@ -32,8 +32,8 @@ def test_fixed_point_builds_are_finite_and_bounded(tiny_model):
 
 
 def test_python_quantizer_matches_the_kernel_type():
-    """fpga_layout.quantize (used for the board's weight files) rounds like data_t: half to even, saturating."""
-    from quattro_ros.inference.fpga_layout import from_fixed, quantize, to_fixed
+    """fpga.layout.quantize (used for the board's weight files) rounds like data_t: half to even, saturating."""
+    from quattro_ros.inference.fpga.layout import from_fixed, quantize, to_fixed
 
     lsb = 2.0 ** -10
     vals = np.array([0.5 * lsb, 1.5 * lsb, -0.5 * lsb, 1000.0, -1000.0, 0.3], dtype=np.float32)

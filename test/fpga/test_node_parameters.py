@@ -8,7 +8,7 @@ import importlib.util
 import pytest
 
 from fpga_helpers import REPO
-from quattro_ros.inference.fpga_layout import KernelDims, config_header
+from quattro_ros.inference.fpga.layout import KernelDims, config_header
 
 MODEL = REPO / "models" / "cartpole_small"
 pytestmark = pytest.mark.skipif(not (MODEL / "model_card.json").is_file(), reason="no shipped cartpole_small")
@@ -35,7 +35,7 @@ def assert_exact_ilqr_with(node, *phrases):
 
 
 def pretend_installed(monkeypatch, package):
-    from quattro_ros.inference import fpga_transports
+    from quattro_ros.inference.fpga import transports as fpga_transports
 
     real = importlib.util.find_spec
     monkeypatch.setattr(fpga_transports.importlib.util, "find_spec",
@@ -64,7 +64,7 @@ def test_emulate_from_its_defaults_names_the_one_parameter_to_set(start_node):
 def test_readme_help_and_parameter_say_the_same_of_emulate():
     import argparse
 
-    from quattro_ros.inference.fpga_params import EMULATE_NEEDS_FIXED
+    from quattro_ros.inference.fpga.params import EMULATE_NEEDS_FIXED
     from quattro_ros.nodes.mpc_node import PARAMETERS
     from quattro_ros.tools import sim
 
@@ -126,7 +126,7 @@ def test_board_image_needs_the_config_it_was_built_for(start_node, monkeypatch, 
 
 
 def test_parameters_are_declared_with_ranges_and_choices():
-    from quattro_ros.inference.fpga_params import FPGA_PARAMETERS, backend_options
+    from quattro_ros.inference.fpga.params import FPGA_PARAMETERS, backend_options
     from quattro_ros.nodes.mpc_node import PARAMETERS, RELOAD_ON
 
     declared = {p.name: p for p in PARAMETERS}
@@ -145,7 +145,7 @@ def test_the_backend_and_the_node_default_to_the_same_fixed_point_width():
     same ap_fixed<W, I> unless told otherwise."""
     import inspect
 
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga.backend import FpgaBackend
     from quattro_ros.nodes.mpc_node import PARAMETERS
 
     declared = {p.name: p.default for p in PARAMETERS}

@@ -7,13 +7,13 @@ import torch
 
 from fpga_helpers import TINY, needs_compiler, recorded_inputs
 from quattro_ros.control.predictor import PredictorError
-from quattro_ros.inference.fpga_layout import FpgaError, KernelDims
+from quattro_ros.inference.fpga.layout import FpgaError, KernelDims
 
 
 @needs_compiler
 def test_library_for_other_dimensions_is_refused(tiny_model):
-    from quattro_ros.inference.fpga import FpgaBackend
-    from quattro_ros.inference.fpga_build import build_cosim_library
+    from quattro_ros.inference.fpga.backend import FpgaBackend
+    from quattro_ros.inference.fpga.build import build_cosim_library
 
     other = KernelDims(seq_len=11, d_model=32, n_head=2, d_ff=128, n_layers=2)
     lib = build_cosim_library(other)
@@ -29,7 +29,7 @@ def test_library_for_other_dimensions_is_refused(tiny_model):
 def test_nan_output_is_a_predictor_error(tiny_model):
     import copy
 
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga.backend import FpgaBackend
 
     broken = copy.deepcopy(tiny_model)
     with torch.no_grad():
@@ -44,8 +44,8 @@ def test_nan_output_is_a_predictor_error(tiny_model):
 
 
 def test_missing_pynq_package(tiny_model, monkeypatch):
-    from quattro_ros.inference import fpga_transports
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga import transports as fpga_transports
+    from quattro_ros.inference.fpga.backend import FpgaBackend
 
     real = importlib.util.find_spec
     monkeypatch.setattr(fpga_transports.importlib.util, "find_spec",
@@ -55,8 +55,8 @@ def test_missing_pynq_package(tiny_model, monkeypatch):
 
 
 def test_missing_bitstream(tiny_model, monkeypatch, tmp_path):
-    from quattro_ros.inference import fpga_transports
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga import transports as fpga_transports
+    from quattro_ros.inference.fpga.backend import FpgaBackend
 
     real = importlib.util.find_spec
     monkeypatch.setattr(fpga_transports.importlib.util, "find_spec",
@@ -68,8 +68,8 @@ def test_missing_bitstream(tiny_model, monkeypatch, tmp_path):
 
 
 def test_missing_xrt(tiny_model, monkeypatch, tmp_path):
-    from quattro_ros.inference import fpga_transports
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga import transports as fpga_transports
+    from quattro_ros.inference.fpga.backend import FpgaBackend
 
     real = importlib.util.find_spec
     monkeypatch.setattr(fpga_transports.importlib.util, "find_spec",
@@ -79,14 +79,14 @@ def test_missing_xrt(tiny_model, monkeypatch, tmp_path):
 
 
 def test_unknown_transport(tiny_model):
-    from quattro_ros.inference.fpga import FpgaBackend
+    from quattro_ros.inference.fpga.backend import FpgaBackend
 
     with pytest.raises(FpgaError, match="unknown fpga_transport 'usb'"):
         FpgaBackend(model=tiny_model, transport="usb")
 
 
 def test_no_compiler_is_a_clear_error(monkeypatch, tmp_path):
-    from quattro_ros.inference import fpga_build
+    from quattro_ros.inference.fpga import build as fpga_build
 
     monkeypatch.setenv("CXX", str(tmp_path / "no-such-g++"))
     monkeypatch.setattr(fpga_build.shutil, "which", lambda name: None)
@@ -95,7 +95,7 @@ def test_no_compiler_is_a_clear_error(monkeypatch, tmp_path):
 
 
 def test_pre_norm_layers_are_refused():
-    from quattro_ros.inference.fpga_layout import dims_from_model
+    from quattro_ros.inference.fpga.layout import dims_from_model
 
     class Pre(torch.nn.Module):
         seq_len = 11
@@ -111,7 +111,7 @@ def test_pre_norm_layers_are_refused():
 
 @needs_compiler
 def test_build_goes_to_the_cache_env_dir_and_is_reused(monkeypatch, tmp_path):
-    from quattro_ros.inference import fpga_build, fpga_transports
+    from quattro_ros.inference.fpga import build as fpga_build, transports as fpga_transports
 
     monkeypatch.setenv(fpga_build.CACHE_ENV, str(tmp_path / "cache"))
     lib = fpga_build.build_cosim_library(TINY)

@@ -38,12 +38,17 @@ def test_mujoco_part_runs_the_overlay_at_the_systems_rate(monkeypatch):
     """The MuJoCo-derivatives part: ``-p derivatives:=mujoco`` reads the overlay (exact iLQR) and the quadrotor
     keeps its own 50 Hz; iLQR-TF beside it is the same graph with ``-p solver:=ilqr_tf``."""
     from quattro_ros.bench.graph import sustained
+    from quattro_ros.systems import get_system
 
     monkeypatch.setenv("ROS_DOMAIN_ID", str(fresh_domain()))
     r = sustained("quadrotor", "ilqr_tf", 2.0, ["derivatives:=mujoco"])
     assert r["rate_hz"] == 50 and r["periods"] == 100, r
-    assert r["backend"] == "torch" and r["success"] is not None and not r["crashed"], r
-    assert int(r["fallbacks"]) >= int(r["recycled_steps"]) >= 0
+    # The overlay's model (config/quadrotor_mujoco.yaml), not the shipped models/quadrotor.
+    assert r["backend_status"] == "torch (models/quadrotor_small)" and not r["crashed"], r
+    # 2 s are too short to settle (success: within 5 s), but the MPC must be flying it there.
+    quad = get_system("quadrotor")
+    assert r["final_state_error"] < 0.5 * np.linalg.norm(quad.start - quad.x_goal), r
+    assert int(r["fallbacks"]) >= int(r["recycled_steps"]), r     # a recycled step answers a fallback
 
 
 def test_graph_parts_not_run_come_from_the_saved_json(tmp_path, monkeypatch):

@@ -23,6 +23,9 @@ START_S = 90.0          # wall s for a graph to start on a loaded machine
 # stopped early on predicted steps and the tiny model's plans then kept w near 1 without settling;
 # control/ilqr.py now falls back to the exact pass when a predicted step does not lower the cost.)
 TF_BLEND: list[str] = []
+# iLQR-TF's predictions taken (not rejected for an exact pass) over a run from X0: 348 of 354 on the tiny model
+# (lockstep, no prediction budget, so the load does not change it).
+TAKEN_SHARE = 0.9
 
 
 def settled(graph, since=-1.0) -> dict:
@@ -122,12 +125,17 @@ def upright(graph):
 
 
 def test_ilqr_tf_onnxruntime_at_launch_stabilizes(tf_graph):
+    """The pole comes up, and it is the predictions that bring it: most are taken (an exact fallback after
+    each rejected one would stabilize it too)."""
+    counts = ("predicted_iterations", "fallbacks")
+    before = {k: diag_int(tf_graph, "mpc_node", k) for k in counts}
     t_reset = run_from(tf_graph, X0)
     m = settled(tf_graph, t_reset)
     assert m["success"], m
     mpc = tf_graph.diag("mpc_node")
     assert mpc["backend"] == "onnxruntime" and mpc["solver"] == "ilqr_tf", mpc
-    assert int(mpc["predicted_iterations"]) > 0
+    taken, rejected = (int(mpc[k]) - before[k] for k in counts)
+    assert taken > 0 and taken / (taken + rejected) >= TAKEN_SHARE, (taken, rejected)
 
 
 def test_runtime_backend_swaps(tf_graph, tiny_model):

@@ -4,7 +4,7 @@ import torch
 
 from quattro_ros.control.predictor import GainPredictor, PredictorError
 from quattro_ros.inference import registry
-from quattro_ros.bench.inference_latency import measure_latency
+from quattro_ros.evaluation.latency import measure_latency
 from quattro_ros.network.checkpoint import load_checkpoint
 
 EXPECT = dict(system="cartpole", horizon=12, prompt_len=3, n=4, m=1)

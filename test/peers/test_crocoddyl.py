@@ -24,7 +24,7 @@ def test_one_step_is_ours(system_name):
 
 
 def test_quadrotor_coordinates_and_their_jacobian():
-    import pinocchio as pin
+    from quattro_ros.systems.rotations import rpy_to_mat, rpy_to_quat
     coords = co.QuadrotorCoordinates()
     s = STARTS["quadrotor"] + np.r_[0, 0, 0, 0.3, -0.2, 0.1, 0, 0, 0, 0.2, 0.1, -0.3]
     x = coords.to_croc(s)
@@ -37,7 +37,11 @@ def test_quadrotor_coordinates_and_their_jacobian():
         d[i] = h
         J[:, i] = (coords.to_ours(model.integrate(x, d)) - coords.to_ours(model.integrate(x, -d))) / (2 * h)
     np.testing.assert_allclose(coords.jacobian(x), J, atol=1e-6)
-    assert isinstance(pin.Quaternion(x[6], x[3], x[4], x[5]), pin.Quaternion)
+    # Crocoddyl's state is [p, quaternion (x, y, z, w), body velocity, body rates], the quaternion that of
+    # our roll, pitch, yaw (up to its sign), by our own formulas rather than Pinocchio's.
+    q = rpy_to_quat(s[6:9])[[1, 2, 3, 0]]
+    np.testing.assert_allclose(x[3:7] * np.sign(x[3:7] @ q), q, atol=1e-12)
+    np.testing.assert_allclose(x[7:10], rpy_to_mat(s[6:9]).T @ s[3:6], atol=1e-12)
 
 
 def test_boxfddp_reaches_ilqrs_optimum(system_name):

@@ -30,13 +30,14 @@ import math
 import re
 from pathlib import Path
 
+from quattro_ros.inference.fpga.params import DEFAULT_FIXED
+
 PAPER_LATENCY_MS = {"cartpole": (1.05, 80e6), "quadrotor": (1.73, 200e6)}
 PAPER_SHAPES = {  # seq_len, d_model, n_head, d_ff, n_layers: the paper's two decoders (tokens = 2T+1)
     "cartpole": (61, 128, 4, 256, 3),
     "quadrotor": (101, 128, 4, 512, 3),
 }
 CLOCKS_HZ = (80e6, 200e6)
-TARGET_WIDTH = (12, 5)  # the narrowest width keeping iLQR-TF's quality (quattro bench fpga, BENCHMARKS.md)
 LABEL = "ESTIMATE (loop trip counts x II + pipeline depth, resources by operator count; not a synthesis result)"
 
 
@@ -107,8 +108,8 @@ class Config:
     """One build: shape, number type (width 32 = float) and the kernel's parallelism macros."""
 
     shape: Shape
-    width: int = TARGET_WIDTH[0]
-    int_bits: int = TARGET_WIDTH[1]
+    width: int = DEFAULT_FIXED[0]
+    int_bits: int = DEFAULT_FIXED[1]
     par: int = 16             # QK_PAR
     par_out: int = 1          # QK_PAR_OUT
     ln_par: int = 8           # QK_LN_PAR
@@ -166,7 +167,7 @@ _PART = re.compile(r"ARRAY_(PARTITION|RESHAPE)\s+variable\s*=\s*(\w+)\s+(?:cycli
 
 
 def hls_root() -> Path:
-    from quattro_ros.inference.fpga_build import hls_dir
+    from quattro_ros.inference.fpga.build import hls_dir
 
     return hls_dir()
 
@@ -388,7 +389,7 @@ def estimate(shape, assumptions: Assumptions | None = None, cfg: Config | None =
     """ESTIMATED cycles and resources of one MODE_DECODE call.
 
     ``shape``: Shape, KernelDims, (seq_len, d_model, n_head, d_ff, n_layers) or a dict; ``cfg`` the
-    number type and parallelism (default ``Config(shape)``: ap_fixed<12,5>, 16 x 1).
+    number type and parallelism (default ``Config(shape)``: ap_fixed ``DEFAULT_FIXED``, 16 x 1).
     """
     a = assumptions or Assumptions()
     s = Shape.of(shape)
@@ -529,7 +530,7 @@ REPORT_PARALLELISM = ((16, 1), (16, 8), (32, 8), (32, 16))
 LATENCY_BUILD = (32, 16)  # (par, par_out) of the build that meets both paper targets in this estimate
 
 
-def configurations(width=TARGET_WIDTH, parallelism=REPORT_PARALLELISM, assumptions: Assumptions | None = None,
+def configurations(width=DEFAULT_FIXED, parallelism=REPORT_PARALLELISM, assumptions: Assumptions | None = None,
                    kernel: Kernel | None = None) -> list[dict]:
     """One flat row per (system, parallelism) for the paper's two shapes (``--json``)."""
     kernel = kernel or read_kernel()

@@ -3,7 +3,7 @@
 Writes into ``--out`` (default ``<checkpoint>/hls``):
 
     quattro_config.h     the kernel's compile-time shape (-I this folder)
-    weights.bin          QKWEIGHT float32 words, the order of fpga_layout.LAYER_TENSORS
+    weights.bin          QKWEIGHT float32 words, the order of layout.LAYER_TENSORS
     weights_fixedW_I.bin the same as ap_fixed<W,I> words (one per --fixed W,I)
     weights.json         name, shape and word offset of every tensor
     test_inputs.bin      --vectors N: decoder inputs (QKTENSOR [N, L, d])
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quattro_ros.inference.fpga_layout import (
+from quattro_ros.inference.fpga.layout import (
     FpgaError,
     KernelDims,
     config_header,
@@ -91,7 +91,7 @@ def fixed_tolerance(model, dims, flat, h, expected, width: int, int_bits: int) -
     """Testbench tolerance of an ap_fixed<width, int_bits> build on these vectors: the largest error of
     the bit-exact emulation (the C simulation's own bits) against torch, with a 25 % margin. A Vitis
     C simulation that rounds or saturates differently from g++'s shows up as a failure."""
-    from quattro_ros.inference.fpga_emulation import FixedPointEmulator
+    from quattro_ros.inference.fpga.emulation import FixedPointEmulator
 
     emu = FixedPointEmulator(dims, width, int_bits)
     emu.load_weights(flat)

@@ -1,4 +1,4 @@
-"""Batch-1 latency of a gain predictor (called by the benchmark CLI; not a unit test)."""
+"""Batch-1 latency of a gain predictor (``quattro bench tf``, ``quattro sweep``; not a unit test)."""
 from __future__ import annotations
 
 import time

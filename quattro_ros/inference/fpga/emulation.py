@@ -13,7 +13,7 @@ What it reproduces, operation by operation (hls/include/*.h):
 
 - data_t = ap_fixed<W, I, AP_RND_CONV, AP_SAT>, held as its raw integer
   (value * 2^F, F = W - I). float -> data_t: round half to even of the exact
-  value * 2^F, then saturate (``fpga_layout.to_fixed``, the same rule).
+  value * 2^F, then saturate (``layout.to_fixed``, the same rule).
 - linear: y = data_t(b + sum_k x_k w_k) with accum_t = ap_fixed<2W+8, 2I+8>
   (wraps modulo 2^(2W+8), exact products). The integer sums are done by a
   float64 BLAS matmul when a bound shows every partial sum is an integer
@@ -38,7 +38,7 @@ import math
 import numba
 import numpy as np
 
-from quattro_ros.inference.fpga_layout import LN_EPS, FpgaError, KernelDims, from_fixed, to_fixed, unflatten_weights
+from quattro_ros.inference.fpga.layout import LN_EPS, FpgaError, KernelDims, from_fixed, to_fixed, unflatten_weights
 
 # Integers below 2^53 are exact in float64; one bit of margin for the rounding of the bound itself.
 _EXACT_F64 = 2.0 ** 52

@@ -4,12 +4,13 @@
 ``fpga_transport``) and ``quattro sim`` has a flag per row; both turn their
 values into ``FpgaBackend`` keywords with :func:`backend_options`. Which
 transport uses which option is the transport's business
-(``fpga_transports``: each names its options); the others are ignored.
+(``transports``: each names its options); the others are ignored.
 """
 from __future__ import annotations
 
 # ap_fixed<W, I> of the fixed-point kernel unless told: the narrowest width that keeps iLQR-TF's
-# quality (quattro bench fpga).
+# quality (quattro bench fpga). The one home of the default: the cycle estimate reads it, and the
+# builds outside Python (hls/Makefile, hls/scripts/vitis_hls.tcl) are held to it by tests.
 DEFAULT_FIXED = (12, 5)
 # The emulate transport's number type, in the words its refusal, the parameter description, `quattro sim
 # --help` and the README all use (test/fpga/test_node_parameters.py holds them to it).

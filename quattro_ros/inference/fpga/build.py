@@ -4,7 +4,7 @@
 ``hls/src/qk_bridge.cpp`` for one kernel shape, number type and parallelism
 into a shared library, cached under ``$QUATTRO_HLS_CACHE`` (default
 ``~/.cache/quattro_ros/hls``) by a hash of everything that goes into it. The
-cosim transport (``fpga_transports``) loads what it builds.
+cosim transport (``transports``) loads what it builds.
 """
 from __future__ import annotations
 
@@ -12,11 +12,10 @@ import hashlib
 import importlib.util
 import os
 import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
-from quattro_ros.inference.fpga_layout import FpgaError, KernelDims, config_header
+from quattro_ros import shared_library
+from quattro_ros.inference.fpga.layout import FpgaError, KernelDims, config_header
 
 HLS_DIR_ENV = "QUATTRO_HLS_DIR"          # where the kernel sources are (default: the repo's hls/)
 CACHE_ENV = "QUATTRO_HLS_CACHE"          # where built libraries go (default ~/.cache/quattro_ros/hls)
@@ -43,11 +42,7 @@ def hls_dir() -> Path:
 
 
 def cache_root() -> Path:
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "quattro_ros" / "hls"
+    return shared_library.cache_root(CACHE_ENV, "hls")
 
 
 def ap_types_dir() -> Path:
@@ -117,11 +112,7 @@ def build_cosim_library(dims: KernelDims, number_type: str = "float", width: int
         h.update(rel.encode())
         h.update((src / rel).read_bytes())
     h.update(" ".join(flags).encode())
-    try:
-        version = subprocess.run([cxx, "--version"], capture_output=True, text=True, timeout=30).stdout
-    except (OSError, subprocess.SubprocessError) as exc:
-        raise FpgaError(f"the C++ compiler {cxx} does not run: {exc}") from exc
-    h.update(cxx.encode() + version.encode())
+    h.update(cxx.encode() + shared_library.compiler_version(cxx, "C++ compiler", FpgaError).encode())
     key = h.hexdigest()[:16]
     tag = "float" if number_type == "float" else f"fixed{width}_{int_bits}"
     out_dir = Path(cache_dir) if cache_dir else cache_root()
@@ -132,18 +123,7 @@ def build_cosim_library(dims: KernelDims, number_type: str = "float", width: int
 
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "quattro_config.h").write_text(header)
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=out_dir)
-    os.close(fd)
-    cmd = [cxx, *flags, *includes, f"-I{out_dir}", str(src / "src" / "qk_decoder.cpp"),
-           str(src / "src" / "qk_bridge.cpp"), "-o", tmp]
-    (out_dir / "build_command.txt").write_text(" ".join(cmd) + "\n")
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    except subprocess.TimeoutExpired as exc:
-        os.unlink(tmp)
-        raise FpgaError(f"compiling the HLS C-simulation timed out after 600 s: {' '.join(cmd)}") from exc
-    if proc.returncode != 0:
-        os.unlink(tmp)
-        raise FpgaError(f"compiling the HLS C-simulation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
-    os.replace(tmp, lib)
-    return lib
+    return shared_library.compile_into(
+        lib, lambda out: [cxx, *flags, *includes, f"-I{out_dir}", str(src / "src" / "qk_decoder.cpp"),
+                          str(src / "src" / "qk_bridge.cpp"), "-o", out],
+        "the HLS C-simulation", FpgaError, timeout=600)

@@ -6,11 +6,11 @@ Split (the contract of ``GainTransformer``):
     FPGA  decode(h): the post-norm layers under the causal mask
     CPU   project(h) -> denormalize                        gains [T-p, m*(1+n)]
 
-The decoder runs on a *transport* (``fpga_transports``): ``cosim`` (the HLS
+The decoder runs on a *transport* (``transports``): ``cosim`` (the HLS
 C++ compiled with g++ and called through ctypes: the kernel's arithmetic,
 simulated on the CPU), ``pynq`` or ``xrt`` (a board), or ``emulate`` (the
 ap_fixed C simulation's arithmetic re-done bit for bit in numpy/numba, for
-long closed-loop sweeps; ``fpga_emulation``).
+long closed-loop sweeps; ``emulation``).
 """
 from __future__ import annotations
 
@@ -18,9 +18,9 @@ import numpy as np
 
 from quattro_ros.control.predictor import PredictorError
 from quattro_ros.inference.base import PredictorBase, load_model
-from quattro_ros.inference.fpga_layout import FpgaError, dims_from_model, flatten_weights
-from quattro_ros.inference.fpga_params import DEFAULT_FIXED
-from quattro_ros.inference.fpga_transports import TRANSPORTS
+from quattro_ros.inference.fpga.layout import FpgaError, dims_from_model, flatten_weights
+from quattro_ros.inference.fpga.params import DEFAULT_FIXED
+from quattro_ros.inference.fpga.transports import TRANSPORTS
 
 
 class FpgaBackend(PredictorBase):
@@ -32,7 +32,7 @@ class FpgaBackend(PredictorBase):
       fpga_transport   alias of ``transport`` (the ROS parameter's name)
       model            an in-memory ``GainTransformer`` instead of ``model_path``
       number_type      "float" (default) or "fixed": the kernel's arithmetic
-      fixed_width, fixed_int_bits   W and I of ap_fixed<W, I> (default 12, 5, as the node's)
+      fixed_width, fixed_int_bits   W and I of ap_fixed<W, I> (default ``params.DEFAULT_FIXED``, as the node's)
       threads          torch intra-op threads for the CPU part (default 1)
       cosim:  par, par_out (the kernel's parallelism: par input columns times
               par_out outputs per cycle in every linear layer; default 16 x 1),
@@ -42,7 +42,7 @@ class FpgaBackend(PredictorBase):
               quattro_config.h the bitstream was built from; default: beside
               the bitstream; required), ip_name, timeout_s, register_offsets
       xrt:    xclbin, kernel_config (as for pynq), device_index, kernel_name
-    Each transport takes the options it names (``fpga_transports``); an
+    Each transport takes the options it names (``transports``); an
     option no transport knows is refused.
     """
 

@@ -2,11 +2,11 @@
 
 Every transport takes the decoder's input tokens ``h [B, L, d]`` (float32)
 and returns ``decode(h)`` of the same shape, and reports the dimensions it
-was built for (:class:`~quattro_ros.inference.fpga_layout.KernelDims`) so the
+was built for (:class:`~quattro_ros.inference.fpga.layout.KernelDims`) so the
 backend can refuse a kernel built for another checkpoint.
 
 - :class:`CosimTransport` calls the kernel compiled with g++ into a shared
-  library (``fpga_build``: once per config, number type and source version;
+  library (``build``: once per config, number type and source version;
   cached) through ctypes. This is a *simulation* of the kernel's arithmetic, not of
   its timing.
 - :class:`PynqTransport` drives the IP on a Zynq/Kria board through PYNQ.
@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quattro_ros.inference.fpga_build import ABI_VERSION, build_cosim_library
-from quattro_ros.inference.fpga_layout import (
+from quattro_ros.inference.fpga.build import ABI_VERSION, build_cosim_library
+from quattro_ros.inference.fpga.layout import (
     FpgaError,
     KernelDims,
     dims_from_header,
@@ -35,7 +35,7 @@ from quattro_ros.inference.fpga_layout import (
     from_fixed,
     to_fixed,
 )
-from quattro_ros.inference.fpga_params import EMULATE_NEEDS_FIXED
+from quattro_ros.inference.fpga.params import EMULATE_NEEDS_FIXED
 
 # --- the transports ---------------------------------------------------------
 
@@ -370,7 +370,7 @@ class XrtTransport(Transport):
 class EmulatedTransport(Transport):
     """The ap_fixed C simulation's arithmetic re-done in numpy/numba, bit for bit (an EMULATION).
 
-    For long closed-loop sweeps only: ``fpga_emulation`` says what it
+    For long closed-loop sweeps only: ``emulation`` says what it
     reproduces and test/fpga/test_emulation.py checks it against the C
     simulation. Fixed point only: the float kernel's C simulation is fast enough as cosim, and
     this emulation's arithmetic is ap_fixed's integers throughout.
@@ -380,7 +380,7 @@ class EmulatedTransport(Transport):
 
     def __init__(self, dims: KernelDims, number_type: str = "fixed", width: int | None = None,
                  int_bits: int | None = None):
-        from quattro_ros.inference.fpga_emulation import FixedPointEmulator
+        from quattro_ros.inference.fpga.emulation import FixedPointEmulator
 
         if number_type != "fixed":
             raise FpgaError(f"fpga_transport 'emulate' cannot run number type {number_type!r}: {EMULATE_NEEDS_FIXED} "
