@@ -41,31 +41,18 @@ import time
 import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
-<<<<<<< HEAD
-from quattro_ros.assembly import DERIVATIVES
-from quattro_ros.inference import fpga_params
-from quattro_ros.nodes.common import Diagnostics, Rejections, input_qos, run_main, stamp_of
-from quattro_ros.nodes.parameters import NodeParameters, Param, Table, declare_settings
-=======
 from quattro_ros.assembly import DERIVATIVES, REFERENCES
 from quattro_ros.inference.fpga import params as fpga_params
 from quattro_ros.inference.fpga.transports import TRANSPORTS as FPGA_TRANSPORTS
 from quattro_ros.inference.registry import BACKENDS as REGISTERED_BACKENDS
-from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
->>>>>>> facts
+from quattro_ros.nodes.common import Diagnostics, Rejections, input_qos, run_main, stamp_of
+from quattro_ros.nodes.parameters import NodeParameters, Param, Table, declare_settings
 from quattro_ros.control.settings import SolverSettings
 from quattro_ros.nodes.records import Ring, RunningMean, percentiles
 from quattro_ros.systems import FD_SCHEMES, SYSTEMS
 
-<<<<<<< HEAD
-BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
-TRANSPORTS = ("cosim", "pynq", "xrt", "emulate")
-=======
 BACKENDS = tuple(REGISTERED_BACKENDS)    # the names alone: a backend's module is imported when it is made
 TRANSPORTS = tuple(FPGA_TRANSPORTS)
-RELOAD_ON = ("solver", "inference_backend", "model_path", "fpga_transport", *fpga_params.FPGA_PARAMETER_NAMES)
-
->>>>>>> facts
 _SOLVER = SolverSettings()    # the solver parameters' defaults are the solver's own
 # The parameters that are SolverSettings fields of the same name (settable while running).
 SOLVER_PARAMETERS = ("max_iterations", "tolerance", "predictor_budget_ms", "time_budget_ms", "tf_refresh_every",
