@@ -15,10 +15,12 @@ iteration against nv)."""
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 from pathlib import Path
 
-from quattro_ros.bench.benchmarks_md import stamp_end, stamp_start, table
+from quattro_ros.bench.benchmarks_md import stamp_end, stamp_start
+from quattro_ros.markdown import table
 from quattro_ros.bench.robots import closed_loops, configurations, held_out_starts
 
 LINKS = (2, 4, 8, 12, 16)
@@ -52,8 +54,10 @@ def trained_for(path: Path, system) -> bool:
 def train_model(n: int, task: Path, out: Path, cache: Path, starts: int, minutes: float) -> None:
     """``quattro collect`` (``starts`` starts about the hanging pose, every hinge within the goal's angle of
     it) into ``cache``, then ``quattro train`` for ``minutes`` into ``out``."""
-    from quattro_ros.cli import main as quattro
     from sim_bridge.chain_mjcf import ARC
+
+    def quattro(argv):          # the user's commands, as processes (the CLI is the floor above the benches)
+        return subprocess.run([sys.executable, "-m", "quattro_ros.cli", *argv]).returncode
     data = cache / f"chain_{n}.npz"
     if quattro(["collect", "--system", str(task), "--out", str(data), "--starts", str(starts),
                 "--position-range", f"{ARC / n:.6g}", "--seed", "0"]):
