@@ -84,7 +84,7 @@ def node_settings(args):
 def policy_options(mpc, blender, fpga: bool) -> dict:
     """``make_policy``'s keywords (all but the system and the controller) for the nodes' settings;
     ``fpga``: pass the fpga parameters as backend options (else the backend's own defaults)."""
-    from quattro_ros.inference.fpga_params import FPGA_PARAMETER_NAMES
+    from quattro_ros.inference.fpga.params import FPGA_PARAMETER_NAMES
     from quattro_ros.nodes.mpc_node import SOLVER_PARAMETERS
 
     options = None
