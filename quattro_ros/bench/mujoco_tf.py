@@ -16,6 +16,10 @@ refreshes at their full cost):
 - fallbacks (rejected predictions) per iteration, how many of them the recycled derivatives
   answered and how many paid for an exact iteration, and how often each fallback reason came;
 - closed-loop cost per start against exact iLQR with the same threads (worst ratio).
+
+Every configuration is a set of mpc_node's parameters, read and checked by the node's table
+(``bench/mpc_settings.py``): ``--params-file`` and ``-p`` the base, then the bench's flags, ``--set`` and a
+variant's ``key=value`` (a key mpc_node does not declare, or a value it would refuse, is refused).
 """
 from __future__ import annotations
 
@@ -27,28 +31,25 @@ from collections import Counter
 
 import numpy as np
 
-from quattro_ros.systems import get_system
+from quattro_ros.systems import InputError, get_system
+from quattro_ros.bench import mpc_settings
 from quattro_ros.bench.benchmarks_md import load_average
-from quattro_ros.assembly.factory import make_mpc, make_reference
+from quattro_ros.assembly.factory import make_reference
 
 SETTLE_SOLVES = 10   # a start's first solves, its transient (about 0.2 s at 50 Hz)
-
-
-def parse_value(text: str):
-    if text.lower() in ("true", "false"):
-        return text.lower() == "true"
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return text
+# mpc_node's parameters one run of the bench shares (--system, --derivatives, --reference): not a variant's
+SHARED = ("system", "derivatives", "reference")
 
 
 def parse_variant(text: str):
-    """``name:key=value,key=value`` -> (name, {key: value}) of iLQR-TF solver settings."""
+    """``name:key=value,key=value`` -> (name, {key: value}) of mpc_node's parameters, read as ``-p key:=value``
+    (InputError for a key mpc_node does not declare, or one of ``SHARED``)."""
     name, _, rest = text.partition(":")
-    return name, {k: parse_value(v) for k, v in (kv.split("=", 1) for kv in rest.split(",") if kv)}
+    values = mpc_settings.assignments([kv for kv in rest.split(",") if kv], f"variant {name}")
+    shared = [k for k in SHARED if k in values]
+    if shared:
+        raise InputError(f"variant {name}: {shared[0]} is the run's (--{shared[0]}), the same for every variant")
+    return name, values
 
 
 def configurations(threads, refresh, model_path, tf_settings, solvers=("ilqr", "ilqr_tf"), variants=(),
@@ -92,15 +93,32 @@ def run_one(system, mpc, x0, duration, reference):
     return records, metrics, float(cost)
 
 
+def keywords(system_name: str, configs, derivatives: str, reference: str, params_files=(), params=()) -> dict:
+    """label -> ``make_mpc`` keywords (``solver`` among them) of each configuration (mpc_node's parameters,
+    ``None`` for the base's), over the base of ``params_files`` and ``params``: all checked by mpc_node's
+    table before any MPC is built (InputError: the node's message, with the configuration's label)."""
+    out = {}
+    for label, given in configs:
+        given = {k: v for k, v in given.items() if v is not None}
+        try:
+            settings, overrides = mpc_settings.node_settings(
+                system_name, params_files, params, {**given, "derivatives": derivatives, "reference": reference})
+        except InputError as exc:
+            raise InputError(f"{label}: {exc}") from None
+        kw = mpc_settings.mpc_keywords(settings, overrides)
+        out[label] = {"solver": settings.solver, **kw}
+    return out
+
+
 def compare(system_name: str, configs, starts, duration: float, derivatives: str = "mujoco",
-            reference: str = "hover", settle: int = SETTLE_SOLVES) -> dict:
+            reference: str = "hover", settle: int = SETTLE_SOLVES, params_files=(), params=()) -> dict:
+    """``configs``: (label, {mpc_node parameter: value}) with ``solver`` and ``threads``; ``params_files``,
+    ``params``: the base settings (``--params-file``, ``-p``)."""
     system = get_system(system_name)
     mpcs = {}
-    for label, kw in configs:
-        kw = dict(kw)
+    for label, kw in keywords(system_name, configs, derivatives, reference, params_files, params).items():
         solver = kw.pop("solver")
-        ref = make_reference(system, reference)
-        mpc, notes = make_mpc(system, solver, derivatives, reference=ref, **kw)
+        mpc, notes = mpc_settings.build(system, solver, kw)
         if notes:
             raise RuntimeError(f"{label}: {notes[0]}")
         mpc.warmup()
@@ -188,7 +206,9 @@ def summary_lines(out: dict) -> list:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--system", default="quadrotor", choices=("cartpole", "quadrotor"))
-    ap.add_argument("--derivatives", default="mujoco")
+    ap.add_argument("--derivatives", default=None,
+                    help="mpc_node's derivatives of every configuration (default: -p's or the params file's, else "
+                         "mujoco)")
     ap.add_argument("--starts", type=int, default=4, help="closed-loop starts: the scenario start, then held-out ones")
     ap.add_argument("--seed", type=int, default=12345,
                     help="seed of the held-out quadrotor starts (training data uses seed 0; bench tf defaults to 1)")
@@ -196,29 +216,43 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, nargs="+", default=[1])
     ap.add_argument("--refresh", type=int, nargs="+", default=[5], help="tf_refresh_every values for iLQR-TF")
     ap.add_argument("--model-path", default=None)
-    ap.add_argument("--reference", default="hover", choices=("hover", "figure8"))
+    ap.add_argument("--reference", default=None, choices=("hover", "figure8"),
+                    help="default: -p's or the params file's, else hover")
     ap.add_argument("--solvers", nargs="+", default=["ilqr", "ilqr_tf"])
-    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="iLQR-TF solver settings")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="mpc_node parameters of every iLQR-TF configuration")
     ap.add_argument("--variant", nargs="*", default=[], metavar="NAME:KEY=VALUE,...",
-                    help="iLQR-TF configurations by name (instead of --refresh), e.g. r0:tf_refresh_every=0")
+                    help="iLQR-TF configurations by name (instead of --refresh), each key an mpc_node parameter, "
+                         "e.g. r0:tf_refresh_every=0")
     ap.add_argument("--exact-variant", nargs="*", default=[], metavar="NAME:KEY=VALUE,...",
                     help="exact-iLQR configurations beside the plain one, e.g. rec2:recycle_every=2")
+    mpc_settings.add_arguments(ap, "of every configuration (a task file's mpc: first)")
     ap.add_argument("--settle", type=int, default=SETTLE_SOLVES,
                     help="solves of each start left out of the settled p99")
     ap.add_argument("--json", default=None, help="write the results here")
     args = ap.parse_args(argv)
-    from quattro_ros.bench.tf import closed_loop_starts
-    system = get_system(args.system)
-    starts = np.vstack([system.start[None], closed_loop_starts(args.system, args.seed, max(args.starts - 1, 1))])
-    starts = starts[:args.starts]
-    tf_settings = {k: parse_value(v) for k, v in (s.split("=", 1) for s in args.set)}
-    configs = configurations(args.threads, args.refresh, args.model_path, tf_settings, args.solvers,
-                             [parse_variant(v) for v in args.variant], [parse_variant(v) for v in args.exact_variant])
     if args.settle < 0:
         ap.error(f"--settle must be >= 0, got {args.settle}")
+    from quattro_ros.bench.tf import closed_loop_starts
+    system = get_system(args.system)
+    try:
+        owned = {"solver": "--solvers", "threads": "--threads"}
+        if not args.variant:
+            owned["tf_refresh_every"] = "--refresh, or a --variant"
+        base, given = mpc_settings.node_settings(args.system, args.params_file, args.params, owned=owned)
+        args.derivatives = args.derivatives or (base.derivatives if "derivatives" in given else "mujoco")
+        args.reference = args.reference or base.reference
+        configs = configurations(args.threads, args.refresh, args.model_path,
+                                 mpc_settings.assignments(args.set, "--set"), args.solvers,
+                                 [parse_variant(v) for v in args.variant], [parse_variant(v) for v in args.exact_variant])
+        keywords(args.system, configs, args.derivatives, args.reference, args.params_file, args.params)
+    except InputError as exc:
+        ap.error(str(exc))
+    starts = np.vstack([system.start[None], closed_loop_starts(args.system, args.seed, max(args.starts - 1, 1))])
+    starts = starts[:args.starts]
     load0, t0 = load_average(), time.time()
     out = compare(args.system, configs, starts, args.duration or system.scenario_s, args.derivatives,
-                  args.reference, args.settle)
+                  args.reference, args.settle, args.params_file, args.params)
     print(f"# {args.system} {args.derivatives} {args.reference}, {len(starts)} starts x "
           f"{args.duration or system.scenario_s} s; load {load0} -> {load_average()}; {time.time() - t0:.0f} s wall")
     print("\n".join(summary_lines(out)))

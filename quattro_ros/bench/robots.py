@@ -7,7 +7,8 @@ iLQR with chord steps beside it, on the same starts, taking turns start by start
 success, time per iteration split into linearization, backward pass (with the residuals'
 Gauss-Newton terms), inference and rollouts (the forward pass), solve p50 / p99 and
 closed-loop cost. ``--graph-duration S`` also runs each task's graph in realtime for S
-simulated seconds and reports its missed periods and solve times.
+simulated seconds and reports its missed periods and solve times. ``--params-file`` and ``-p`` set
+mpc_node's settings over the task file's ``mpc:`` (``bench/mpc_settings.py``); the solvers are the bench's.
 """
 from __future__ import annotations
 
@@ -15,10 +16,12 @@ import sys
 
 import numpy as np
 
+from quattro_ros.bench import mpc_settings
 from quattro_ros.bench.benchmarks_md import table
 
 SHOWCASE = ("robots/double_pendulum.yaml", "robots/pusher_reach.yaml", "robots/ant_stand.yaml")
 HELD_OUT_SEED = 4242       # + args.seed: the collector's starts come from its own --seed
+OWNED = {"solver": "exact iLQR, with a model also chord steps and iLQR-TF, side by side"}   # mpc_node's, set here
 
 
 def held_out_starts(system, count: int, seed: int) -> np.ndarray:
@@ -46,18 +49,16 @@ def configurations(system, has_model: bool):
     return out
 
 
-def closed_loops(task: str, system, starts, configs) -> list[dict]:
+def closed_loops(system, starts, configs, base: dict | None = None) -> list[dict]:
+    """Each configuration's closed loops from ``starts``; ``base``: the MPC's settings under the
+    configurations' own (``mpc_settings.base_keywords``; default mpc_node's for the task, as quattro sim
+    takes them: its table, then the task file's ``mpc:``)."""
     from quattro_ros.assembly.factory import make_policy
     from quattro_ros.control.metrics import closed_loop_cost
-    from quattro_ros.nodes import blender_node, mpc_node
-    from quattro_ros.nodes.parameters import settings_from_args
-    from quattro_ros.tools.sim import policy_options
     from sim_bridge.closed_loop import run_closed_loop
 
-    # mpc_node's settings for this task (its table, then the task file's mpc:), as quattro sim takes them
-    mpc_settings = settings_from_args(mpc_node.PARAMETERS, task_defaults=True, given={"system": task})[0]
-    blender_settings = settings_from_args(blender_node.PARAMETERS, given={"system": task})[0]
-    base = policy_options(mpc_settings, blender_settings, fpga=False)
+    if base is None:
+        base = mpc_settings.mpc_keywords(*mpc_settings.node_settings(system.task_path))
     policies = []
     for label, controller, settings in configs:
         policy, mpc, notes = make_policy(system, controller, **{**base, **settings})
@@ -121,7 +122,8 @@ def run_suite(args) -> dict:
         starts = held_out_starts(system, starts_per_task, args.seed)
         entry = {"task": task, "system": system.name, "nq_nv_nu": [int(system.origin.size), system.n // 2, system.m],
                  "horizon": system.default_horizon, "control_period": system.control_period,
-                 "configs": closed_loops(task, system, starts, configurations(system, has_model))}
+                 "configs": closed_loops(system, starts, configurations(system, has_model),
+                                         mpc_settings.base_keywords(task, args, OWNED))}
         if args.graph_duration:
             entry["realtime"] = realtime_graph(task, args.graph_duration)
         results.append(entry)
@@ -137,6 +139,7 @@ def run_suite(args) -> dict:
                          f"{c['solve_ms_total'] / exact['solve_ms_total']:.2f}x",
                          f"{c['cost_total'] / exact['cost_total'] - 1:+.2%}", c["fallbacks"]))
     body = (f"## Robots from their MJCF\n\n`quattro bench robots --starts {starts_per_task} --seed {args.seed}"
+            + mpc_settings.parameter_text(args)
             + (f" --graph-duration {args.graph_duration:g}" if args.graph_duration else "")
             + "`: each task's closed loop (its `duration`) from held-out starts (the task's start and seeded "
             "perturbations of it), the configurations taking turns start by start. Time per iteration is all "

@@ -7,10 +7,10 @@ takes the first one's command - so a shared machine's drifting speed weighs on a
 and each solve has its partner in the other configurations. The configurations must agree on
 every command to the bit (they compute the same thing; the bench stops if they do not).
 
-Configurations (each with the system's MuJoCo overlay: for the quadrotor exact iLQR,
-``recycle_every: 1``, ``recycle_steps: 3``, forward differences, as ``config/quadrotor_mujoco.yaml``;
-for a task robot, ``--system robots/NAME.yaml``, exact iLQR with its task file's ``mpc:`` settings,
-from its start):
+Configurations (each exact iLQR with the system's MuJoCo overlay, ``config/SYSTEM_mujoco.yaml``: for
+the quadrotor ``recycle_every: 1``, ``recycle_steps: 3``, forward differences; for a task robot,
+``--system robots/NAME.yaml``, its task file's ``mpc:`` settings, from its start; then ``--params-file``
+and ``-p``, all read and checked by mpc_node's table, ``bench/mpc_settings.py``):
 
 - ``before``: the forward pass as a Python loop around ``mj_step`` and MuJoCo's profiling timers on
   (the code before ``sim_bridge.compiled_rollout``);
@@ -36,13 +36,10 @@ from collections import Counter
 
 import numpy as np
 
+from quattro_ros.bench import mpc_settings
 from quattro_ros.bench.benchmarks_md import load_average
+from quattro_ros.systems import InputError
 
-# config/SYSTEM_mujoco.yaml's solver settings; a task robot's come from its task file's mpc: map.
-OVERLAYS = {
-    "quadrotor": {"solver": "ilqr", "recycle_every": 1, "recycle_steps": 3, "fd_scheme": "forward"},
-    "cartpole": {"solver": "ilqr", "recycle_every": 1},
-}
 CONFIGS = {
     "before": {"rollouts": "python", "mj_timers": True},
     "python_untimed": {"rollouts": "python", "mj_timers": False},
@@ -82,27 +79,39 @@ class CountingModel:
         return self._timed(self._m.rollout_feedback_many, len(alphas), Xbar, Ubar, k, K, alphas, *rest)
 
 
-def overlay(system) -> dict:
-    from dataclasses import fields
+# mpc_node's parameters the bench sets itself, and how
+OWNED = {"solver": "exact iLQR", "derivatives": "mujoco", "reference": "hover", "threads": "--threads"}
 
+
+def overlay_files(system) -> list:
+    """The params files under ``--params-file``: a built-in system's ``config/SYSTEM_mujoco.yaml`` (a task
+    robot's settings are its task file's ``mpc:``)."""
     from quattro_ros.assembly.factory import is_task
-    from quattro_ros.control import SolverSettings
+    from quattro_ros.paths import data_dir
 
-    if not is_task(system):
-        return dict(OVERLAYS.get(system.name, {"solver": "ilqr"}))
-    known = {f.name for f in fields(SolverSettings)} | {"fd_scheme"}
-    return {"solver": "ilqr", **{k: v for k, v in system.mpc_params.items() if k in known and k != "solver"}}
+    path = None if is_task(system) else data_dir("config") / f"{system.name}_mujoco.yaml"
+    return [path] if path is not None and path.is_file() else []
 
 
-def build(system, names, overrides=None):
-    from quattro_ros.assembly.factory import make_mpc, make_reference
+def base_keywords(system, params_files=(), params=()) -> dict:
+    """``make_mpc``'s keywords (all but the system and the solver) of every configuration: mpc_node's
+    settings from the system's overlay, ``params_files`` and ``params``, the bench's own (``OWNED``) over them."""
+    from quattro_ros.assembly.factory import is_task
 
+    name = system.task_path if is_task(system) else system.name
+    settings, overrides = mpc_settings.node_settings(name, overlay_files(system) + list(params_files), params,
+                                                     owned=OWNED)
+    return {**mpc_settings.mpc_keywords(settings, overrides), "derivatives": "mujoco", "reference": "hover"}
+
+
+def build(system, names, overrides=None, params_files=(), params=()):
+    """The configurations ``names``' MPCs over ``base_keywords``; ``overrides``: ``make_mpc`` keywords of all."""
+    base = {**base_keywords(system, params_files, params), **(overrides or {})}
     mpcs = {}
     for name in names:
-        kw = {**overlay(system), **(overrides or {}), **CONFIGS[name]}
-        solver = kw.pop("solver")
+        kw = dict(CONFIGS[name])
         batch = kw.pop("rollout_batch", None)
-        mpc, notes = make_mpc(system, solver, "mujoco", reference=make_reference(system, "hover"), **kw)
+        mpc, notes = mpc_settings.build(system, "ilqr", base, **kw)
         if notes:
             raise RuntimeError(f"{name}: {notes[0]}")
         if mpc.model.rollouts != kw["rollouts"]:
@@ -115,12 +124,13 @@ def build(system, names, overrides=None):
     return mpcs
 
 
-def run(system_name: str, starts, duration: float, names=DEFAULT_CONFIGS, overrides=None) -> dict:
+def run(system_name: str, starts, duration: float, names=DEFAULT_CONFIGS, overrides=None, params_files=(),
+        params=()) -> dict:
     from quattro_ros.assembly.factory import resolve_system
     from sim_bridge.closed_loop import run_closed_loop
 
     system = resolve_system(system_name)
-    mpcs = build(system, names, overrides)
+    mpcs = build(system, names, overrides, params_files, params)
     for mpc in mpcs.values():
         mpc.model.rollouts, mpc.model.rollout_s = 0, 0.0
     logs = {n: {"solve_ms": [], "phase_ms": Counter(), "iterations": 0} for n in names}
@@ -193,7 +203,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=0.0, help="s per run (0: the system's scenario length)")
     ap.add_argument("--configs", nargs="+", default=list(DEFAULT_CONFIGS), choices=tuple(CONFIGS),
                     help="the first is the baseline of the ratios")
-    ap.add_argument("--threads", type=int, default=1, help="threads of the derivative provider")
+    ap.add_argument("--threads", type=int, default=1, help="threads of the derivative provider (mpc_node's threads)")
+    mpc_settings.add_arguments(ap, "of every configuration, over the system's MuJoCo overlay")
     ap.add_argument("--json", default=None, help="write the results here")
     args = ap.parse_args(argv)
     from quattro_ros.assembly.factory import is_task, resolve_system
@@ -205,9 +216,14 @@ def main(argv=None) -> int:
     else:
         starts = np.vstack([system.start[None], closed_loop_starts(args.system, args.seed, max(args.starts - 1, 1))])
         starts = starts[:args.starts]
+    try:
+        base_keywords(system, args.params_file, args.params)
+    except InputError as exc:
+        ap.error(str(exc))
     load0, t0 = load_average(), time.time()
     duration = args.duration or system.scenario_s
-    out = run(args.system, starts, duration, tuple(args.configs), {"threads": args.threads})
+    out = run(args.system, starts, duration, tuple(args.configs), {"threads": args.threads}, args.params_file,
+              args.params)
     head = (f"# {system.name}, {len(starts)} starts x {duration} s, lockstep; "
             f"{platform.processor() or platform.machine()}; load {load0} -> {load_average()}; "
             f"{time.time() - t0:.0f} s wall")

@@ -17,6 +17,9 @@ Suites:
               in lockstep closed loops: the same cost (1 %) and time per iteration (10 %)
   dds_latency the DDS middleware's state -> command round trip, idle and busy (``bench/dds_latency.py``)
 The other suites are modules of this package with a ``run_suite(args)``.
+
+The suites that build MPCs of their own (``PARAMETER_SUITES``) take mpc_node's settings as their base:
+``--params-file FILE`` and ``-p NAME:=VALUE``, read and checked by the node's table (``bench/mpc_settings.py``).
 """
 from __future__ import annotations
 
@@ -27,20 +30,25 @@ from pathlib import Path
 
 import numpy as np
 
-from quattro_ros.systems import SYSTEMS, get_system
+from quattro_ros.systems import SYSTEMS, InputError, get_system
+from quattro_ros.bench import mpc_settings
 from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, table, write_section
 from quattro_ros.assembly.factory import is_task, make_mpc, resolve_system
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots",
           "chain", "generic", "dds_latency")
 TASK_SUITES = ("iteration", "robots")     # the suites that take task files in --systems
+PARAMETER_SUITES = ("iteration", "mpc", "tracking", "robots")   # ... and --params-file / -p
+# mpc_node's parameters that the iteration and mpc suites set themselves, and how
+OWNED = {"solver": "ilqr and ilqr_tf side by side", "derivatives": "--derivatives",
+         "inference_backend": "--backends", "model_path": "every shipped model of the system"}
 
 
-def record_states(system_name: str, count: int):
+def record_states(system_name: str, count: int, base: dict | None = None):
     """States and times of a closed-loop exact-iLQR run on the analytic model (a task robot's: MuJoCo),
-    the replay script."""
+    the replay script; ``base``: the MPC's settings (``mpc_settings.base_keywords``)."""
     system = resolve_system(system_name)
-    mpc, _ = make_mpc(system, "ilqr")
+    mpc, _ = mpc_settings.build(system, "ilqr", base or {}, derivatives="analytic")
     model = mpc.model
     dt, sub = system.control_period, int(round(system.control_period / system.dt))
     x, xs, ts = system.start.copy(), [], []
@@ -107,7 +115,8 @@ def tf_configs(system_name: str, backends):
 def bench_iteration(args) -> dict:
     results = []
     for name in args.systems:
-        xs, ts = record_states(name, args.solves)
+        base = mpc_settings.base_keywords(name, args, OWNED)
+        xs, ts = record_states(name, args.solves, base)
         system = resolve_system(name)
         name = system.name
         for deriv in (["mujoco"] if is_task(system) else args.derivatives):    # a task robot's only model
@@ -115,7 +124,8 @@ def bench_iteration(args) -> dict:
                 (f"ilqr_tf {label}", "ilqr_tf", b, path) for label, b, path in tf_configs(name, args.backends)]
             labels, mpcs = [], []
             for label, solver, backend, path in configs:
-                mpc, notes = make_mpc(system, solver, deriv, backend=backend or "torch", model_path=path)
+                mpc, notes = mpc_settings.build(system, solver, base, derivatives=deriv, backend=backend or "torch",
+                                                model_path=path)
                 if notes:
                     print(f"skip {name}/{deriv}/{label}: {notes[0]}", file=sys.stderr)
                     continue
@@ -139,7 +149,8 @@ def bench_iteration(args) -> dict:
              f"{r['p10_ms']:.3f} / {r['p90_ms']:.3f}", f"{r['mean_ms']:.3f} ({r['mean_speedup_vs_ilqr']:.2f}x)",
              " / ".join(f"{r['phase_ms'][k]:.3f}" for k in ("linearize", "backward", "predict", "forward")),
              f"{r['iterations_mean']:.2f}", f"{r['speedup_vs_ilqr']:.2f}x") for r in results]
-    body = (f"## Time per iteration\n\n`quattro bench iteration --solves {args.solves}`: one recorded closed-loop "
+    body = (f"## Time per iteration\n\n`quattro bench iteration --solves {args.solves}"
+            f"{mpc_settings.parameter_text(args)}`: one recorded closed-loop "
             f"run per system, replayed through every configuration, the configurations taking turns of "
             f"{REPLAY_BLOCK} states (warm-started MPC solves, each configuration with its own warm start; "
             "time per iteration = solve time / iterations, median and p10 / p90 over the solves; the mean is "
@@ -190,15 +201,18 @@ def bench_mpc(args) -> dict:
     results = []
     for name in args.systems:
         system = get_system(name)
+        base = mpc_settings.base_keywords(name, args, OWNED)
         configs = [("ilqr", "ilqr", None, None)] + [
             (f"ilqr_tf {label}", "ilqr_tf", b, path) for label, b, path in tf_configs(name, args.backends)]
         for deriv in args.derivatives:
             for label, solver, backend, path in configs:
-                mpc, notes = make_mpc(system, solver, deriv, backend=backend or "torch", model_path=path)
+                mpc, notes = mpc_settings.build(system, solver, base, derivatives=deriv, backend=backend or "torch",
+                                                model_path=path)
                 if notes:
                     continue
                 mpc.warmup()
-                run = run_closed_loop(system, MPCPolicy(mpc), system.start, system.scenario_s)
+                run = run_closed_loop(system, MPCPolicy(mpc), system.start, system.scenario_s,
+                                      reference=mpc.reference)
                 ms = np.array([i["solve_ms"] for i in run.infos])
                 its = np.array([i["iterations"] for i in run.infos])
                 err = float(np.linalg.norm(run.x_final - system.x_goal))
@@ -211,7 +225,7 @@ def bench_mpc(args) -> dict:
     rows = [(r["system"], r["derivatives"], r["solver"], r["solves"], f"{r['compute_s']:.3f}",
              f"{r['solve_ms_median']:.3f} / {r['solve_ms_p99']:.3f}", f"{r['iterations_mean']:.2f}",
              r["fallbacks"], f"{r['final_state_error']:.1e}") for r in results]
-    body = ("## MPC end to end\n\n`quattro bench mpc`: the paper's scenarios in MuJoCo from the default start "
+    body = (f"## MPC end to end\n\n`quattro bench mpc{mpc_settings.parameter_text(args)}`: the paper's scenarios in MuJoCo from the default start "
             "(cart-pole 15 s, a solve every 10 ms; quadrotor 10 s, a solve every 20 sim steps = 500 solves).\n\n"
             + table(["system", "derivatives", "solver", "solves", "total solve s", "solve ms median / p99",
                      "iters/solve", "fallbacks", "final error"], rows))
@@ -258,6 +272,7 @@ def configure(p):
     p.add_argument("--train-minutes", type=float, default=TRAIN_MINUTES,
                    help="chain suite: training time of a chain that has no model yet")
     p.add_argument("--retrain", action="store_true", help="chain suite: collect and train every chain's model anew")
+    mpc_settings.add_arguments(p, f"of the {', '.join(PARAMETER_SUITES)} suites' MPCs")
     p.add_argument("--out-dir", default="bench_results")
     p.add_argument("--no-markdown", action="store_true", help="do not touch BENCHMARKS.md")
 
@@ -273,8 +288,27 @@ def check_systems(args) -> None:
                          f"{others[0]} run in the {' and '.join(TASK_SUITES)} suites)")
 
 
+def check_parameters(args) -> None:
+    """``--params-file`` and ``-p`` only where the suite reads them; checked for every system before the
+    suite runs (InputError: the node's message)."""
+    if not (args.params_file or args.params):
+        return
+    if args.suite not in PARAMETER_SUITES:
+        raise InputError(f"--params-file and -p set the MPCs of the {', '.join(PARAMETER_SUITES)} suites; "
+                         "this suite does not take them")
+    from quattro_ros.bench import robots, tracking
+    owned = {"iteration": OWNED, "mpc": OWNED, "tracking": tracking.OWNED, "robots": robots.OWNED}[args.suite]
+    for name in [tracking.SYSTEM] if args.suite == "tracking" else args.systems:
+        mpc_settings.node_settings(name, args.params_file, args.params, owned=owned)
+
+
 def run(args) -> int:
     check_systems(args)
+    try:
+        check_parameters(args)
+    except InputError as exc:
+        print(f"quattro bench {args.suite}: {exc}", file=sys.stderr)
+        return 2
     suites = {"iteration": bench_iteration, "correctness": bench_correctness, "mpc": bench_mpc}
     if args.suite not in suites:
         from importlib import import_module

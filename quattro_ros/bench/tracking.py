@@ -11,7 +11,10 @@ lap for ``--runs`` laps, so that a shared machine's drift weighs on all alike.
 
 Per split: the position's tracking RMSE (``control.metrics``: after the first 2 s), its
 worst error, iterations per solve, the share of them the transformer carried, exact
-fallbacks, and the solve time per control period (median, p99).
+fallbacks, and the solve time per control period (median, p99). ``--params-file`` and ``-p`` give
+mpc_node's other settings (``bench/mpc_settings.py``: the solver's iterations, tolerance, refreshes,
+recycling ...); the split, its model, the derivatives, the backend, the horizon and the reference are the
+bench's own (``OWNED``).
 """
 from __future__ import annotations
 
@@ -24,13 +27,17 @@ import numpy as np
 from quattro_ros.control.policies import MPCPolicy
 from quattro_ros.paths import models_dir
 from quattro_ros.systems import InputError, get_system
+from quattro_ros.bench import mpc_settings
 from quattro_ros.bench.benchmarks_md import table
-from quattro_ros.assembly.factory import make_mpc, make_reference
 
 SYSTEM = "quadrotor"
 SPLITS = (10, 1)    # prompt lengths besides exact iLQR: the paper's iLQR(10)+TF(40) and iLQR(1)+TF(49)
 DERIVATIVES = "analytic"
 FIGURE = "tracking_fig8.png"
+# mpc_node's parameters this bench sets itself, and how
+OWNED = {"solver": "exact iLQR beside every split", "derivatives": DERIVATIVES, "inference_backend": "torch",
+         "prompt_len": "each split's", "model_path": "every model of the split's prompt length",
+         "horizon": "the system's, the models'", "reference": "figure8"}
 
 
 def models_by_prompt(system_name: str) -> dict:
@@ -69,16 +76,19 @@ def split_label(horizon: int, prompt_len: int | None) -> str:
     return f"iLQR({horizon}) exact" if prompt_len is None else f"iLQR({prompt_len})+TF({horizon - prompt_len})"
 
 
-def configurations(splits) -> list:
-    """(label, prompt_len or None, model path or None, mpc) for exact iLQR and every split's models."""
+def configurations(splits, base: dict | None = None) -> list:
+    """(label, prompt_len or None, model path or None, mpc) for exact iLQR and every split's models;
+    ``base``: mpc_node's settings under the bench's own (``mpc_settings.base_keywords``)."""
+    from quattro_ros.assembly.factory import make_reference
+
     system = get_system(SYSTEM)
-    reference = make_reference(system, "figure8")
     T = system.default_horizon
-    exact, _ = make_mpc(system, "ilqr", DERIVATIVES, reference=reference)
+    own = dict(derivatives=DERIVATIVES, backend="torch", horizon=T, reference=make_reference(system, "figure8"))
+    exact, _ = mpc_settings.build(system, "ilqr", base or {}, **own)
     out = [(split_label(T, None), None, None, exact)]
     for _, p, paths in splits:
         for path in paths:
-            mpc, notes = make_mpc(system, "ilqr_tf", DERIVATIVES, prompt_len=p, model_path=path, reference=reference)
+            mpc, notes = mpc_settings.build(system, "ilqr_tf", base or {}, prompt_len=p, model_path=path, **own)
             if notes:     # a model that cannot load would fly exact iLQR under a TF label
                 raise InputError(f"{path}: {notes[0]}")
             out.append((f"{split_label(T, p)} {path.name}", p, path, mpc))
@@ -159,7 +169,7 @@ def run_suite(args) -> dict:
     laps = getattr(args, "runs", None) or 5
     T = get_system(SYSTEM).default_horizon
     splits = resolve_splits(SPLITS, models_by_prompt(SYSTEM))
-    results, first = fly(configurations(splits), laps)
+    results, first = fly(configurations(splits, mpc_settings.base_keywords(SYSTEM, args, OWNED)), laps)
     png = Path(args.out_dir) / FIGURE
     png.parent.mkdir(parents=True, exist_ok=True)
     plot(first, png)
@@ -172,7 +182,8 @@ def run_suite(args) -> dict:
             for r in results]
     period = get_system(SYSTEM).control_period
     solves = results[0]["solves"] // laps
-    body = (f"## Figure-eight tracking per iLQR / TF split\n\n`quattro bench tracking --runs {laps}`: the quadrotor "
+    body = (f"## Figure-eight tracking per iLQR / TF split\n\n`quattro bench tracking --runs {laps}"
+            f"{mpc_settings.parameter_text(args)}`: the quadrotor "
             f"flies one lap of the figure-eight reference ({solves * period:g} s, {solves} solves, one per "
             f"{1e3 * period:g} ms period) from hover at its centre in MuJoCo, analytic derivatives, torch backend; "
             f"iLQR(p)+TF({T}-p) solves the last p steps' gains exactly and the transformer of prompt length p "

@@ -81,9 +81,10 @@ def node_settings(args):
     return mpc, blender, system, mpc_given
 
 
-def policy_options(mpc, blender, fpga: bool) -> dict:
-    """``make_policy``'s keywords (all but the system and the controller) for the nodes' settings;
-    ``fpga``: pass the fpga parameters as backend options (else the backend's own defaults)."""
+def mpc_options(mpc, fpga: bool) -> dict:
+    """``make_policy``'s MPC keywords (all but the system, the controller and the blender's thresholds) for
+    mpc_node's settings ``mpc``; ``fpga``: pass the fpga parameters as backend options (else the backend's
+    own defaults)."""
     from quattro_ros.inference.fpga_params import FPGA_PARAMETER_NAMES
     from quattro_ros.nodes.mpc_node import SOLVER_PARAMETERS
 
@@ -91,10 +92,15 @@ def policy_options(mpc, blender, fpga: bool) -> dict:
     if fpga:
         options = backend_options({k: getattr(mpc, k) for k in ("fpga_transport", *FPGA_PARAMETER_NAMES)})
     return dict(derivatives=mpc.derivatives, backend=mpc.inference_backend, model_path=mpc.model_path or None,
-                reference=mpc.reference, eps_low=None if blender.eps_low < 0 else blender.eps_low,
-                eps_high=None if blender.eps_high < 0 else blender.eps_high, backend_options=options,
-                horizon=mpc.horizon or None, prompt_len=mpc.prompt_len or None, threads=mpc.threads,
-                fd_scheme=mpc.fd_scheme, **{k: getattr(mpc, k) for k in SOLVER_PARAMETERS})
+                reference=mpc.reference, backend_options=options, horizon=mpc.horizon or None,
+                prompt_len=mpc.prompt_len or None, threads=mpc.threads, fd_scheme=mpc.fd_scheme,
+                **{k: getattr(mpc, k) for k in SOLVER_PARAMETERS})
+
+
+def policy_options(mpc, blender, fpga: bool) -> dict:
+    """``make_policy``'s keywords (all but the system and the controller) for the nodes' settings."""
+    return dict(mpc_options(mpc, fpga), eps_low=None if blender.eps_low < 0 else blender.eps_low,
+                eps_high=None if blender.eps_high < 0 else blender.eps_high)
 
 
 def fpga_flag_values(args) -> dict:

@@ -36,5 +36,8 @@ def test_a_task_robot_uses_its_task_files_settings(tmp_path):
             "mpc": {"fd_scheme": "forward", "recycle_every": 1, "derivatives": "mujoco"}}
     (tmp_path / "task.yaml").write_text(yaml.safe_dump(task))
     s = load_task(tmp_path / "task.yaml")
-    assert rollouts.overlay(s) == {"solver": "ilqr", "fd_scheme": "forward", "recycle_every": 1}
-    assert rollouts.overlay(resolve_system("quadrotor"))["recycle_steps"] == 3
+    base = rollouts.base_keywords(s)
+    assert (base["fd_scheme"], base["recycle_every"], base["recycle_steps"]) == ("forward", 1, 1)   # 1: the solver's
+    quadrotor = rollouts.base_keywords(resolve_system("quadrotor"))      # config/quadrotor_mujoco.yaml's
+    assert (quadrotor["recycle_every"], quadrotor["recycle_steps"], quadrotor["fd_scheme"]) == (1, 3, "forward")
+    assert rollouts.base_keywords(resolve_system("quadrotor"), params=["recycle_steps:=2"])["recycle_steps"] == 2
