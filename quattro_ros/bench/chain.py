@@ -11,13 +11,15 @@ robots suite's closed loops (``bench.robots``): exact iLQR with the task's setti
 linearization every iteration), exact iLQR with chord steps and iLQR-TF, from the same held-out
 starts (``--starts``, default 4), taking turns start by start. Reported per n: time per iteration
 and its phases, closed-loop cost, and the figure ``docs/bench/chain_per_iteration.png`` (time per
-iteration against nv)."""
+iteration against nv). ``--params-file`` and ``-p`` set mpc_node's settings of the closed loops over the
+task's (``bench/mpc_settings.py``); the solvers and the models are the bench's."""
 from __future__ import annotations
 
 import json
 import sys
 from pathlib import Path
 
+from quattro_ros.bench import mpc_settings, robots
 from quattro_ros.bench.benchmarks_md import stamp_end, stamp_start, table
 from quattro_ros.bench.robots import closed_loops, configurations, held_out_starts
 
@@ -32,6 +34,8 @@ TRAIN_FLAGS = ("--d-model", "64", "--nhead", "4", "--ff", "128", "--layers", "2"
                "--warmup-steps", "20", "--threads", "1", "--seed", "0", "--no-progress")
 PHASES = ("linearize", "backward", "predict", "forward")
 
+# mpc_node's parameters the bench sets itself, and how
+OWNED = {**robots.OWNED, "model_path": "models/chain_<n>, trained for the chain"}
 
 def chain_task(n: int) -> Path:
     """``robots/chain_<n>.yaml``, written (with its MJCF) by the generator when missing; relative to the
@@ -125,7 +129,8 @@ def run_suite(args) -> dict:
                         "model": {"samples": card["data"]["samples"], "val_mse": card["metrics"]["val_mse_normalized"],
                                   "training_s": card["training_time_s"],
                                   "parameters": card["architecture"]["num_parameters"]},
-                        "configs": closed_loops(system, held_out_starts(system, starts_per_n, args.seed), configs)})
+                        "configs": closed_loops(system, held_out_starts(system, starts_per_n, args.seed), configs,
+                                                mpc_settings.base_keywords(str(task), args, OWNED))})
         results[-1]["stamp"] = stamp_end(stamp)
         print(f"chain_{n} done", file=sys.stderr)
     if not args.no_markdown:
@@ -148,7 +153,8 @@ def run_suite(args) -> dict:
                         f"against {against}: not faster at the largest, nv = {results[-1]['nq_nv_nu'][1]}"
                         for against, nv in wins.items())
     body = (f"## Where learned gains pay: the n-link chain\n\n`quattro bench chain --links {' '.join(map(str, links))} "
-            f"--starts {starts_per_n} --seed {args.seed}`: the chains of `sim_bridge/chain_mjcf.py` "
+            f"--starts {starts_per_n} --seed {args.seed}{mpc_settings.parameter_text(args)}`: the chains of "
+            "`sim_bridge/chain_mjcf.py` "
             "(`robots/chain_<n>.yaml`, nq = nv = nu = n), each task's closed loop (its `duration`) from held-out "
             "starts, the three solvers taking turns start by start; iLQR-TF with `models/chain_<n>`, trained for "
             "that n (table below). Time per iteration is all solve time over all iterations; its phases: "

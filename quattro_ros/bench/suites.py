@@ -33,15 +33,16 @@ import numpy as np
 from quattro_ros.systems import SYSTEMS, InputError, get_system
 from quattro_ros.bench import mpc_settings
 from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, table, write_section
-from quattro_ros.assembly.factory import is_task, make_mpc, resolve_system
+from quattro_ros.assembly.factory import is_task, resolve_system
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots",
           "chain", "generic", "dds_latency")
 TASK_SUITES = ("iteration", "robots")     # the suites that take task files in --systems
-PARAMETER_SUITES = ("iteration", "mpc", "tracking", "robots")   # ... and --params-file / -p
+PARAMETER_SUITES = ("iteration", "correctness", "mpc", "tracking", "robots", "chain")   # ... and --params-file / -p
 # mpc_node's parameters that the iteration and mpc suites set themselves, and how
 OWNED = {"solver": "ilqr and ilqr_tf side by side", "derivatives": "--derivatives",
          "inference_backend": "--backends", "model_path": "every shipped model of the system"}
+CORRECTNESS_OWNED = {"solver": "exact iLQR"}
 
 
 def record_states(system_name: str, count: int, base: dict | None = None):
@@ -169,13 +170,14 @@ def bench_correctness(args) -> dict:
     for name in args.systems:
         system = get_system(name)
         starts = cartpole_grid_starts() if name == "cartpole" else quadrotor_lhs_starts(100, seed=args.seed)
-        mpc, _ = make_mpc(system, "ilqr")
+        mpc, _ = mpc_settings.build(system, "ilqr", mpc_settings.base_keywords(name, args, CORRECTNESS_OWNED))
         mpc.warmup()
         ok, worst, settle = 0, 0.0, []
         t0 = time.time()
         for x0 in starts:
             mpc.reset()
-            run = run_closed_loop(system, MPCPolicy(mpc), x0, 5.0 if name == "cartpole" else 6.0)
+            run = run_closed_loop(system, MPCPolicy(mpc), x0, 5.0 if name == "cartpole" else 6.0,
+                                  reference=mpc.reference)
             m = run.evaluate(name)
             ok += m["success"]
             worst = max(worst, m["final_state_error"])
@@ -186,7 +188,8 @@ def bench_correctness(args) -> dict:
         print(name, out[name], file=sys.stderr)
     rows = [(k, v["starts"], v["success"], f"{v['settle_s_median']:.2f} / {v['settle_s_max']:.2f}",
              f"{v['worst_final_error']:.2e}") for k, v in out.items()]
-    body = ("## Closed-loop correctness (exact iLQR in MuJoCo)\n\n`quattro bench correctness`: cart-pole from all "
+    body = ("## Closed-loop correctness (exact iLQR in MuJoCo)\n\n`quattro bench correctness"
+            f"{mpc_settings.parameter_text(args)}`: cart-pole from all "
             "441 grid starts (x, theta in [-0.5, 0.5], 5 s; success = |theta| < 0.01 rad and |x| < 0.05 m "
             "from some time <= 5 s on); quadrotor from 100 Latin-hypercube starts (seed "
             f"{args.seed}, 6 s; success = position error < 1 cm from some time <= 5 s on and mean error over the "
@@ -225,8 +228,8 @@ def bench_mpc(args) -> dict:
     rows = [(r["system"], r["derivatives"], r["solver"], r["solves"], f"{r['compute_s']:.3f}",
              f"{r['solve_ms_median']:.3f} / {r['solve_ms_p99']:.3f}", f"{r['iterations_mean']:.2f}",
              r["fallbacks"], f"{r['final_state_error']:.1e}") for r in results]
-    body = (f"## MPC end to end\n\n`quattro bench mpc{mpc_settings.parameter_text(args)}`: the paper's scenarios in MuJoCo from the default start "
-            "(cart-pole 15 s, a solve every 10 ms; quadrotor 10 s, a solve every 20 sim steps = 500 solves).\n\n"
+    body = (f"## MPC end to end\n\n`quattro bench mpc{mpc_settings.parameter_text(args)}`: the paper's scenarios "
+            "in MuJoCo from the default start (cart-pole 15 s, a solve every 10 ms; quadrotor 10 s, a solve every 20 sim steps = 500 solves).\n\n"
             + table(["system", "derivatives", "solver", "solves", "total solve s", "solve ms median / p99",
                      "iters/solve", "fallbacks", "final error"], rows))
     return {"results": results, "markdown": body}
@@ -296,9 +299,12 @@ def check_parameters(args) -> None:
     if args.suite not in PARAMETER_SUITES:
         raise InputError(f"--params-file and -p set the MPCs of the {', '.join(PARAMETER_SUITES)} suites; "
                          "this suite does not take them")
-    from quattro_ros.bench import robots, tracking
-    owned = {"iteration": OWNED, "mpc": OWNED, "tracking": tracking.OWNED, "robots": robots.OWNED}[args.suite]
-    for name in [tracking.SYSTEM] if args.suite == "tracking" else args.systems:
+    from quattro_ros.bench import chain, robots, tracking
+    owned = {"iteration": OWNED, "correctness": CORRECTNESS_OWNED, "mpc": OWNED, "tracking": tracking.OWNED,
+             "robots": robots.OWNED, "chain": chain.OWNED}[args.suite]
+    systems = {"tracking": [tracking.SYSTEM],
+               "chain": [str(chain.chain_task(n)) for n in args.links or chain.LINKS]}.get(args.suite, args.systems)
+    for name in systems:
         mpc_settings.node_settings(name, args.params_file, args.params, owned=owned)
 
 

@@ -24,7 +24,7 @@ def bench(*argv) -> int:
 
 @pytest.mark.parametrize("assignment", ["no_such_parameter:=1", "max_iterations:=0", "fd_scheme:=sideways",
                                         "tolerance:=abc"])
-@pytest.mark.parametrize("suite", ["iteration", "mpc", "tracking", "robots"])
+@pytest.mark.parametrize("suite", suites.PARAMETER_SUITES)
 def test_a_bad_p_is_refused_with_the_nodes_message_before_the_suite_runs(suite, assignment, capsys):
     assert bench(suite, "-p", assignment) == 2
     err = capsys.readouterr().err
@@ -34,10 +34,12 @@ def test_a_bad_p_is_refused_with_the_nodes_message_before_the_suite_runs(suite, 
 def test_a_p_of_what_the_suite_sets_itself_or_for_a_suite_without_mpc_settings_is_refused(capsys):
     assert bench("iteration", "-p", "derivatives:=fd") == 2
     assert "sets mpc_node's derivatives itself (--derivatives)" in capsys.readouterr().err
-    assert bench("chain", "-p", "max_iterations:=3") == 2
+    assert bench("generic", "-p", "max_iterations:=3") == 2
     assert "this suite does not take them" in capsys.readouterr().err
     assert bench("iteration", "-p", "system:=quadrotor") == 2
     assert "not a -p" in capsys.readouterr().err
+    assert bench("chain", "-p", "model_path:=models/cartpole") == 2
+    assert "sets mpc_node's model_path itself (models/chain_<n>" in capsys.readouterr().err
 
 
 @pytest.fixture
@@ -110,3 +112,23 @@ def test_the_side_by_side_bench_refuses_a_bad_variant_before_it_runs(capsys):
     with pytest.raises(SystemExit):
         mujoco_tf.main(["--system", "cartpole", "-p", "threads:=2"])
     assert "sets mpc_node's threads itself (--threads)" in capsys.readouterr().err
+
+
+def test_the_correctness_suites_mpc_takes_the_params_file(params_file, monkeypatch):
+    import numpy as np
+
+    from quattro_ros.tools import collect
+
+    built, build = [], mpc_settings.build
+
+    def recording(*a, **kw):
+        built.append(build(*a, **kw)[0])
+        return built[-1], []
+
+    monkeypatch.setattr(mpc_settings, "build", recording)
+    monkeypatch.setattr(collect, "cartpole_grid_starts", lambda: np.array([[0.1, 0.0, 0.1, 0.0]]))
+    args = SimpleNamespace(systems=["cartpole"], seed=1, params_file=[str(params_file)], params=[])
+    out = suites.bench_correctness(args)
+    assert out["results"]["cartpole"]["starts"] == 1
+    (mpc,) = built
+    assert (mpc.settings.solver, mpc.settings.max_iterations, mpc.settings.tolerance) == ("ilqr", 3, 0.01)
