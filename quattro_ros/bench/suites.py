@@ -17,6 +17,9 @@ Suites:
               in lockstep closed loops: the same cost (1 %) and time per iteration (10 %)
   dds_latency the DDS middleware's state -> command round trip, idle and busy (``bench/dds_latency.py``)
 The other suites are modules of this package with a ``run_suite(args)``.
+
+The suites that build MPCs of their own (``PARAMETER_SUITES``) take mpc_node's settings as their base:
+``--params-file FILE`` and ``-p NAME:=VALUE``, read and checked by the node's table (``bench/mpc_settings.py``).
 """
 from __future__ import annotations
 
@@ -27,16 +30,22 @@ from pathlib import Path
 
 import numpy as np
 
-from quattro_ros.systems import SYSTEMS, get_system
+from quattro_ros.systems import SYSTEMS, InputError, get_system
+from quattro_ros.bench import mpc_settings
 from quattro_ros.bench.benchmarks_md import load_average, machine, machine_line, write_section
 from quattro_ros.bench.fpga_kernel import DEFAULT_WIDTHS
 from quattro_ros.markdown import table
-from quattro_ros.assembly.factory import is_task, make_mpc, resolve_system
+from quattro_ros.assembly.factory import is_task, resolve_system
 from quattro_ros.evaluation.recorded_run import record_states
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots",
           "chain", "generic", "dds_latency")
 TASK_SUITES = ("iteration", "robots")     # the suites that take task files in --systems
+PARAMETER_SUITES = ("iteration", "correctness", "mpc", "tracking", "robots", "chain")   # ... and --params-file / -p
+# mpc_node's parameters that the iteration and mpc suites set themselves, and how
+OWNED = {"solver": "ilqr and ilqr_tf side by side", "derivatives": "--derivatives",
+         "inference_backend": "--backends", "model_path": "every shipped model of the system"}
+CORRECTNESS_OWNED = {"solver": "exact iLQR"}
 
 
 def replay(mpc, xs, ts) -> dict:
@@ -93,7 +102,8 @@ def tf_configs(system_name: str, backends):
 def bench_iteration(args) -> dict:
     results = []
     for name in args.systems:
-        xs, ts = record_states(name, args.solves)
+        base = mpc_settings.base_keywords(name, args, OWNED)
+        xs, ts = record_states(name, args.solves, base)
         system = resolve_system(name)
         name = system.name
         for deriv in (["mujoco"] if is_task(system) else args.derivatives):    # a task robot's only model
@@ -101,7 +111,8 @@ def bench_iteration(args) -> dict:
                 (f"ilqr_tf {label}", "ilqr_tf", b, path) for label, b, path in tf_configs(name, args.backends)]
             labels, mpcs = [], []
             for label, solver, backend, path in configs:
-                mpc, notes = make_mpc(system, solver, deriv, backend=backend or "torch", model_path=path)
+                mpc, notes = mpc_settings.build(system, solver, base, derivatives=deriv, backend=backend or "torch",
+                                                model_path=path)
                 if notes:
                     print(f"skip {name}/{deriv}/{label}: {notes[0]}", file=sys.stderr)
                     continue
@@ -125,7 +136,8 @@ def bench_iteration(args) -> dict:
              f"{r['p10_ms']:.3f} / {r['p90_ms']:.3f}", f"{r['mean_ms']:.3f} ({r['mean_speedup_vs_ilqr']:.2f}x)",
              " / ".join(f"{r['phase_ms'][k]:.3f}" for k in ("linearize", "backward", "predict", "forward")),
              f"{r['iterations_mean']:.2f}", f"{r['speedup_vs_ilqr']:.2f}x") for r in results]
-    body = (f"## Time per iteration\n\n`quattro bench iteration --solves {args.solves}`: one recorded closed-loop "
+    body = (f"## Time per iteration\n\n`quattro bench iteration --solves {args.solves}"
+            f"{mpc_settings.parameter_text(args)}`: one recorded closed-loop "
             f"run per system, replayed through every configuration, the configurations taking turns of "
             f"{REPLAY_BLOCK} states (warm-started MPC solves, each configuration with its own warm start; "
             "time per iteration = solve time / iterations, median and p10 / p90 over the solves; the mean is "
@@ -144,13 +156,14 @@ def bench_correctness(args) -> dict:
     for name in args.systems:
         system = get_system(name)
         starts = cartpole_grid_starts() if name == "cartpole" else quadrotor_lhs_starts(100, seed=args.seed)
-        mpc, _ = make_mpc(system, "ilqr")
+        mpc, _ = mpc_settings.build(system, "ilqr", mpc_settings.base_keywords(name, args, CORRECTNESS_OWNED))
         mpc.warmup()
         ok, worst, settle = 0, 0.0, []
         t0 = time.time()
         for x0 in starts:
             mpc.reset()
-            run = run_closed_loop(system, MPCPolicy(mpc), x0, 5.0 if name == "cartpole" else 6.0)
+            run = run_closed_loop(system, MPCPolicy(mpc), x0, 5.0 if name == "cartpole" else 6.0,
+                                  reference=mpc.reference)
             m = run.evaluate(name)
             ok += m["success"]
             worst = max(worst, m["final_state_error"])
@@ -161,7 +174,8 @@ def bench_correctness(args) -> dict:
         print(name, out[name], file=sys.stderr)
     rows = [(k, v["starts"], v["success"], f"{v['settle_s_median']:.2f} / {v['settle_s_max']:.2f}",
              f"{v['worst_final_error']:.2e}") for k, v in out.items()]
-    body = ("## Closed-loop correctness (exact iLQR in MuJoCo)\n\n`quattro bench correctness`: cart-pole from all "
+    body = ("## Closed-loop correctness (exact iLQR in MuJoCo)\n\n`quattro bench correctness"
+            f"{mpc_settings.parameter_text(args)}`: cart-pole from all "
             "441 grid starts (x, theta in [-0.5, 0.5], 5 s; success = |theta| < 0.01 rad and |x| < 0.05 m "
             "from some time <= 5 s on); quadrotor from 100 Latin-hypercube starts (seed "
             f"{args.seed}, 6 s; success = position error < 1 cm from some time <= 5 s on and mean error over the "
@@ -176,15 +190,18 @@ def bench_mpc(args) -> dict:
     results = []
     for name in args.systems:
         system = get_system(name)
+        base = mpc_settings.base_keywords(name, args, OWNED)
         configs = [("ilqr", "ilqr", None, None)] + [
             (f"ilqr_tf {label}", "ilqr_tf", b, path) for label, b, path in tf_configs(name, args.backends)]
         for deriv in args.derivatives:
             for label, solver, backend, path in configs:
-                mpc, notes = make_mpc(system, solver, deriv, backend=backend or "torch", model_path=path)
+                mpc, notes = mpc_settings.build(system, solver, base, derivatives=deriv, backend=backend or "torch",
+                                                model_path=path)
                 if notes:
                     continue
                 mpc.warmup()
-                run = run_closed_loop(system, MPCPolicy(mpc), system.start, system.scenario_s)
+                run = run_closed_loop(system, MPCPolicy(mpc), system.start, system.scenario_s,
+                                      reference=mpc.reference)
                 ms = np.array([i["solve_ms"] for i in run.infos])
                 its = np.array([i["iterations"] for i in run.infos])
                 err = float(np.linalg.norm(run.x_final - system.x_goal))
@@ -197,8 +214,8 @@ def bench_mpc(args) -> dict:
     rows = [(r["system"], r["derivatives"], r["solver"], r["solves"], f"{r['compute_s']:.3f}",
              f"{r['solve_ms_median']:.3f} / {r['solve_ms_p99']:.3f}", f"{r['iterations_mean']:.2f}",
              r["fallbacks"], f"{r['final_state_error']:.1e}") for r in results]
-    body = ("## MPC end to end\n\n`quattro bench mpc`: the paper's scenarios in MuJoCo from the default start "
-            "(cart-pole 15 s, a solve every 10 ms; quadrotor 10 s, a solve every 20 sim steps = 500 solves).\n\n"
+    body = (f"## MPC end to end\n\n`quattro bench mpc{mpc_settings.parameter_text(args)}`: the paper's scenarios "
+            "in MuJoCo from the default start (cart-pole 15 s, a solve every 10 ms; quadrotor 10 s, a solve every 20 sim steps = 500 solves).\n\n"
             + table(["system", "derivatives", "solver", "solves", "total solve s", "solve ms median / p99",
                      "iters/solve", "fallbacks", "final error"], rows))
     return {"results": results, "markdown": body}
@@ -245,6 +262,7 @@ def configure(p):
     p.add_argument("--train-minutes", type=float, default=TRAIN_MINUTES,
                    help="chain suite: training time of a chain that has no model yet")
     p.add_argument("--retrain", action="store_true", help="chain suite: collect and train every chain's model anew")
+    mpc_settings.add_arguments(p, f"of the {', '.join(PARAMETER_SUITES)} suites' MPCs")
     p.add_argument("--out-dir", default="bench_results")
     p.add_argument("--no-markdown", action="store_true", help="do not touch BENCHMARKS.md")
 
@@ -260,8 +278,30 @@ def check_systems(args) -> None:
                          f"{others[0]} run in the {' and '.join(TASK_SUITES)} suites)")
 
 
+def check_parameters(args) -> None:
+    """``--params-file`` and ``-p`` only where the suite reads them; checked for every system before the
+    suite runs (InputError: the node's message)."""
+    if not (args.params_file or args.params):
+        return
+    if args.suite not in PARAMETER_SUITES:
+        raise InputError(f"--params-file and -p set the MPCs of the {', '.join(PARAMETER_SUITES)} suites; "
+                         "this suite does not take them")
+    from quattro_ros.bench import chain, robots, tracking
+    owned = {"iteration": OWNED, "correctness": CORRECTNESS_OWNED, "mpc": OWNED, "tracking": tracking.OWNED,
+             "robots": robots.OWNED, "chain": chain.OWNED}[args.suite]
+    systems = {"tracking": [tracking.SYSTEM],
+               "chain": [str(chain.chain_task(n)) for n in args.links or chain.LINKS]}.get(args.suite, args.systems)
+    for name in systems:
+        mpc_settings.node_settings(name, args.params_file, args.params, owned=owned)
+
+
 def run(args) -> int:
     check_systems(args)
+    try:
+        check_parameters(args)
+    except InputError as exc:
+        print(f"quattro bench {args.suite}: {exc}", file=sys.stderr)
+        return 2
     suites = {"iteration": bench_iteration, "correctness": bench_correctness, "mpc": bench_mpc}
     if args.suite not in suites:
         from importlib import import_module
