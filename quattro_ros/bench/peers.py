@@ -10,6 +10,10 @@
    solve time per period (median, p99), iterations, closed-loop cost, successes, and ratios
    against exact iLQR and iLQR-TF with analytic and MuJoCo derivatives.
 
+3. ``--systems robots/pusher_reach.yaml`` (a task file, on its own): the arm's reach in Crocoddyl
+   beside the task's exact iLQR (``arm_*`` below, ``peers.crocoddyl_arm``), its own BENCHMARKS.md
+   section (``peers_arm``) and ``peers_arm.json``.
+
 Peers whose packages are missing (``pip install -e '.[peers]'``) are skipped with the reason.
 """
 from __future__ import annotations
@@ -163,6 +167,165 @@ def closed_loop(case: str, system_name: str, x0s, peers, backend: str) -> list:
               f"iters {r['iterations_mean']:.2f} cost {r['cost_vs_ilqr']:.4f}x ok {r['success']}/{r['runs']}",
               file=sys.stderr)
     return results
+
+
+ARM_NOTES = """How the arm's peer was set up: Crocoddyl 3.1.0 (pin 3.8.0), BoxFDDP with Crocoddyl's own models only
+(no Python in its loop; `quattro_ros/peers/crocoddyl_arm.py`): the Pinocchio model from the task's MJCF
+(`pin.buildModelFromMJCF`, the actuated joints, MuJoCo's compiled inertias and armature),
+`DifferentialActionModelFreeFwdDynamics` with `ActuationModelFull`, `IntegratedActionModelEuler` at the plan
+step, the task's weights on `ResidualModelState`, `ResidualModelControl` and `ResidualModelFrameTranslation`
+(the fingertip), our LQR terminal matrix on an `ActionModelLQR` node, the same horizon and ctrlrange; at most
+the task's `max_iterations`, `th_stop` = its `tolerance_abs`, warm-started from the shifted (xs, us), no
+time budget (ours stops after the iteration that would overrun 25 ms, so on a loaded machine it iterates less,
+and its closed loop moves with the load). What its model lacks: MuJoCo's joint damping (1.0 N m s/rad on the
+shoulder pan and lift, 0.1 on the others; MuJoCo's Euler integrates it implicitly) and contacts (none
+during the reach). 'dynamics' is the largest state difference (rad, rad/s) between Crocoddyl's rollout and
+our MuJoCo model's of its inputs (0 to 1e-15 with MuJoCo's damping set to zero, `test/peers`), 'same traj.'
+our cost of Crocoddyl's own trajectory (equal to its objective: the costs agree), 'our cost' our cost of
+its inputs rolled out in our model: the gap to exact iLQR is what the missing damping costs."""
+
+
+def arm_cost_match(task: str, system, x0s) -> list:
+    """Rows per start: exact iLQR's optimum, and Crocoddyl's plan judged by our cost and its own."""
+    from quattro_ros.control import ilqr
+    from quattro_ros.peers.crocoddyl_arm import CrocoddylArmMPC
+    mpc, _ = make_mpc(system, "ilqr", "mujoco", max_iterations=200, tolerance=1e-10, tolerance_abs=1e-12)
+    mpc.warmup()
+    ocp = OCP.from_mpc(mpc)
+    peer = CrocoddylArmMPC(ocp, max_iterations=200, th_stop=1e-12)
+    rows = []
+    for i, x0 in enumerate(x0s):
+        mpc.reset()
+        ref = mpc.solve(x0, 0.0)
+        peer.reset()
+        r = peer.solve(x0, 0.0)
+        Xref = ocp.Xref(0.0)
+        Xc = peer.rollout(x0, r.U)
+        J = ocp.cost_of(x0, r.U, Xref)
+        rows.append({"system": system.name, "state": i, "ilqr": ref.cost, "ilqr_iterations": ref.iterations,
+                     "cost": J, "own_cost": r.cost + peer.outside_cost(x0),
+                     "same_trajectory": float(ilqr.evaluate(ocp.problem(Xref), Xc, r.U)),
+                     "dynamics": float(np.max(np.abs(Xc - ocp.model.rollout(x0, r.U)))),
+                     "gap": (J - ref.cost) / ref.cost, "iterations": r.iterations})
+        print(f"match {system.name} {i} crocoddyl {J:.6f} vs ilqr {ref.cost:.6f} gap {rows[-1]['gap']:+.2e}",
+              file=sys.stderr)
+    return rows
+
+
+def arm_closed_loop(task: str, system, x0s) -> list:
+    """Exact iLQR with the task's own settings and Crocoddyl, taking turns start by start."""
+    from quattro_ros.assembly.factory import make_policy
+    from quattro_ros.bench.robots import task_options
+    from quattro_ros.peers.crocoddyl_arm import CrocoddylArmMPC
+    from sim_bridge.closed_loop import run_closed_loop
+    policy, mpc, _ = make_policy(system, "ilqr", **task_options(task))
+    peer = CrocoddylArmMPC(OCP.from_mpc(mpc), max_iterations=mpc.settings.max_iterations,
+                           th_stop=mpc.settings.tolerance_abs)
+    peer.solve(system.start, 0.0)
+    peer.reset()
+    ctrls = [("exact iLQR", policy, mpc.reset), ("crocoddyl", PeerPolicy(peer), peer.reset)]
+    logs = {label: {"ms": [], "its": [], "cost": [], "ok": 0, "misses": []} for label, _, _ in ctrls}
+    for i, x0 in enumerate(x0s):
+        for label, pol, reset in ctrls:
+            reset()
+            run = run_closed_loop(system, pol, x0, system.scenario_s, reference=mpc.reference)
+            solves = [inf for inf in run.infos if "solve_ms" in inf]
+            logs[label]["ms"] += [inf["solve_ms"] for inf in solves]
+            logs[label]["its"] += [max(inf["iterations"], 1) for inf in solves]
+            logs[label]["cost"].append(closed_loop_cost(run.X, run.U, run.Xref, system.u_goal, system.cost.Q,
+                                                        system.cost.R))
+            metrics = run.evaluate(system)
+            logs[label]["ok"] += bool(metrics["success"])
+            if not metrics["success"]:
+                logs[label]["misses"].append({"start": i, "final_residuals": metrics.get("residual_norms", {})})
+        print(f"{system.name} start {i + 1}/{len(x0s)} done", file=sys.stderr)
+    out = []
+    for label, log in logs.items():
+        ms, its = np.array(log["ms"]), np.array(log["its"])
+        out.append({"case": system.name, "solver": label, "runs": len(x0s), "solves": int(ms.size),
+                    "per_iteration_ms": float(ms.sum() / its.sum()), "solve_ms_median": float(np.median(ms)),
+                    "solve_ms_p99": float(np.percentile(ms, 99)), "iterations_mean": float(its.mean()),
+                    "closed_loop_cost": float(np.sum(log["cost"])), "success": log["ok"], "misses": log["misses"]})
+    for r in out:
+        r["cost_vs_ilqr"] = r["closed_loop_cost"] / out[0]["closed_loop_cost"]
+        r["time_vs_ilqr"] = r["solve_ms_median"] / out[0]["solve_ms_median"]
+        print(f"{r['case']} {r['solver']:12s} {r['per_iteration_ms']:.3f} ms/iter, {r['solve_ms_median']:.3f} ms "
+              f"(p99 {r['solve_ms_p99']:.3f}) iters {r['iterations_mean']:.2f} cost {r['cost_vs_ilqr']:.4f}x "
+              f"ok {r['success']}/{r['runs']}", file=sys.stderr)
+    return out
+
+
+def arm_summary(match, results, date: str) -> str:
+    """What the arm's tables say, in numbers."""
+    gaps = [100 * r["gap"] for r in match]
+    agree = max(abs(r["own_cost"] - r["same_trajectory"]) / r["same_trajectory"] for r in match)
+    ours, croc = results
+    return (f"- cost match: Crocoddyl's plans cost {min(gaps):+.2f} to {max(gaps):+.2f} % against exact iLQR's "
+            "optimum in our model; its own objective equals our cost of its own (damping-free) rollout to "
+            f"{agree:.1e}, so the costs are the same and the gap is the dynamics: the damping its model lacks.\n"
+            f"- closed loop: Crocoddyl {croc['per_iteration_ms']:.2f} ms per iteration against exact iLQR's "
+            f"{ours['per_iteration_ms']:.2f} ({croc['per_iteration_ms'] / ours['per_iteration_ms']:.2f}x: Pinocchio's "
+            "analytic derivatives against MuJoCo's finite differences), "
+            f"{croc['iterations_mean']:.2f} iterations per solve against {ours['iterations_mean']:.2f} (the task's "
+            f"recycled step), solve p50 {croc['solve_ms_median']:.2f} against {ours['solve_ms_median']:.2f} ms, "
+            f"closed-loop cost {100 * (croc['cost_vs_ilqr'] - 1):+.2f} %, success {croc['success']}/{croc['runs']} "
+            f"against {ours['success']}/{ours['runs']}{_misses(results)}. Run {date} UTC.")
+
+
+def _misses(results) -> str:
+    """Which runs missed the task's success rule, with their final residual norms."""
+    out = [f"{r['solver']} at start {m['start']} (final "
+           + ", ".join(f"{k} {v:.4f}" for k, v in m["final_residuals"].items()) + ")"
+           for r in results for m in r["misses"]]
+    return f" (missed: {'; '.join(out)}; the rule: every residual below the task's tolerance over its hold)" \
+        if out else ""
+
+
+def arm_markdown(task: str, match, results, count: int, seed: int, date: str) -> str:
+    mrows = [(r["state"], f"{r['ilqr']:.4f} ({r['ilqr_iterations']})", f"{r['cost']:.4f}", f"{r['own_cost']:.4f}",
+              f"{r['same_trajectory']:.4f}", f"{100 * r['gap']:+.2f} %", f"{r['dynamics']:.3g}", r["iterations"])
+             for r in match]
+    crows = [(r["solver"], r["solves"], f"{r['per_iteration_ms']:.3f}",
+              f"{r['solve_ms_median']:.3f} / {r['solve_ms_p99']:.3f}", f"{r['iterations_mean']:.2f}",
+              f"{r['closed_loop_cost']:.2f} ({r['cost_vs_ilqr']:.4f}x)", f"{r['success']}/{r['runs']}",
+              f"{r['time_vs_ilqr']:.2f}") for r in results]
+    return (f"## Peers on a robot arm (the pusher reach)\n\n`quattro bench peers --systems {task} --starts {count} "
+            f"--seed {seed}`: the reach of `{task}` (7 joints, T=25, Euler at 10 ms, the fingertip residual, our LQR "
+            "terminal cost) given to Crocoddyl, beside exact iLQR with the task's own settings (its `mpc:`: forward "
+            "differences, a recycled step, the 25 ms budget), from `quattro bench robots`' held-out starts.\n\n"
+            + arm_summary(match, results, date) + "\n\n"
+            "Same problem first: from the same cold start (inputs u_goal) at the first "
+            f"{min(MATCH_STATES, count)} starts, both solved to tight tolerances (iLQR with MuJoCo's centred "
+            "differences).\n\n"
+            + table(["state", "exact iLQR (iters)", "our cost", "own objective", "same traj.", "gap",
+                     "dynamics max abs dx", "iterations"], mrows)
+            + f"\n\nClosed loop in MuJoCo ({count} starts, 3 s each, one solve per 40 ms period, the two solvers "
+            "taking turns start by start); time per iteration = all solve time over all iterations; cost: the sum "
+            "over runs of the closed-loop state and input cost (as `quattro bench robots`).\n\n"
+            + table(["solver", "solves", "ms/iter", "solve p50 / p99 ms", "iters/solve", "closed-loop cost (vs ilqr)",
+                     "success", "time vs ilqr"], crows)
+            + f"\n\n{ARM_NOTES}")
+
+
+def run_arm(args, tasks) -> dict:
+    from quattro_ros.assembly.factory import resolve_system
+    from quattro_ros.bench.benchmarks_md import utc_now
+    from quattro_ros.bench.robots import held_out_starts
+    why = unavailable("crocoddyl")
+    if why:
+        raise SystemExit(f"quattro bench peers: crocoddyl: {why}")
+    if len(tasks) != 1:
+        raise SystemExit("quattro bench peers: one task file at a time")
+    task = tasks[0]
+    system = resolve_system(task)
+    count = getattr(args, "starts", 0) or 5
+    seed = getattr(args, "seed", 1)
+    x0s = held_out_starts(system, count, seed)
+    match = arm_cost_match(task, system, x0s[:MATCH_STATES])
+    results = arm_closed_loop(task, system, x0s)
+    date = utc_now()
+    return {"section": "peers_arm", "match": match, "results": results, "date": date,
+            "markdown": arm_markdown(task, match, results, count, seed, date)}
 
 
 def plot(results, path: Path) -> None:
@@ -321,6 +484,12 @@ def render(path: Path = Path("bench_results/peers.json")) -> str:
 
 def run_suite(args) -> dict:
     systems = getattr(args, "systems", ["cartpole", "quadrotor"])
+    from sim_bridge.task import is_task_path
+    tasks = [s for s in systems if is_task_path(s)]
+    if tasks:
+        if len(tasks) != len(systems):
+            raise SystemExit("quattro bench peers: run task files (the arm) apart from the built-in systems")
+        return run_arm(args, tasks)
     count = getattr(args, "starts", 0) or 20
     backend = (getattr(args, "backends", None) or ["torch"])[0]
     wanted = getattr(args, "peers", None) or list(PEERS) + ["osqp-rti"]

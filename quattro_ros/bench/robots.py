@@ -46,18 +46,24 @@ def configurations(system, has_model: bool):
     return out
 
 
-def closed_loops(task: str, system, starts, configs) -> list[dict]:
-    from quattro_ros.assembly.factory import make_policy
-    from quattro_ros.control.metrics import closed_loop_cost
+def task_options(task: str) -> dict:
+    """``make_policy``'s options for a task as ``quattro sim`` takes them: mpc_node's settings (its table,
+    then the task file's ``mpc:``) and the blender's."""
     from quattro_ros.nodes import blender_node, mpc_node
     from quattro_ros.nodes.parameters import settings_from_args
     from quattro_ros.tools.sim import policy_options
-    from sim_bridge.closed_loop import run_closed_loop
 
-    # mpc_node's settings for this task (its table, then the task file's mpc:), as quattro sim takes them
     mpc_settings = settings_from_args(mpc_node.PARAMETERS, task_defaults=True, given={"system": task})[0]
     blender_settings = settings_from_args(blender_node.PARAMETERS, given={"system": task})[0]
-    base = policy_options(mpc_settings, blender_settings, fpga=False)
+    return policy_options(mpc_settings, blender_settings, fpga=False)
+
+
+def closed_loops(task: str, system, starts, configs) -> list[dict]:
+    from quattro_ros.assembly.factory import make_policy
+    from quattro_ros.control.metrics import closed_loop_cost
+    from sim_bridge.closed_loop import run_closed_loop
+
+    base = task_options(task)
     policies = []
     for label, controller, settings in configs:
         policy, mpc, notes = make_policy(system, controller, **{**base, **settings})

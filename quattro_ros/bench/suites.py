@@ -33,7 +33,7 @@ from quattro_ros.assembly.factory import is_task, make_mpc, resolve_system
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots",
           "chain", "generic", "dds_latency")
-TASK_SUITES = ("iteration", "robots")     # the suites that take task files in --systems
+TASK_SUITES = ("iteration", "robots", "peers")     # the suites that take task files in --systems
 
 
 def record_states(system_name: str, count: int):
@@ -290,8 +290,9 @@ def run(args) -> int:
     out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     md = out.pop("markdown")
-    (out_dir / f"{args.suite}.json").write_text(json.dumps(out, indent=2, default=float))
+    section = out.pop("section", args.suite)   # a suite's part with a section (and JSON) of its own
+    (out_dir / f"{section}.json").write_text(json.dumps(out, indent=2, default=float))
     if not args.no_markdown:
-        write_section(args.suite, md + "\n\n" + machine_line(info))
+        write_section(section, md + "\n\n" + machine_line(info))
     print(md)
     return 0

@@ -3,7 +3,9 @@
 
 Each peer family is one module translating ``problem.OCP`` into the tool's own form:
 ``qp`` (the linearized QP, OSQP directly and CVXPY with four solvers), ``crocoddyl_ocp``
-(BoxFDDP on Pinocchio models), ``casadi_nmpc`` (multiple shooting with IPOPT or Fatrop).
+(BoxFDDP on Pinocchio models), ``casadi_nmpc`` (multiple shooting with IPOPT or Fatrop);
+``crocoddyl_arm`` puts a task robot's arm (the pusher reach, from its MJCF) in Crocoddyl with
+Crocoddyl's own models only (``quattro bench peers --systems robots/pusher_reach.yaml``).
 """
 from __future__ import annotations
 

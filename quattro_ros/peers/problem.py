@@ -30,10 +30,11 @@ class OCP:
     cost: QuadraticCost
     reference: object
     horizon: int
+    extra: object = None   # further state costs (``ilqr.StateCost``: a task robot's residuals), or None
 
     @classmethod
     def from_mpc(cls, mpc: MPCController) -> "OCP":
-        return cls(mpc.system, mpc.model, mpc.cost, mpc.reference, mpc.settings.horizon)
+        return cls(mpc.system, mpc.model, mpc.cost, mpc.reference, mpc.settings.horizon, mpc.extra_cost)
 
     @property
     def dt(self) -> float:
@@ -49,7 +50,7 @@ class OCP:
 
     def problem(self, Xref: np.ndarray) -> ilqr.Problem:
         s = self.system
-        return ilqr.Problem(self.model, self.cost, Xref, self.Uref, s.u_min, s.u_max)
+        return ilqr.Problem(self.model, self.cost, Xref, self.Uref, s.u_min, s.u_max, self.extra)
 
     def cost_of(self, x0: np.ndarray, U: np.ndarray, Xref: np.ndarray) -> float:
         """Our cost J of the inputs U rolled out from x0 in our model (the common yardstick)."""

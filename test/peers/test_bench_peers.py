@@ -61,3 +61,10 @@ def test_merge_refuses_a_case_twice_or_another_machine(tmp_path):
     c = _run(tmp_path, "q", ["quadrotor"], 1.0, cpu="cpu B")
     with pytest.raises(InputError, match="different machines"):
         bench_peers.merge([a, c])
+
+
+def test_the_arm_runs_apart_from_the_built_in_systems():
+    import argparse
+    args = argparse.Namespace(systems=["cartpole", "robots/pusher_reach.yaml"], starts=1)
+    with pytest.raises(SystemExit, match="apart from the built-in systems"):
+        bench_peers.run_suite(args)
