@@ -174,15 +174,18 @@ ARM_NOTES = """How the arm's peer was set up: Crocoddyl 3.1.0 (pin 3.8.0), BoxFD
 (`pin.buildModelFromMJCF`, the actuated joints, MuJoCo's compiled inertias and armature),
 `DifferentialActionModelFreeFwdDynamics` with `ActuationModelFull`, `IntegratedActionModelEuler` at the plan
 step, the task's weights on `ResidualModelState`, `ResidualModelControl` and `ResidualModelFrameTranslation`
-(the fingertip), our LQR terminal matrix on an `ActionModelLQR` node, the same horizon and ctrlrange; at most
+(the fingertip), the joint limits as a quadratic barrier on the positions (MuJoCo's dynamics stop a joint
+at its limit, Pinocchio's do not: without it, plans through the wrist's and elbow's limits cost 2-5 % more
+in our model), our LQR terminal matrix on an `ActionModelLQR` node, the same horizon and ctrlrange; at most
 the task's `max_iterations`, `th_stop` = its `tolerance_abs`, warm-started from the shifted (xs, us), no
 time budget (ours stops after the iteration that would overrun 25 ms, so on a loaded machine it iterates less,
 and its closed loop moves with the load). What its model lacks: MuJoCo's joint damping (1.0 N m s/rad on the
 shoulder pan and lift, 0.1 on the others; MuJoCo's Euler integrates it implicitly) and contacts (none
 during the reach). 'dynamics' is the largest state difference (rad, rad/s) between Crocoddyl's rollout and
-our MuJoCo model's of its inputs (0 to 1e-15 with MuJoCo's damping set to zero, `test/peers`), 'same traj.'
-our cost of Crocoddyl's own trajectory (equal to its objective: the costs agree), 'our cost' our cost of
-its inputs rolled out in our model: the gap to exact iLQR is what the missing damping costs."""
+our MuJoCo model's of its inputs (1e-15 with MuJoCo's damping set to zero, within the limits, `test/peers`),
+'same traj.' our cost of Crocoddyl's own trajectory (its objective less the barrier, which is zero within
+the limits), 'our cost' our cost of its inputs rolled out in our model: the gap to exact iLQR is what the
+missing damping costs (with MuJoCo's damping set to zero the gap is below 0.1 % at these starts)."""
 
 
 def arm_cost_match(task: str, system, x0s) -> list:
@@ -261,8 +264,8 @@ def arm_summary(match, results, date: str) -> str:
     agree = max(abs(r["own_cost"] - r["same_trajectory"]) / r["same_trajectory"] for r in match)
     ours, croc = results
     return (f"- cost match: Crocoddyl's plans cost {min(gaps):+.2f} to {max(gaps):+.2f} % against exact iLQR's "
-            "optimum in our model; its own objective equals our cost of its own (damping-free) rollout to "
-            f"{agree:.1e}, so the costs are the same and the gap is the dynamics: the damping its model lacks.\n"
+            "optimum in our model; its own objective and our cost of its own (damping-free) rollout differ by "
+            f"{agree:.1e} (relative), so the gap is the dynamics: the damping its model lacks.\n"
             f"- closed loop: Crocoddyl {croc['per_iteration_ms']:.2f} ms per iteration against exact iLQR's "
             f"{ours['per_iteration_ms']:.2f} ({croc['per_iteration_ms'] / ours['per_iteration_ms']:.2f}x: Pinocchio's "
             "analytic derivatives against MuJoCo's finite differences), "

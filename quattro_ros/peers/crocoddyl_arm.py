@@ -4,14 +4,16 @@
 Model: ``pin.buildModelFromMJCF`` of the task's MJCF (kinematic tree, joint axes, armature),
 restricted to the actuated joints (``pin.buildReducedModel``; pin 3.8's parser already leaves out
 the pusher's puck and goal marker, whose slide joints no motor drives). Its inertias are replaced
-by MuJoCo's compiled ones (mass, centre and inertia of every body, summed per joint): pin 3.8 does
-not derive them from the geoms as ``inertiafromgeom`` asks. What Pinocchio's forward dynamics lack:
-MuJoCo's joint damping (the pusher's 1.0 / 0.1 N m s/rad, which MuJoCo's Euler integrates
-implicitly) and contacts (the arm's capsules against the table and the puck; the reach stays clear
-of both). With MuJoCo's damping set to zero the two rollouts agree (``test/peers``); with it, the
-peer plans for a lighter-damped arm than the plant, which the cost match measures.
+by MuJoCo's compiled ones (mass, centre and inertia of every body, summed per joint): pin 3.8 leaves
+all of the pusher's bodies but the wrist roll link massless (``inertiafromgeom`` is not applied to
+them). What Pinocchio's forward dynamics lack: MuJoCo's joint damping (the pusher's 1.0 / 0.1
+N m s/rad, which MuJoCo's Euler integrates implicitly), its joint limits (constraints in MuJoCo's
+dynamics; here a barrier cost, below) and contacts (the arm's capsules against the table and the
+puck; the reach stays clear of both). With MuJoCo's damping set to zero the two rollouts agree
+within the limits (``test/peers``); with it, the peer plans for a lighter-damped arm than the plant,
+which the cost match measures.
 
-Problem (``ARM``'s docstring has the node layout), as our iLQR's with the task's settings:
+Problem (nodes: ``CrocoddylArmMPC``), as our iLQR's with the task's settings:
 - ``DifferentialActionModelFreeFwdDynamics`` with ``ActuationModelFull`` (motors: torque =
   gear x ctrl; Crocoddyl's control is the torque, so its bounds are gear x ctrlrange and its
   weights R / gear^2), one ``IntegratedActionModelEuler`` step of the plan step per node (MuJoCo's
@@ -19,16 +21,18 @@ Problem (``ARM``'s docstring has the node layout), as our iLQR's with the task's
 - running cost per node, weights divided by dt (the Euler model integrates dt x l): the task's qpos /
   qvel weights on ``ResidualModelState``, its ctrl weights on ``ResidualModelControl``, the
   fingertip residual's weight on ``ResidualModelFrameTranslation`` of a frame at the point MuJoCo's
-  ``framepos`` sensor reads (a body's inertial frame, xipos);
+  ``framepos`` sensor reads (a body's inertial frame, xipos); and the joint limits as
+  ``ActivationModelQuadraticBarrier`` on the positions (``LIMIT_WEIGHT``, zero within the range: a
+  plan that passes a limit in Pinocchio's model is stopped there by MuJoCo's);
 - terminal cost: our LQR cost-to-go 1/2 dx^T P dx (P of the DARE, a full matrix, the arm's block)
   plus the fingertip residual. No Crocoddyl residual weighs a state by a full matrix, so P sits on
   one extra node, an ``ActionModelLQR`` that copies the state (A = I, B = 0) and costs
   1/2 x^T P x - x_goal^T P x (its unit control weight is moot: B = 0, the control stays 0); the
-  terminal node after it holds the fingertip term. Crocoddyl's objective is then ours less the
-  constant 1/2 x_goal^T P x_goal, added back to the reported cost.
+  terminal node after it holds the fingertip and limit terms. Within the limits Crocoddyl's objective
+  is then ours less the constant 1/2 x_goal^T P x_goal, added back to the reported cost.
 
 The reference must be constant (the task's goal); the puck and goal-marker coordinates of our state
-are left as they are (our plan does not move them either).
+are left as they are (our plan does not move them either; their constant cost: ``outside_cost``).
 """
 from __future__ import annotations
 
@@ -39,6 +43,8 @@ import pinocchio as pin
 
 from ..control import ilqr
 from .problem import OCP, PeerController, shift_stages
+
+LIMIT_WEIGHT = 1e4     # of the joint-limit barrier: 1/2 w d^2 for a position d rad outside its range
 
 
 def _actuated_joints(mj) -> list[int]:
@@ -160,7 +166,17 @@ class CrocoddylArmMPC(PeerController):
         wu = np.diag(c.R) / gear ** 2
         lb, ub = gear * s.u_min, gear * s.u_max
 
-        def tips(costs, scale):
+        # MuJoCo's joint limits are constraints of its dynamics; Pinocchio's have none, so they become a
+        # quadratic barrier on the positions, zero within the range (the costs agree on any plan inside it).
+        limited = mj.jnt_limited[joints].astype(bool)
+        bounds = crocoddyl.ActivationBounds(
+            np.concatenate([np.where(limited, mj.jnt_range[joints, 0], -np.inf), np.full(k.size, -np.inf)]),
+            np.concatenate([np.where(limited, mj.jnt_range[joints, 1], np.inf), np.full(k.size, np.inf)]))
+
+        def terms(costs, scale):
+            costs.addCost("limits", crocoddyl.CostModelResidual(
+                self.state, crocoddyl.ActivationModelQuadraticBarrier(bounds),
+                crocoddyl.ResidualModelState(self.state, np.zeros(self.state.nx), nu)), LIMIT_WEIGHT * scale)
             for fid, r in frames:
                 costs.addCost(f"tip {r.sensor}", crocoddyl.CostModelResidual(
                     self.state, crocoddyl.ActivationModelWeightedQuad(np.full(3, r.weight * scale)),
@@ -175,7 +191,7 @@ class CrocoddylArmMPC(PeerController):
             costs.addCost("u", crocoddyl.CostModelResidual(
                 self.state, crocoddyl.ActivationModelWeightedQuad(wu / s.dt),
                 crocoddyl.ResidualModelControl(self.state, gear * s.u_goal)), 1.0)
-            tips(costs, 1.0 / s.dt)
+            terms(costs, 1.0 / s.dt)
             dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(self.state, actuation, costs)
             iam = crocoddyl.IntegratedActionModelEuler(dam, s.dt)
             iam.u_lb, iam.u_ub = lb, ub
@@ -188,7 +204,7 @@ class CrocoddylArmMPC(PeerController):
         running.append(lqr)
         self.constant = 0.5 * float(x_goal @ P @ x_goal)
         costs = crocoddyl.CostModelSum(self.state, nu)
-        tips(costs, 1.0)
+        terms(costs, 1.0)
         terminal = crocoddyl.IntegratedActionModelEuler(
             crocoddyl.DifferentialActionModelFreeFwdDynamics(self.state, actuation, costs), 0.0)
         self.problem = crocoddyl.ShootingProblem(x_goal, running, terminal)

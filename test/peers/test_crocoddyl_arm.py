@@ -62,7 +62,8 @@ def test_its_objective_is_our_cost():
 
 
 def test_boxfddp_reaches_ilqrs_optimum_without_damping():
-    system, mpc, ocp = arm(horizon=10, damping=False, max_iterations=200, tolerance=1e-10, tolerance_abs=1e-12)
+    # the full horizon: its plans reach the joint limits, which only the barrier keeps them within
+    system, mpc, ocp = arm(damping=False, max_iterations=200, tolerance=1e-10, tolerance_abs=1e-12)
     ref = mpc.solve(system.start, 0.0)
     r = CrocoddylArmMPC(ocp, max_iterations=200, th_stop=1e-12).solve(system.start, 0.0)
     assert np.all(np.abs(r.U) <= 2.0)
