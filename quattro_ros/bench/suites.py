@@ -40,7 +40,7 @@ from quattro_ros.evaluation.recorded_run import record_states
 
 SUITES = ("iteration", "correctness", "mpc", "tf", "tracking", "graph", "faults", "soak", "fpga", "peers", "robots",
           "chain", "generic", "dds_latency")
-TASK_SUITES = ("iteration", "robots")     # the suites that take task files in --systems
+TASK_SUITES = ("iteration", "robots", "peers")     # the suites that take task files in --systems
 PARAMETER_SUITES = ("iteration", "correctness", "mpc", "tracking", "robots", "chain")   # ... and --params-file / -p
 # mpc_node's parameters that the iteration and mpc suites set themselves, and how
 OWNED = {"solver": "ilqr and ilqr_tf side by side", "derivatives": "--derivatives",
@@ -317,8 +317,9 @@ def run(args) -> int:
     out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     md = out.pop("markdown")
-    (out_dir / f"{args.suite}.json").write_text(json.dumps(out, indent=2, default=float))
+    section = out.pop("section", args.suite)   # a suite's part with a section (and JSON) of its own
+    (out_dir / f"{section}.json").write_text(json.dumps(out, indent=2, default=float))
     if not args.no_markdown:
-        write_section(args.suite, md + "\n\n" + machine_line(info))
+        write_section(section, md + "\n\n" + machine_line(info))
     print(md)
     return 0
