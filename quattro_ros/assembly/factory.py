@@ -7,8 +7,9 @@ import logging
 from pathlib import Path
 
 from quattro_ros.control import LQRController, MPCController, SolverSettings
+from quattro_ros.control.blend import OutputBlend
 from quattro_ros.control.policies import BlendPolicy, LQRPolicy, MPCPolicy
-from quattro_ros.control.predictor import PredictorError
+from quattro_ros.control.predictor import NoModelError
 from quattro_ros.control.reference import ConstantReference, FigureEight
 from quattro_ros.paths import data_dir, models_dir, shown_path
 from quattro_ros.systems import DERIVATIVES as CORE_DERIVATIVES, SYSTEMS, InputError, System, check_fd_scheme, \
@@ -107,10 +108,6 @@ def make_reference(system: System, name: str = "hover"):
     raise InputError(f"unknown reference {name!r}; choose one of {', '.join(REFERENCES)}")
 
 
-class NoModelError(PredictorError):
-    """A task robot has no trained model at the path asked for: its message is the whole story."""
-
-
 def make_predictor(system: System, settings: SolverSettings, backend: str = "torch", model_path=None,
                    **options):
     """A gain predictor for ``system``, or raise ``PredictorError`` saying why not."""
@@ -158,6 +155,12 @@ def make_mpc(system: System, solver: str = "ilqr", derivatives: str = "analytic"
     return mpc, notes
 
 
+def make_lqr(system: System) -> LQRController:
+    """LQR around the system's goal (``System.lqr_cost``), on its own model: the blend's other half."""
+    return LQRController(make_model(system), system.lqr_cost, system.x_goal, system.u_goal, system.u_min,
+                         system.u_max)
+
+
 def make_policy(system_name, controller: str, derivatives: str = "analytic", backend: str = "torch",
                 model_path=None, reference: str = "hover", eps_low=None, eps_high=None, warmup=True,
                 backend_options=None, **settings):
@@ -167,8 +170,7 @@ def make_policy(system_name, controller: str, derivatives: str = "analytic", bac
         raise InputError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
     system = resolve_system(system_name)
     ref = make_reference(system, reference)
-    lqr = LQRController(make_model(system), system.lqr_cost, system.x_goal, system.u_goal, system.u_min,
-                        system.u_max)
+    lqr = make_lqr(system)
     if controller == "lqr":
         return LQRPolicy(lqr, ref), None, []
     solver = "ilqr" if controller == "ilqr" else "ilqr_tf"
@@ -177,7 +179,5 @@ def make_policy(system_name, controller: str, derivatives: str = "analytic", bac
     if warmup:
         mpc.warmup()
     if controller == "blend":
-        lo, hi = system.blend_thresholds
-        return BlendPolicy(mpc, lqr, lo if eps_low is None else eps_low, hi if eps_high is None else eps_high), \
-            mpc, notes
+        return BlendPolicy(mpc, lqr, OutputBlend.for_system(system, eps_low, eps_high)), mpc, notes
     return MPCPolicy(mpc), mpc, notes

@@ -7,9 +7,8 @@ drive any of them the same way.
 """
 from __future__ import annotations
 
-import numpy as np
-
-from .lqr import LQRController, blend, blend_weight
+from .blend import OutputBlend
+from .lqr import LQRController
 from .mpc import MPCController
 
 
@@ -43,19 +42,16 @@ class MPCPolicy:
 
 
 class BlendPolicy:
-    """The paper's output blender: u = w u_mpc + (1 - w) u_lqr with w from the MPC's cost."""
+    """The paper's output blender (``OutputBlend``, as ``blender_node`` blends) on the MPC's own solve."""
 
     name = "blend"
 
-    def __init__(self, mpc: MPCController, lqr: LQRController, eps_low: float, eps_high: float):
-        blend_weight(0.0, eps_low, eps_high)  # validates the thresholds now, not mid-run
-        self.mpc, self.lqr = mpc, lqr
-        self.eps_low, self.eps_high = eps_low, eps_high
+    def __init__(self, mpc: MPCController, lqr: LQRController, blend: OutputBlend):
+        self.mpc, self.lqr, self.blend = mpc, lqr, blend
 
     def control(self, x, t):
         report = self.mpc.solve(x, t)
-        w = blend_weight(report.cost, self.eps_low, self.eps_high)
-        u = blend(report.u, self.lqr.command(x, report.Xref[0]), w)
+        u, w = self.blend(report.u, self.lqr.command(x, report.Xref[0]), report.cost)
         info = report_info(report)
         info["blend_weight"] = w
-        return np.clip(u, self.mpc.system.u_min, self.mpc.system.u_max), info
+        return u, info

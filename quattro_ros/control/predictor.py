@@ -20,6 +20,10 @@ class PredictorError(RuntimeError):
     """A predictor could not produce gains (it raised, timed out or returned garbage)."""
 
 
+class NoModelError(PredictorError):
+    """A task robot has no trained model at the path asked for: its message is the whole story."""
+
+
 @runtime_checkable
 class GainPredictor(Protocol):
     name: str

@@ -39,25 +39,14 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.nodes import scheduling
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
-from quattro_ros.nodes.records import Ring
+from quattro_ros.control.blend import OutputBlend
+from quattro_ros.control.realtime import MAX_STALE_PERIODS, STALE_PERIODS, AnswerGate, answer_timeout
+from quattro_ros.nodes.records import Record
 from quattro_ros.systems import SYSTEMS
-
-# A command applied a few periods after the state it was solved for is open loop for those periods; much
-# later than that, a fast plant (the cart-pole at 100 Hz) is better off with LQR on the current state.
-STALE_PERIODS = 2
-# The oldest answer the blender ever blends, in control periods, whatever stale_timeout asks: a larger
-# stale_timeout is cut to this (with a warning). With stale_timeout 0.1 s (10 periods) the cart-pole fell from
-# its default start when the MPC, answering 4 to 7 periods late on two busy cores, was killed after 3 answers:
-# its last answer, for a state the pole had swung through, acted 7 more periods open loop (bench faults,
-# "by hand"). Offline, in MuJoCo from six starts up to 0.5 rad (iLQR-TF answering 0 to N periods late, killed
-# after 1 to 15 answers or not at all), answers blended up to 2 periods old never dropped the pole; up to 3
-# did once from 0.5 rad (an MPC 2 periods late, not killed), up to 4 from 0.5 rad, up to 5 from the default start.
-MAX_STALE_PERIODS = 2
 
 PARAMETERS = (
     Param("system", "cartpole", f"system to control: {' or '.join(SYSTEMS)}, or the path of a task file",
@@ -81,33 +70,28 @@ PARAMETERS = (
 )
 
 RECORD_LIMIT = 1_000_000      # commands kept for record_path (1.5 to 3 h at 100 Hz): a node must not grow
-# What record_path holds per command sent, one column each, in this order; then u, u_lqr and u_mpc (m columns
-# each; u_mpc NaN where LQR acted alone).
-RECORD_FIELDS = ("t", "wall_s", "blend", "w", "answer_t", "answer_age_s", "refined", "cost", "solutions")
-
-# Stamps arrive as float seconds: 0.28 - 0.26 is 0.020000000000000018, and a wall-clock stamp near 1.8e9 s
-# carries about 2e-7 s of rounding. Stamps this close are the same instant (a solution answers the state whose
-# stamp it carries), and an age this much over stale_timeout is still within it.
-STAMP_TOLERANCE_S = 1e-6
+# What record_path holds per command sent, one column each; then u, u_lqr and u_mpc (m columns each; u_mpc NaN
+# where LQR acted alone).
+RECORD_FIELDS = {name: 0 for name in ("t", "wall_s", "blend", "w", "answer_t", "answer_age_s", "refined", "cost",
+                                      "solutions")}
 
 
 class BlenderNode:
     def __init__(self, argv=None):
         from quattro_ros import middleware
         from quattro_msgs_py.robot import contract_for
-        from quattro_ros.control import LQRController
-        from quattro_ros.assembly.factory import make_model, make_reference, resolve_system
+        from quattro_ros.assembly.factory import make_lqr, make_reference, resolve_system
 
         self.node = middleware.create_node("blender_node", argv=argv)
         p = declare_all(self.node, PARAMETERS)
         s = self.system = resolve_system(p["system"])
-        self.eps = self._thresholds(p["eps_low"], p["eps_high"])
+        self.blend = OutputBlend.for_system(s, *self._thresholds(p["eps_low"], p["eps_high"]))
         self.contract = contract_for(s)
         names = [n for n in p["command_joints"] if n]
         self.command_order = names or None
         if names:
             self.contract.order(names)                       # every actuator once, or a clear error now
-        self.lqr = LQRController(make_model(s), s.lqr_cost, s.x_goal, s.u_goal, s.u_min, s.u_max)
+        self.lqr = make_lqr(s)
         self.lqr.command(s.x_goal)                           # first call outside the control loop
         self.reference = make_reference(s, p["reference"])
         self.actuators = self.contract.actuators
@@ -116,15 +100,16 @@ class BlenderNode:
         self.counts = {"outputs": 0, "lqr_outputs": 0, "to_lqr": 0, "to_blend": 0, "mpc_wait_timeouts": 0,
                        "mpc_solutions": 0, "refined_outputs": 0}
         self.J = math.nan
-        self.solution = None                 # (stamp of the state it answers, u, monotonic arrival)
-        self.x, self.stamp, self.first_stamp = None, None, None
+        self.answers = AnswerGate()
+        self.x, self.stamp = None, None
         self.waiting_until = None            # monotonic deadline while waiting for this state's solution
         self.state_pending = False           # a valid state arrived that has no command yet
         self.refined = False                 # realtime: the state's own solution already sent a second command
         self.mode = "lqr"
         self.transition_t = None             # state time of the last blend <-> LQR transition
         self.w_last, self.w_sum = 0.0, 0.0
-        self.record = (Ring(RECORD_LIMIT, (len(RECORD_FIELDS) + 3 * s.m,)) if p["record_path"] else None)
+        self.record = Record(RECORD_LIMIT, {**RECORD_FIELDS, "u": s.m, "u_lqr": s.m, "u_mpc": s.m}) \
+            if p["record_path"] else None
 
         self.pub = self.node.create_publisher(topics.FLOAT64_MULTI_ARRAY, topics.COMMAND, qos.COMMAND)
         self.diag = Diagnostics(self.node)
@@ -147,26 +132,27 @@ class BlenderNode:
 
     def _thresholds(self, lo, hi) -> tuple[float, float]:
         """(eps_low, eps_high) with -1 standing for the system's own; ValueError unless 0 <= low < high."""
-        own_lo, own_hi = self.system.blend_thresholds
-        lo, hi = (own_lo if lo < 0 else lo), (own_hi if hi < 0 else hi)
-        if not hi > lo >= 0:
-            raise ValueError(f"need 0 <= eps_low < eps_high, got eps_low={lo}, eps_high={hi}")
-        return lo, hi
+        return OutputBlend.thresholds(self.system, None if lo < 0 else lo, None if hi < 0 else hi)
+
+    @property
+    def eps(self) -> tuple[float, float]:
+        """The blend's thresholds in force (``OutputBlend.eps``)."""
+        return self.blend.eps
+
+    @eps.setter
+    def eps(self, value) -> None:
+        self.blend.eps = value
 
     def _stale_timeout(self, value: float) -> float:
         """The stale_timeout in force for the parameter's ``value``: 0 is the default, and more than
         ``MAX_STALE_PERIODS`` control periods is cut to that, with a warning."""
-        period = self.system.control_period
-        if not value:
-            return STALE_PERIODS * period
-        cap = MAX_STALE_PERIODS * period
-        if value > cap + STAMP_TOLERANCE_S:
+        timeout, cut = answer_timeout(value, self.system.control_period)
+        if cut:
             self.node.get_logger().warning(
                 f"stale_timeout {value:g} s is more than {MAX_STALE_PERIODS} control periods of {self.system.name} "
-                f"({cap:g} s); an MPC answer that old would act open loop on a state it was not computed for: "
-                f"using {cap:g} s")
-            return cap
-        return value
+                f"({timeout:g} s); an MPC answer that old would act open loop on a state it was not computed for: "
+                f"using {timeout:g} s")
+        return timeout
 
     # ------------------------------------------------------------ callbacks
     def on_set_parameters(self, changes: dict):
@@ -208,9 +194,9 @@ class BlenderNode:
         except MessageError as exc:
             self.rejections.reject(topics.MPC_SOLUTION, exc)
             return
-        self.solution = (stamp, u, time.monotonic())
+        self.answers.arrived(stamp, u)
         self.counts["mpc_solutions"] += 1
-        answers_current = self.stamp is not None and abs(stamp - self.stamp) <= STAMP_TOLERANCE_S
+        answers_current = self.answers.answers(self.stamp)
         if self.waiting_until is not None and answers_current:
             self.output()
         elif answers_current and not self.state_pending and self.node.get_parameter("mpc_wait") == 0 \
@@ -231,8 +217,7 @@ class BlenderNode:
             return
         stamp = stamp_of(msg)
         self.x, self.stamp = x, stamp
-        if self.first_stamp is None:
-            self.first_stamp = stamp
+        self.answers.state(stamp)
         # Answered by run() once the samples at hand are all taken: the newest state only, so that a node
         # that fell behind (descheduled, starved) sends one command for the current state, not a burst of
         # commands for old ones.
@@ -241,41 +226,17 @@ class BlenderNode:
     def on_new_state(self) -> None:
         self.state_pending = False
         wait = self.node.get_parameter("mpc_wait")
-        answered = self.solution is not None and abs(self.solution[0] - self.stamp) <= STAMP_TOLERANCE_S
-        if wait > 0 and not answered and self._worth_waiting():
+        if wait > 0 and not self.answers.answers(self.stamp) and self.answers.worth_waiting(
+                self.stamp, self.stale_timeout, wait):
             self.waiting_until = time.monotonic() + wait
         else:
             self.output()
 
     # ------------------------------------------------------------ the blend
-    def usable_mpc_command(self):
-        """The MPC's command for the state in hand, or None when LQR must act alone."""
-        if self.solution is None:
-            return None
-        stamp, u, arrival = self.solution
-        if self.stamp > 0:
-            # Same time base on both sides (the states' stamps); a solution newer than the state in hand
-            # answers a state this node has not taken yet: just as fresh.
-            return u if abs(self.stamp - stamp) <= self.stale_timeout + STAMP_TOLERANCE_S else None
-        # Unstamped states (stamp 0) give no state time to compare: the solution's age on this node's clock.
-        return u if time.monotonic() - arrival <= self.stale_timeout else None
-
-    def _worth_waiting(self) -> bool:
-        timeout = self.stale_timeout
-        if self.solution is None:   # no solution yet: wait for the first one during the first stale_timeout
-            return self.stamp - self.first_stamp <= timeout + STAMP_TOLERANCE_S
-        # Also while solutions keep arriving (within one mpc_wait of wall time), however old the state they
-        # answer: a restarted MPC starts on a state the plant has long left, and if the blender did not wait
-        # for it, lockstep would run ahead on LQR at full speed and the MPC could never catch up.
-        return (self.stamp - self.solution[0] <= timeout + STAMP_TOLERANCE_S
-                or time.monotonic() - self.solution[2] <= self.node.get_parameter("mpc_wait"))
-
     def output(self) -> None:
         self.waiting_until = None
-        s, x = self.system, self.x
-        x_ref = self.reference.sample(self.stamp, s.dt, 1)[0]
-        u_lqr = self.lqr.command(x, x_ref)
-        u_mpc = self.usable_mpc_command()
+        u_lqr = self.lqr.command(self.x, self.reference.sample(self.stamp, self.system.dt, 1)[0])
+        u_mpc = self.answers.usable(self.stamp, self.stale_timeout)
         mode = "lqr" if u_mpc is None else "blend"
         if mode != self.mode:
             self.counts["to_lqr" if mode == "lqr" else "to_blend"] += 1
@@ -283,29 +244,21 @@ class BlenderNode:
                 f"no MPC solution for a state within stale_timeout ({self._solution_age()}): pure LQR"
                 if mode == "lqr" else "fresh MPC solutions: blending again"))
             self.mode, self.transition_t = mode, self.stamp
-        if u_mpc is not None:
-            w = self._weight()
-            u = np.clip(w * u_mpc + (1.0 - w) * u_lqr, s.u_min, s.u_max)
-        else:
-            w, u = 0.0, u_lqr
-            self.counts["lqr_outputs"] += 1
+        u, w = self.blend(u_mpc, u_lqr, self.J)
+        self.counts["lqr_outputs"] += u_mpc is None
         self.w_last, self.w_sum = w, self.w_sum + w
         self.counts["outputs"] += 1
         self.pub.publish(self.contract.command_message(self.node.types, u, self.command_order))
-        if self.record is not None:       # in RECORD_FIELDS' order, then u, u_lqr, u_mpc
-            answer_t = math.nan if self.solution is None else self.solution[0]
-            self.record.append(np.concatenate((
-                (self.stamp, time.monotonic(), u_mpc is not None, w, answer_t, self.stamp - answer_t, self.refined,
-                 self.J, self.counts["mpc_solutions"]), u, u_lqr, np.full(s.m, math.nan) if u_mpc is None else u_mpc)))
+        if self.record is not None:
+            answer_t = math.nan if self.answers.answer is None else self.answers.answer.stamp
+            self.record.append(t=self.stamp, wall_s=time.monotonic(), blend=u_mpc is not None, w=w, answer_t=answer_t,
+                               answer_age_s=self.stamp - answer_t, refined=self.refined, cost=self.J,
+                               solutions=self.counts["mpc_solutions"], u=u, u_lqr=u_lqr,
+                               u_mpc=math.nan if u_mpc is None else u_mpc)
 
     def _solution_age(self) -> str:
-        if self.solution is None:
-            return "none yet"
-        return f"the last answers a state {self.stamp - self.solution[0]:.3f} s older"
-
-    def _weight(self) -> float:
-        from quattro_ros.control import blend_weight
-        return blend_weight(self.J, *self.eps)
+        age = self.answers.age(self.stamp)
+        return "none yet" if age is None else f"the last answers a state {age:.3f} s older"
 
     # ------------------------------------------------------------ loop, diagnostics
     def run(self) -> None:
@@ -327,9 +280,9 @@ class BlenderNode:
                   "stale_timeout_s": f"{self.stale_timeout:.4f}", **self.counts,
                   "blend_weight_last": f"{self.w_last:.4f}", "blend_weight_mean": f"{self.w_sum / n:.4f}",
                   "mpc_cost_last": f"{self.J:.6g}",
-                  "mpc_solution_age_s": "none" if self.solution is None or self.stamp is None
-                  else f"{self.stamp - self.solution[0]:.4f}",
-                  "mpc_solution_t": "none" if self.solution is None else f"{self.solution[0]:.4f}",
+                  "mpc_solution_age_s": "none" if self.answers.answer is None or self.stamp is None
+                  else f"{self.answers.age(self.stamp):.4f}",
+                  "mpc_solution_t": "none" if self.answers.answer is None else f"{self.answers.answer.stamp:.4f}",
                   "last_transition_t": "none" if self.transition_t is None else f"{self.transition_t:.4f}",
                   **self.rejections.values()}
         level, message = cv.OK, f"mode {self.mode}"
@@ -343,10 +296,7 @@ class BlenderNode:
         path = self.node.get_parameter("record_path")
         if not path or self.record is None:
             return
-        rows, k, m = self.record.values(), len(RECORD_FIELDS), self.system.m
-        np.savez(path, **{name: rows[:, i] for i, name in enumerate(RECORD_FIELDS)}, u=rows[:, k:k + m],
-                 u_lqr=rows[:, k + m:k + 2 * m], u_mpc=rows[:, k + 2 * m:k + 3 * m],
-                 stale_timeout_s=self.stale_timeout, dropped=self.record.dropped)
+        self.record.save(path, stale_timeout_s=self.stale_timeout)
 
     def destroy(self) -> None:
         self.write_record()

@@ -8,7 +8,7 @@ with the stamp of the state it answers), ``mpc/command`` (the same control,
 unstamped, for clients that want a plain array) and, for the quadrotor,
 ``mpc/predicted_path``; ``/diagnostics`` has solve time and phases, iterations,
 fallbacks, stale states, rejected messages, active backend and solver, and how
-many recent solves outlasted the control period (a warning past 5 %).
+many recent solves outlasted the control period (``control.realtime.late_solves``).
 
 Solves the newest valid state (``rate_hz`` = 0: once per spin, after every
 sample at hand was taken and validated, so a burst or a backlog after a freeze
@@ -19,33 +19,26 @@ The contract with the blender (see ``blender_node``): every solution answers one
 state and says which. When there is no valid solve for the newest state, nothing
 is published, and the blender's LQR takes over once the last solution is more than
 its ``stale_timeout`` older than the current state. That covers a state that is
-stale when it is taken (it waited longer than ``stale_timeout`` wall seconds
-since the simulator published it: this process was frozen or starved), a solve
-that raised, and a dead or frozen MPC. After such a gap the warm start is
-dropped: a plan for a state seconds old is no starting point.
-
-A state's age is measured on the wall clock from its publication (the DDS source
-timestamp), less the smallest such delay seen recently, so it needs no common
-time base: states stamped in simulated time work with or without
-``use_sim_time``, and a constant clock offset between hosts cancels out.
+stale when it is taken (``control.realtime.StateGate``: it waited longer than
+``stale_timeout`` wall seconds since the simulator published it), a solve that
+raised, and a dead or frozen MPC. After such a gap the warm start is dropped.
 
 Runtime changes of ``solver``, ``inference_backend``, ``model_path`` and
-``fpga_transport`` load the new predictor on a worker thread; solves keep the
-old one until the new one is built and warmed up, then swap at the next
-solve. A load that fails leaves exact iLQR in charge, and the diagnostics say why.
+``fpga_transport`` load the new predictor on a worker thread
+(``inference.swap.PredictorSwap``); solves keep the old one until the new one is
+built and warmed up, then swap at the next solve. A load that fails leaves exact
+iLQR in charge, and the diagnostics say why.
 """
 from __future__ import annotations
-
-import time
-
-import numpy as np
 
 from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.assembly import DERIVATIVES
 from quattro_ros.inference import fpga_params
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main, stamp_of
+from quattro_ros.control.realtime import Restart, StateGate
 from quattro_ros.control.settings import SolverSettings
-from quattro_ros.nodes.records import Ring, RunningMean, percentiles
+from quattro_ros.inference.swap import PredictorSwap
+from quattro_ros.nodes.solve_stats import SolveStats
 from quattro_ros.systems import FD_SCHEMES, SYSTEMS
 
 BACKENDS = ("torch", "onnxruntime", "fpga")          # quattro_ros.inference.registry.BACKENDS
@@ -110,24 +103,12 @@ PARAMETERS = (
 # The parameters that are SolverSettings fields of the same name (settable while running).
 SOLVER_PARAMETERS = ("max_iterations", "tolerance", "predictor_budget_ms", "time_budget_ms", "tf_refresh_every", "tf_refresh_iterations",
                      "tf_recycle", "recycle_every", "recycle_steps", "recycle_check", "tf_confirm")
-DIAGNOSTIC_WINDOW = 1000      # solves the diagnostics' percentiles are over
-# More than this share of the window's solves over the control period is a warning: in realtime those answers
-# come a period or more late, and on the quadrotor's figure-eight with MuJoCo derivatives such runs were the ones
-# that lost the reference, or the vehicle (BENCHMARKS.md, ROS graph).
-LATE_SHARE_WARN = 0.05
-LATE_MIN_SOLVES = 100         # ... once that many are in the window: not for the first (cold, slow) solves alone
-RECORD_LIMIT = 1_000_000      # solves kept for record_path (about 3 h at 100 Hz): a node must not grow
-# What record_path holds per solve, one column each, in this order.
-RECORD_FIELDS = ("t", "solve_ms", "callback_ms", "iterations", "predicted_iterations", "fallbacks",
-                 "recycled_first", "lqr_start", "cost")
-DELAY_WINDOW = 1000           # states over which the smallest publication -> take delay is tracked
 
 
 class MpcNode:
     def __init__(self, argv=None):
         from quattro_ros import middleware
         from quattro_msgs_py.robot import contract_for
-        from quattro_ros.inference.swap import BackgroundLoader
         from quattro_ros.assembly.factory import make_mpc, make_reference, resolve_system
 
         self.node = middleware.create_node("mpc_node", argv=argv)
@@ -147,29 +128,20 @@ class MpcNode:
                                    fd_scheme=p["fd_scheme"],
                                    **{name: p[name] for name in SOLVER_PARAMETERS})
         self.rejections = Rejections(log)
-        self.stats = {"solves": 0, "stale_states": 0, "solve_errors": 0, "warm_start_resets": 0, "fallbacks": 0,
-                      "recycled_steps": 0, "recycled_first": 0, "lqr_starts": 0, "predicted_iterations": 0, "swaps": 0, "load_failures": 0,
-                      "reference_updates": 0}
-        self.solve_ms, self.callback_ms = Ring(DIAGNOSTIC_WINDOW), Ring(DIAGNOSTIC_WINDOW)
-        self.iterations = RunningMean()
-        self.record = Ring(RECORD_LIMIT, (len(RECORD_FIELDS),)) if p["record_path"] else None
-        self.phase_sum = {}
-        self.last = None
-        self.last_solved = None            # (stamp, perf_counter) of the last state solved
+        rate = p["rate_hz"]
+        self.solves = SolveStats(1e3 / rate if rate > 0 else 1e3 * self.system.control_period,
+                                 record=bool(p["record_path"]))
+        self.stats = self.solves.counts
         self.notes = list(notes)
-        self.loader = BackgroundLoader(self._load, discard=lambda result: _close(result[0]))
-        self.backend_status = "exact iLQR"
-        self.backend_error = ""
-        self.latest_state = None           # (x, stamp, age in s when taken, perf_counter when taken)
+        self.gate = StateGate()
         self.state_pending = False         # a valid state arrived that has not been solved yet
-        self.delays = Ring(DELAY_WINDOW)   # publication -> take delays (s, sender's clock vs ours)
+        self.swap = PredictorSwap(self.mpc, self._build, self._describe, log)
+        self.loader = self.swap.loader
 
         # Load the requested predictor now (blocking is fine before we subscribe), then warm up.
-        config = self._config({})
-        result = self._load(config)
-        self._apply(result, initial=True)
+        self.swap.apply(self.swap.load(self._config({})), initial=True)
         warm_s = self.mpc.warmup()
-        log.info(f"warmed up in {warm_s:.2f} s: solver {self.mpc.settings.solver}, backend {self.backend_status}")
+        log.info(f"warmed up in {warm_s:.2f} s: solver {self.mpc.settings.solver}, backend {self.swap.status}")
 
         self.cost_pub = self.node.create_publisher(topics.FLOAT64, topics.MPC_COST, qos.COST)
         self.solution_pub = self.node.create_publisher(topics.JOINT_STATE, topics.MPC_SOLUTION, qos.COMMAND)
@@ -182,10 +154,7 @@ class MpcNode:
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.REFERENCE, self.on_reference,
                                       input_qos(qos.REFERENCE))
         # A plant reset makes the warm start (the plan from the old state) worthless: forget it.
-        self.reset_pending = False
         self.node.create_subscription(topics.FLOAT64_MULTI_ARRAY, topics.RESET, self.on_reset, input_qos(qos.RESET))
-        rate = p["rate_hz"]
-        self.period_ms = 1e3 / rate if rate > 0 else 1e3 * self.system.control_period
         if rate > 0:
             self.node.create_timer(1.0 / rate, self.on_timer)
         # Subscribing to state last: a matched state subscription means "warmed up and ready".
@@ -205,51 +174,11 @@ class MpcNode:
         extra = f" ({fpga_params.describe(config)})" if config["inference_backend"] == "fpga" else ""
         return f"{config['inference_backend']}{extra} ({config['model_path'] or 'shipped model'})"
 
-    def _load(self, config: dict):
-        """(predictor or None, solver to run, description, error): never raises."""
-        from quattro_ros.assembly.factory import NoModelError, make_predictor
-
-        desc = self._describe(config)
-        if config["solver"] == "ilqr":
-            return None, "ilqr", desc, ""
+    def _build(self, config: dict, settings):
+        from quattro_ros.assembly.factory import make_predictor
         options = fpga_params.backend_options(config) if config["inference_backend"] == "fpga" else {}
-        settings = self.mpc.settings.replace(solver="ilqr_tf")
-        try:
-            predictor = make_predictor(self.system, settings, config["inference_backend"],
-                                       config["model_path"] or None, **options)
-            # Its first (slow) call happens here, not on a control period. Zero inputs of the
-            # protocol's shapes: no dynamics model, so nothing is compiled under the GIL meanwhile.
-            T, p, n, m = settings.horizon, settings.prompt_len, self.system.n, self.system.m
-            predictor.predict(np.zeros((T + 1, n)), np.zeros((p, m * (1 + n))))
-        except NoModelError as exc:   # a task robot not trained for yet: the message says how to train one
-            return None, "ilqr", desc, str(exc)
-        except Exception as exc:  # noqa: BLE001 - any failure leaves exact iLQR in charge
-            return None, "ilqr", desc, f"{desc} unavailable ({type(exc).__name__}: {exc}); running exact iLQR"
-        return predictor, "ilqr_tf", desc, ""
-
-    def _apply(self, result, initial: bool = False) -> None:
-        predictor, solver, desc, error = result
-        old = self.mpc.predictor
-        self.mpc.set_predictor(predictor)
-        self.mpc.set_settings(self.mpc.settings.replace(solver=solver))
-        if old is not predictor:
-            _close(old)
-        log = self.node.get_logger()
-        if error:
-            self.stats["load_failures"] += 1
-            self.backend_status, self.backend_error = "exact iLQR (fallback)", error
-            log.warning(error)
-        else:
-            self.backend_status, self.backend_error = desc, ""
-            if not initial:
-                log.info(f"now solving with {desc}")
-        if not initial:
-            self.stats["swaps"] += 1
-
-    def _swap_if_ready(self) -> None:
-        result = self.loader.take()
-        if result is not None:
-            self._apply(result)
+        return make_predictor(self.system, settings, config["inference_backend"], config["model_path"] or None,
+                              **options)
 
     # ------------------------------------------------------------ callbacks
     def on_set_parameters(self, changes: dict):
@@ -295,10 +224,10 @@ class MpcNode:
         except MessageError as exc:
             self.rejections.reject(topics.RESET, exc)
             return
-        self.reset_pending = True
+        self.gate.plant_reset()
 
     def on_state(self, msg, sent: float) -> None:
-        taken = time.perf_counter()
+        taken = self.gate.clock()
         try:
             x = self.reader.read(msg)
         except MessageError as exc:
@@ -306,11 +235,7 @@ class MpcNode:
             return
         if x is None:        # half a state (a free base's Odometry): its JointState completes it
             return
-        # How long this sample waited: publication -> now on the wall clock, less the smallest delay seen
-        # lately (transport latency and any clock offset between the hosts).
-        delay = time.time() - sent
-        self.delays.append(delay)
-        self.latest_state = (x, stamp_of(msg), delay - float(self.delays.values().min()), taken)
+        self.gate.take(x, stamp_of(msg), sent, taken)
         # rate_hz = 0: solved by run() once the samples at hand are all taken, the newest only.
         self.state_pending = self.node.get_parameter("rate_hz") == 0
 
@@ -318,105 +243,65 @@ class MpcNode:
         self.control()
 
     def control(self) -> None:
-        if self.latest_state is None:
+        state = self.gate.latest
+        if state is None:
             return
-        x, stamp, waited, taken = self.latest_state
         stale_timeout = self.node.get_parameter("stale_timeout")
-        # A timer solves the newest state again and again: its age grows from when it was taken.
-        age = waited + time.perf_counter() - taken
-        if age > stale_timeout:
+        age = self.gate.stale(stale_timeout)
+        if age is not None:
             self.stats["stale_states"] += 1
             if self.stats["stale_states"] == 1 or self.stats["stale_states"] % 100 == 0:
                 self.node.get_logger().warning(
                     f"state waited {age:.3f} s (> stale_timeout {stale_timeout:g} s): not solved, no command "
                     f"published ({self.stats['stale_states']} so far); the blender's LQR acts meanwhile")
             return
-        self._swap_if_ready()
-        t = stamp        # the reference's time is the states' time (0 throughout for unstamped states)
-        if self.reset_pending or self._after_gap(stamp):
-            self.stats["warm_start_resets"] += not self.reset_pending
-            self.reset_pending = False
+        self.swap.swap_if_ready()
+        t = state.stamp      # the reference's time is the states' time (0 throughout for unstamped states)
+        restart = self.gate.restart(t, stale_timeout)
+        if restart is not None:
+            self.stats["warm_start_resets"] += restart is Restart.GAP
             self.mpc.reset()
         try:
-            report = self.mpc.solve(x, t)
+            report = self.mpc.solve(state.x, t)
         except Exception as exc:  # noqa: BLE001 - the node never dies on a solve; no command for this state
             self.stats["solve_errors"] += 1
             self.rejections.reject("solve", exc)
             return
-        self.last_solved = (stamp, time.perf_counter())
+        self.gate.solved(state)
         types = self.node.types
         self.cost_pub.publish(cv.cost_to_msg(types, report.cost))
-        self.solution_pub.publish(cv.solution_to_msg(types, report.u, stamp, self.actuators))
+        self.solution_pub.publish(cv.solution_to_msg(types, report.u, t, self.actuators))
         self.cmd_pub.publish(self.contract.command_message(types, report.u))
-        callback_ms = (time.perf_counter() - taken) * 1e3
+        callback_ms = self.gate.since_taken_ms(state)
         if self.path_pub is not None:
             self.path_pub.publish(cv.path_from_positions(types, self.contract.path(report.X), stamp=t))
-        self.last = report
-        self.stats["solves"] += 1
-        self.stats["fallbacks"] += report.fallbacks
-        self.stats["recycled_steps"] += report.recycled_fallbacks    # its published name, read by the benches
-        self.stats["recycled_first"] += report.recycled_first
-        self.stats["lqr_starts"] += report.lqr_start
-        self.stats["predicted_iterations"] += report.predicted_iterations
-        self.solve_ms.append(report.solve_ms)
-        self.callback_ms.append(callback_ms)
-        self.iterations.add(report.iterations)
-        if self.record is not None:        # in RECORD_FIELDS' order
-            self.record.append((t, report.solve_ms, callback_ms, report.iterations, report.predicted_iterations,
-                                report.fallbacks, report.recycled_first, report.lqr_start, report.cost))
-        for k, v in report.timings_ms.items():
-            self.phase_sum[k] = self.phase_sum.get(k, 0.0) + v
-
-    def _after_gap(self, stamp: float) -> bool:
-        """True when the warm start belongs to another time: the last solve was more than stale_timeout ago
-        (state time or wall time), or the states' clock went back (a restarted simulator)."""
-        if self.last_solved is None:
-            return False
-        last_stamp, last_wall = self.last_solved
-        timeout = self.node.get_parameter("stale_timeout")
-        return (stamp - last_stamp > timeout or stamp < last_stamp
-                or time.perf_counter() - last_wall > max(timeout, 1.0))
+        self.solves.add(report, t, callback_ms)
 
     # ------------------------------------------------------------ diagnostics
     def diagnostic_values(self):
-        s = self.mpc.settings
+        s, swap = self.mpc.settings, self.swap
+        self.stats.update(swaps=swap.swaps, load_failures=swap.load_failures)
         values = {"system": self.system.name, "solver": s.solver, "solver_requested": self.node.get_parameter(
             "solver"), "backend": self.mpc.predictor.name if (self.mpc.predictor is not None and s.solver ==
                                                                "ilqr_tf") else "none",
                   "backend_requested": self.node.get_parameter("inference_backend"),
-                  "backend_status": self.backend_status, "horizon": s.horizon, **self.stats,
+                  "backend_status": swap.status, "horizon": s.horizon, **self.stats,
                   **self.rejections.values()}
         if self.loader.loading:
             values["loading"] = self.loader.loading
-        if self.backend_error:
-            values["backend_error"] = self.backend_error
+        if swap.error:
+            values["backend_error"] = swap.error
         if self.notes:
             values["notes"] = "; ".join(self.notes)
-        solve_ms = self.solve_ms.values()
-        for k, v in percentiles(solve_ms).items():
-            values[f"solve_ms_{k}"] = f"{v:.4f}"
-        late = int(np.count_nonzero(solve_ms > self.period_ms))
-        values["solves_over_period"] = late
-        for k, v in percentiles(self.callback_ms.values()).items():
-            values[f"callback_ms_{k}"] = f"{v:.4f}"
-        if self.iterations.count:
-            values["iterations_mean"] = f"{self.iterations.mean:.3f}"
-        if self.stats["solves"]:
-            for k, v in self.phase_sum.items():
-                values[f"phase_ms_mean[{k}]"] = f"{v / self.stats['solves']:.4f}"
-        if self.last is not None:
-            values.update(cost_last=f"{self.last.cost:.6g}", iterations_last=self.last.iterations,
-                          solve_ms_last=f"{self.last.solve_ms:.4f}")
-        level, message = cv.OK, f"{s.solver} via {self.backend_status}"
-        if self.backend_error:
-            level, message = cv.WARN, self.backend_error
+        values.update(self.solves.values())
+        level, message = cv.OK, f"{s.solver} via {swap.status}"
+        if swap.error:
+            level, message = cv.WARN, swap.error
         elif self.stats["stale_states"] or self.stats["solve_errors"]:
             level, message = cv.WARN, (f"{self.stats['stale_states']} stale states and {self.stats['solve_errors']} "
                                        f"failed solves left unanswered (the blender's LQR acted)")
-        elif solve_ms.size >= LATE_MIN_SOLVES and late > LATE_SHARE_WARN * solve_ms.size:
-            level, message = cv.WARN, (f"{late} of the last {solve_ms.size} solves took longer than the "
-                                       f"{self.period_ms:g} ms control period: in realtime their answers come late "
-                                       "(lower max_iterations, add threads, or run lockstep)")
+        elif self.solves.late()[1]:
+            level, message = cv.WARN, self.solves.late_message()
         return values, level, message
 
     def run(self) -> None:
@@ -430,19 +315,10 @@ class MpcNode:
 
     def destroy(self) -> None:
         path = self.node.get_parameter("record_path")
-        if path and self.record is not None:
-            rows = self.record.values()
-            np.savez(path, **{name: rows[:, i] for i, name in enumerate(RECORD_FIELDS)}, dropped=self.record.dropped)
+        if path and self.solves.record is not None:
+            self.solves.record.save(path)
         self.diag.publish_final(self.diagnostic_values)
         self.node.destroy()
-
-
-def _close(predictor) -> None:
-    if predictor is not None and hasattr(predictor, "close"):
-        try:
-            predictor.close()
-        except Exception:  # noqa: BLE001 - a backend that fails to close must not stop the node
-            pass
 
 
 def main(argv=None) -> int:

@@ -2,7 +2,7 @@
 ``record_path`` file never grows with the number of steps.
 
 :class:`Ring` keeps the newest ``capacity`` rows in a preallocated array; :class:`RunningMean`
-keeps a count and a sum.
+keeps a count and a sum; :class:`Record` is a ring of rows of named fields, saved one array per field.
 """
 from __future__ import annotations
 
@@ -43,6 +43,32 @@ class Ring:
     def dropped(self) -> int:
         """Rows overwritten because the ring was full."""
         return self.appended - len(self)
+
+
+class Record:
+    """The newest ``capacity`` rows of the named ``fields`` (``{name: width}``, 0 for a scalar field), each
+    row appended by name; :meth:`save` writes one array per field (a column, or ``width`` columns)."""
+
+    def __init__(self, capacity: int, fields: dict):
+        self._slices, start = {}, 0
+        for name, width in fields.items():
+            self._slices[name] = start if width == 0 else slice(start, start + width)
+            start += max(width, 1)
+        self._row = np.zeros(start)
+        self.rows = Ring(capacity, (start,))
+
+    def append(self, **values) -> None:
+        if values.keys() != self._slices.keys():
+            raise KeyError(f"a row has the fields {', '.join(self._slices)}; got {', '.join(values)}")
+        for name, where in self._slices.items():
+            self._row[where] = values[name]
+        self.rows.append(self._row)
+
+    def save(self, path, **extra) -> None:
+        """``path`` (.npz): each field over the kept rows, oldest first, ``extra`` and ``dropped``."""
+        rows = self.rows.values()
+        np.savez(path, **{name: rows[:, where] for name, where in self._slices.items()}, **extra,
+                 dropped=self.rows.dropped)
 
 
 class RunningMean:

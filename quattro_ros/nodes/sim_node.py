@@ -40,7 +40,7 @@ from quattro_msgs_py import MessageError, conversions as cv, qos, topics
 from quattro_ros.middleware import ros_args
 from quattro_ros.nodes import scheduling
 from quattro_ros.nodes.common import Diagnostics, Param, Rejections, declare_all, input_qos, run_main
-from quattro_ros.nodes.records import Ring
+from quattro_ros.nodes.records import Record, Ring
 from quattro_ros.systems import SYSTEMS
 
 MODES = ("realtime", "lockstep")
@@ -99,9 +99,11 @@ class SimNode:
         self.fresh = False           # a valid command arrived since the last state
         self.pending_reset = None
         self.latency_ms, self._published_at = Ring(LATENCY_WINDOW), None
-        # t, x, u, round trip (NaN: none), wake lateness per period, and every round trip: only kept when
-        # a record is asked for
-        self.record = (Ring(RECORD_LIMIT, (3 + self.n + self.m,)), Ring(RECORD_LIMIT)) if p["record_path"] else None
+        # Per period t, X, U, its round trip (NaN: none) and wake lateness; and every round trip: only kept
+        # when a record is asked for
+        self.record = Record(RECORD_LIMIT, {"t": 0, "X": self.n, "U": self.m, "period_latency_ms": 0,
+                                            "wake_late_ms": 0}) if p["record_path"] else None
+        self.round_trips = Ring(RECORD_LIMIT) if p["record_path"] else None
         self._round_trip_ms = math.nan       # this period's round trip (NaN until a command), for the record
         self.x = np.empty(self.n)
         self.physics.reset(self.x0)
@@ -128,7 +130,7 @@ class SimNode:
             latency_ms = (time.perf_counter() - self._published_at) * 1e3
             self.latency_ms.append(latency_ms)
             if self.record is not None:
-                self.record[1].append(latency_ms)
+                self.round_trips.append(latency_ms)
                 self._round_trip_ms = latency_ms
         self.u = u
         self.fresh = True
@@ -168,7 +170,8 @@ class SimNode:
         if self.physics.apply(self.u):
             self.counts["clipped"] += 1
         if self.record is not None:
-            self.record[0].append(np.concatenate(([self.t], self.x, self.u, (self._round_trip_ms, late_ms))))
+            self.record.append(t=self.t, X=self.x, U=self.u, period_latency_ms=self._round_trip_ms,
+                               wake_late_ms=late_ms)
         self.physics.step(self.every)
         self.counts["steps"] += 1
         if self.physics.diverged:
@@ -276,11 +279,7 @@ class SimNode:
         path = self.node.get_parameter("record_path")
         if not path or self.record is None:
             return
-        rows = self.record[0].values()
-        n, m = self.n, self.m
-        np.savez(path, t=rows[:, 0], X=rows[:, 1:1 + n], U=rows[:, 1 + n:1 + n + m],
-                 period_latency_ms=rows[:, 1 + n + m], wake_late_ms=rows[:, 2 + n + m],
-                 latency_ms=self.record[1].values(), dropped=self.record[0].dropped)
+        self.record.save(path, latency_ms=self.round_trips.values())
 
     def destroy(self) -> None:
         self.node.destroy()
