@@ -11,7 +11,8 @@ or the LQR fallback's own plan, the system's LQR (``System.lqr_cost``) rolled
 out from x along the reference. Short solves in a fast loop otherwise keep
 refining an unfinished plan that the plant has left behind: on the quadrotor's
 realtime figure-eight with MuJoCo derivatives and one iteration per solve, such
-plans grew to 100-1000x the LQR plan's cost, and the vehicle fell.
+plans grew to 100-1000x the LQR plan's cost, and the vehicle fell. With iLQR-TF a
+solve from the LQR plan runs exact iLQR: the predictor did not learn from such nominals.
 """
 from __future__ import annotations
 
@@ -159,6 +160,12 @@ class MPCController:
         U0, X0, lqr_start = self.warm_start(t), None, False
         if shift is None or not self._finished:
             U0, X0, lqr_start = self._start(problem, x, U0)
+        if lqr_start and predictor is not None:
+            # The shipped models learned from iLQR's own nominals, before this start existed: predicted
+            # steps from the LQR plan stall short of the optimum and pass the stopping test (quadrotor:
+            # plans 15 % above exact iLQR's, closed loop up to +4.5 %). Exact iLQR solves from it, as a
+            # refresh does.
+            predictor, exact_first = None, 0
         prior = None          # the last solve's derivatives, shifted: copied only for a solve that may use them
         if (predictor is not None or recycle) and self._jacobians is not None and shift is not None:
             prior = self._jacobians.shifted(shift)

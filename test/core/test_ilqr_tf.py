@@ -138,13 +138,38 @@ def test_mpc_reports_fallbacks_and_backend():
     system = get_system("cartpole")
     mpc = MPCController(system, make_model(system), SolverSettings(solver="ilqr_tf"),
                         predictor=BrokenPredictor("raise", 30, 5, 5))
-    r = mpc.solve(np.array([0.1, 0, 0.2, 0]))
+    cold = mpc.solve(np.array([0.1, 0, 0.2, 0]))          # from the LQR plan: exact (see the test below)
+    r = mpc.solve(cold.X[1], system.dt)
     assert r.solver == "ilqr_tf" and r.backend == "broken" and r.fallbacks >= 1
     assert np.all(np.isfinite(r.u))
     # Switching the solver at run time takes effect at the next solve.
     mpc.set_settings(mpc.settings.replace(solver="ilqr"))
     r2 = mpc.solve(r.X[1], system.dt)
     assert r2.solver == "ilqr" and r2.fallbacks == 0 and r2.backend == "none"
+
+
+def test_a_solve_from_the_lqr_plan_is_exact_and_the_next_predicts():
+    """The LQR plan is no nominal the predictor learned from: predicted steps from it stall and pass the
+    stopping test (the quadrotor's cold starts ended up to 4.5 % above exact iLQR in closed loop), so a
+    solve that starts from it runs exact iLQR; the next, from that finished plan, predicts again."""
+    system = get_system("cartpole")
+    _, prob = cartpole_problem()
+
+    class Counting(OraclePredictor):
+        def predict(self, x_err, prompt):
+            self.calls += 1
+            return np.zeros((25, 5))
+
+    predictor = Counting(prob, 5)
+    mpc = MPCController(system, make_model(system), SolverSettings(solver="ilqr_tf", tf_refresh_every=0),
+                        predictor=predictor)
+    exact = MPCController(system, make_model(system), SolverSettings(tf_refresh_every=0))
+    cold, reference = mpc.solve(np.array([0.1, 0, 0.2, 0]), 0.0), exact.solve(np.array([0.1, 0, 0.2, 0]), 0.0)
+    assert cold.lqr_start and cold.converged and predictor.calls == 0
+    assert (cold.solver, cold.backend, cold.refresh) == ("ilqr", "none", False)
+    np.testing.assert_array_equal(cold.U, reference.U)
+    warm = mpc.solve(cold.X[1], system.dt)
+    assert not warm.lqr_start and warm.solver == "ilqr_tf" and predictor.calls >= 1
 
 
 def test_predictor_error_type_is_a_runtime_error():
@@ -189,12 +214,14 @@ def test_a_periodic_exact_refresh_reports_exact_ilqr():
             return np.zeros((25, 5))
 
     predictor = Counting(prob, 5)
-    mpc = MPCController(system, make_model(system), SolverSettings(solver="ilqr_tf", tf_refresh_every=2),
+    mpc = MPCController(system, make_model(system), SolverSettings(solver="ilqr_tf", tf_refresh_every=3),
                         predictor=predictor)
-    first = mpc.solve(np.array([0.1, 0, 0.2, 0]), 0.0)
+    cold = mpc.solve(np.array([0.1, 0, 0.2, 0]), 0.0)        # from the LQR plan: exact, and no refresh
+    first = mpc.solve(cold.X[1], system.dt)
     calls = predictor.calls
-    second = mpc.solve(first.X[1], system.dt)
+    second = mpc.solve(first.X[1], 2 * system.dt)
     assert calls >= 1 and predictor.calls == calls                   # the refresh never asked the predictor
+    assert (cold.solver, cold.lqr_start, cold.refresh) == ("ilqr", True, False)
     assert (first.solver, first.backend, first.refresh) == ("ilqr_tf", "oracle", False)
     assert (second.solver, second.backend, second.refresh) == ("ilqr", "none", True)
     assert second.fallbacks == 0
@@ -216,6 +243,7 @@ def test_a_partial_refresh_runs_its_first_iterations_exact_then_predicts():
     settings = SolverSettings(solver="ilqr_tf", tf_refresh_every=1, tf_refresh_iterations=1, tolerance=1e-12,
                               tolerance_abs=0.0, max_iterations=3)
     mpc = MPCController(system, make_model(system), settings, predictor=predictor)
+    mpc._start = lambda problem, x, U0: (U0, None, False)    # the hover start: a solve from the LQR plan is exact
     from quattro_ros.control import ilqr
     original = ilqr.tf_step
     iterations = []
@@ -309,6 +337,7 @@ def test_the_mpc_recycles_the_last_solves_derivatives_shifted_and_forgets_them_o
     model = CountingModel(make_model(system))
     mpc = MPCController(system, model, SolverSettings(solver="ilqr_tf", tf_refresh_every=0),
                         predictor=BrokenPredictor("raise", 30, 5, 5))
+    mpc._start = lambda problem, x, U0: (U0, None, False)    # the hover start: a solve from the LQR plan is exact
     first = mpc.solve(X0, 0.0)
     # Every prediction fails. The first iteration has nothing to recycle: the whole horizon is linearized.
     assert first.fallbacks == first.iterations and first.recycled_steps < first.fallbacks
