@@ -7,7 +7,8 @@
   a recorded closed-loop run; plus the raw gain MSE;
 - latency: batch-1 inference per backend and model (median, p99);
 - closed loop: iLQR-TF vs exact iLQR from the cart-pole grid and held-out
-  quadrotor starts: success, iterations per MPC call, closed-loop cost;
+  quadrotor starts: success, iterations per MPC call, closed-loop cost, each
+  ratio over all starts and at the start where it is worst (named);
 - prompt-length sweep (models under models/sweep/): time per iteration and
   control MSE per iLQR/TF split, as the paper's bar-and-scatter figure.
 """
@@ -131,16 +132,48 @@ def closed_loop(system_name: str, model_path, backend: str, starts, duration: fl
             compute += sum(i["solve_ms"] for i in run.infos) / 1e3
         out[solver] = {"starts": len(starts), "success": int(ok), "iterations_mean": float(np.mean(iters)),
                        "cost_total": float(np.sum(costs)), "worst_final_error": worst, "fallbacks": int(fallbacks),
-                       "compute_s": compute}
-    return with_ratios(out)
+                       "compute_s": compute, "costs": [float(c) for c in costs],
+                       "iterations": [float(i) for i in iters]}
+    return with_ratios(out, starts)
 
 
-def with_ratios(out: dict) -> dict:
-    """Add iLQR-TF's iteration and cost ratios to exact iLQR where ``out`` has both solvers."""
+def with_ratios(out: dict, starts=None) -> dict:
+    """Add iLQR-TF's iteration and cost ratios to exact iLQR where ``out`` has both solvers: over all
+    starts (``iteration_ratio``, ``cost_ratio``) and at the start where each ratio is largest
+    (``worst_iterations``, ``worst_cost``: the start's index in the set, its ratio, the start itself when
+    ``starts`` is given). A user meets one start, not the mean."""
     if "ilqr" in out and "ilqr_tf" in out:
-        out["iteration_ratio"] = out["ilqr_tf"]["iterations_mean"] / out["ilqr"]["iterations_mean"]
-        out["cost_ratio"] = out["ilqr_tf"]["cost_total"] / out["ilqr"]["cost_total"]
+        tf, exact = out["ilqr_tf"], out["ilqr"]
+        out["iteration_ratio"] = tf["iterations_mean"] / exact["iterations_mean"]
+        out["cost_ratio"] = tf["cost_total"] / exact["cost_total"]
+        for key, name in (("iterations", "worst_iterations"), ("costs", "worst_cost")):
+            ratios = np.asarray(tf[key]) / np.asarray(exact[key])
+            i = int(np.argmax(ratios))
+            out[name] = {"index": i, "ratio": float(ratios[i])}
+            if starts is not None:
+                out[name]["start"] = [float(v) for v in starts[i]]
     return out
+
+
+def closed_loop_table(closed_loop: dict) -> str:
+    """The closed-loop rows (``{model: closed_loop()}``, each with both solvers) and the worst starts."""
+    rows, named = [], []
+    for model, v in closed_loop.items():
+        if "ilqr" not in v:
+            continue
+        tf, exact, wi, wc = v["ilqr_tf"], v["ilqr"], v["worst_iterations"], v["worst_cost"]
+        rows.append((model, tf["starts"], f"{tf['success']} / {exact['success']}",
+                     f"{tf['iterations_mean']:.2f} / {exact['iterations_mean']:.2f} ({v['iteration_ratio']:.2f}x)",
+                     f"{wi['ratio']:.2f}x (#{wi['index']})", f"{v['cost_ratio']:.4f}",
+                     f"{wc['ratio']:.4f} (#{wc['index']})", tf["fallbacks"], f"{tf['worst_final_error']:.1e}"))
+        named += [f"{model} #{w['index']} = [{', '.join(f'{x:.4g}' for x in w['start'])}]"
+                  for w in (wc, wi) if "start" in w]
+    text = table(["model", "starts", "success TF / exact", "iters/solve TF / exact (mean ratio)",
+                  "worst start's iteration ratio", "closed-loop cost ratio TF/exact (all starts)",
+                  "worst start's cost ratio", "fallbacks", "worst final error TF"], rows)
+    if named:
+        text += "\n\nWorst starts (#index in the set = start state): " + "; ".join(dict.fromkeys(named)) + "."
+    return text
 
 
 def sweep(system_name: str, xs, ts, derivatives) -> list:
@@ -284,8 +317,11 @@ def run_suite(args) -> dict:
             exact_run = closed_loop(name, None, "torch", starts, CLOSED_LOOP_S[name], solvers=("ilqr",))
             for path in models:           # every shipped model against the same exact runs
                 tf_run = closed_loop(name, path, "torch", starts, CLOSED_LOOP_S[name], solvers=("ilqr_tf",))
-                out["closed_loop"][path.name] = with_ratios({**exact_run, **tf_run})
-                print(path.name, out["closed_loop"][path.name], file=sys.stderr)
+                res = out["closed_loop"][path.name] = with_ratios({**exact_run, **tf_run}, starts)
+                print(f"{path.name}: cost ratio {res['cost_ratio']:.4f} (worst {res['worst_cost']['ratio']:.4f}, "
+                      f"start #{res['worst_cost']['index']}), iteration ratio {res['iteration_ratio']:.3f} (worst "
+                      f"{res['worst_iterations']['ratio']:.3f}, start #{res['worst_iterations']['index']})",
+                      file=sys.stderr)
         exact, _ = make_mpc(get_system(name), "ilqr", "mujoco")
         exact_ms[name] = replay(exact, xs, ts)["median_ms"]
         for row in sweep(name, xs, ts, ["mujoco", "analytic"]):
@@ -313,13 +349,7 @@ def run_suite(args) -> dict:
                       r.get("error", "-"), f"{r['p99_ms']:.3f}" if "p99_ms" in r else "-") for r in out["latency"]]))
     if out["closed_loop"]:
         md.append("\n### Closed loop: iLQR-TF against exact iLQR from the same starts (MuJoCo, torch backend)\n")
-        md.append(table(["model", "starts", "success TF / exact", "iters/solve TF / exact (ratio)",
-                         "closed-loop cost ratio TF/exact", "fallbacks", "worst final error TF"],
-                        [(k, v["ilqr_tf"]["starts"], f"{v['ilqr_tf']['success']} / {v['ilqr']['success']}",
-                          f"{v['ilqr_tf']['iterations_mean']:.2f} / {v['ilqr']['iterations_mean']:.2f} "
-                          f"({v['iteration_ratio']:.2f}x)", f"{v['cost_ratio']:.4f}", v["ilqr_tf"]["fallbacks"],
-                          f"{v['ilqr_tf']['worst_final_error']:.1e}") for k, v in out["closed_loop"].items()
-                         if "ilqr" in v]))
+        md.append(closed_loop_table(out["closed_loop"]))
     if out["sweep"]:
         png = Path(args.out_dir) / "tf_prompt_sweep.png"
         png.parent.mkdir(parents=True, exist_ok=True)
