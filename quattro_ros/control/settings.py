@@ -63,8 +63,8 @@ class SolverSettings:
     ``tf_confirm``: a predicted step that passes the stopping test ends the solve only if the
     full backward pass on the derivatives at hand (``ilqr.recycled_step``, nothing linearized)
     expects no decrease worth the test either (then no forward pass runs); otherwise its step is
-    taken and the solve goes on. Off, a predictor that stalls short of the optimum can end a solve there (what
-    ``tf_refresh_every`` repairs later, at the price of exact solves).
+    taken and the solve goes on. On by default: off, a predictor that stalls short of the optimum can end a
+    solve there (what ``tf_refresh_every`` repairs only later, at the price of exact solves).
     ``predictor_budget_ms`` bounds one prediction: a slower one is discarded and
     the exact backward pass runs for that iteration (0 disables the budget).
     """
@@ -89,7 +89,7 @@ class SolverSettings:
     tf_recycle: bool = True
     recycle_every: int = 0
     recycle_steps: int = 1
-    tf_confirm: bool = False
+    tf_confirm: bool = True
     recycle_check: bool = True
     alphas: tuple = field(init=False, repr=False)
 
