@@ -40,11 +40,13 @@ def test_labels_are_exact_backward_passes_at_the_logged_nominal():
     policy = LoggingPolicy(mpc, "ilqr_tf", every=2)
     closed_loop(policy)
     rows = {k: np.asarray(v) for k, v in policy.rows.items()}
-    # Every iteration of every kept step is labelled, predicted ones included.
+    # Every iteration of every kept step is labelled, predicted ones included, and the nominal a
+    # tf_confirm check stops at (no iteration: the check's backward pass agreed with the prediction).
     kept = policy.reports[::2]
-    assert len(rows["X"]) == sum(r.iterations for r in kept)
+    labelled = [r.iterations + r.reason.startswith("converged (predicted, confirmed") for r in kept]
+    assert len(rows["X"]) == sum(labelled)
     assert sum(r.predicted_iterations for r in kept) > 0
-    np.testing.assert_array_equal(np.bincount(rows["mpc_step"])[::2], [r.iterations for r in kept])
+    np.testing.assert_array_equal(np.bincount(rows["mpc_step"])[::2], labelled)
     T = mpc.settings.horizon
     worst_label, closest_prediction = 0.0, np.inf
     for i in range(0, len(rows["X"]), 3):
