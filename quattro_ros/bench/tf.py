@@ -147,7 +147,9 @@ def with_ratios(out: dict, starts=None) -> dict:
         out["iteration_ratio"] = tf["iterations_mean"] / exact["iterations_mean"]
         out["cost_ratio"] = tf["cost_total"] / exact["cost_total"]
         for key, name in (("iterations", "worst_iterations"), ("costs", "worst_cost")):
-            ratios = np.asarray(tf[key]) / np.asarray(exact[key])
+            a, b = np.asarray(tf[key]), np.asarray(exact[key])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratios = np.where(a == b, 1.0, a / b)     # the goal as a start costs 0 with both
             i = int(np.argmax(ratios))
             out[name] = {"index": i, "ratio": float(ratios[i])}
             if starts is not None:

@@ -29,3 +29,10 @@ def test_a_start_where_tf_is_better_is_not_the_worst():
     out = with_ratios({"ilqr": runs([10.0, 10.0], [1.2, 1.0]), "ilqr_tf": runs([9.0, 10.1], [1.0, 1.1])})
     assert out["worst_cost"]["index"] == 1 and abs(out["worst_cost"]["ratio"] - 1.01) < 1e-12
     assert out["worst_iterations"]["index"] == 1 and "start" not in out["worst_iterations"]
+
+
+def test_a_start_at_the_goal_costs_nothing_with_both_and_is_no_worst():
+    out = with_ratios({"ilqr": runs([0.0, 10.0], [1.0, 1.0]), "ilqr_tf": runs([0.0, 10.2], [1.0, 1.0])})
+    assert out["worst_cost"]["index"] == 1 and abs(out["worst_cost"]["ratio"] - 1.02) < 1e-12
+    out = with_ratios({"ilqr": runs([0.0, 10.0], [1.0, 1.0]), "ilqr_tf": runs([1e-9, 10.0], [1.0, 1.0])})
+    assert out["worst_cost"] == {"index": 0, "ratio": float("inf")}
