@@ -23,9 +23,11 @@ START_S = 90.0          # wall s for a graph to start on a loaded machine
 # stopped early on predicted steps and the tiny model's plans then kept w near 1 without settling;
 # control/ilqr.py now falls back to the exact pass when a predicted step does not lower the cost.)
 TF_BLEND: list[str] = []
-# iLQR-TF's predictions taken (not rejected for an exact pass) over a run from X0: 348 of 354 on the tiny model
-# (lockstep, no prediction budget, so the load does not change it).
-TAKEN_SHARE = 0.9
+# iLQR-TF's predictions taken (not rejected for an exact pass) over a run from X0 on the tiny model (lockstep, no
+# prediction budget, so the load does not change it): 348 of 354 before tf_confirm was on by default, 462 of 580
+# and 537 of 682 since (a predicted stop the recycled pass does not confirm goes on, and more such solves end as
+# "not converged after tf_max_predicted", a fallback); with the onnxruntime output negated, 232 of 527.
+TAKEN_SHARE = 0.65
 
 
 def settled(graph, since=-1.0) -> dict:
