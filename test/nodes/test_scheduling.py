@@ -52,16 +52,30 @@ def test_every_thread_runs_fifo_or_the_node_says_why_not():
     assert all(p == r["other"] for p in r["after_drop"])
 
 
-def test_a_refusal_is_a_warning_not_an_error(monkeypatch, caplog):
+class _Lines(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.lines = []
+
+    def emit(self, record):
+        self.lines.append(record.getMessage())
+
+
+def test_a_refusal_is_a_warning_not_an_error(monkeypatch):
     def refuse(*args):
         raise PermissionError(1, "Operation not permitted")
 
     monkeypatch.setattr(os, "sched_setscheduler", refuse)
     monkeypatch.setattr(scheduling.gc, "freeze", lambda: None)     # not this test process's objects
-    log = logging.getLogger("test_scheduling")
-    with caplog.at_level(logging.WARNING, logger="test_scheduling"):
+    # A handler of its own on the logger: ROS 2's launch package, once imported by an earlier test, makes new
+    # loggers that do not reach pytest's capture on the root logger.
+    log, lines = logging.getLogger("test_scheduling"), _Lines()
+    log.addHandler(lines)
+    try:
         assert scheduling.apply_realtime_priority(10, log) == 0
-    assert "Operation not permitted" in caplog.text and "rtprio" in caplog.text
+    finally:
+        log.removeHandler(lines)
+    assert any("Operation not permitted" in line and "rtprio" in line for line in lines.lines), lines.lines
 
 
 def test_zero_leaves_scheduling_alone(monkeypatch):
