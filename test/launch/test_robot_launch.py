@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-launch = pytest.importorskip("launch", reason="ROS 2's launch packages are not on the path (source a ROS 2 setup)")
+launch = pytest.importorskip("launch", reason="ROS 2's launch packages cannot be imported (source a ROS 2 setup; a virtual environment needs their dependencies, e.g. lark, too)")
 pytest.importorskip("launch_ros", reason="ROS 2's launch_ros is not on the path (source a ROS 2 setup)")
 
 from launch.actions import OpaqueFunction, RegisterEventHandler  # noqa: E402
