@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import pytest
 
-launch = pytest.importorskip("launch", reason="ROS 2's launch packages cannot be imported (source a ROS 2 setup; a virtual environment needs their dependencies, e.g. lark, too)")
-pytest.importorskip("launch_ros", reason="ROS 2's launch_ros is not on the path (source a ROS 2 setup)")
+SKIP = ("ROS 2's launch packages cannot be imported (source a ROS 2 setup; a virtual environment needs their "
+        "dependencies, e.g. lark, too)")
+launch = pytest.importorskip("launch", reason=SKIP)
+pytest.importorskip("launch_ros", reason=SKIP)
 
 from launch.actions import OpaqueFunction, RegisterEventHandler  # noqa: E402
 from launch.events.process import ProcessExited  # noqa: E402
