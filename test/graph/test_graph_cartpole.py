@@ -289,18 +289,31 @@ def test_killed_mpc_falls_back_to_lqr_then_blends_again(tf_graph):
         t = g.diag("blender_node").get("last_transition_t", "none")
         return -np.inf if t == "none" else float(t)
 
-    g.wait_for(lambda: g.diag("blender_node").get("mode") == "blend" and last_transition() < g.sim_time() - 0.5,
-               60, "blending")
-    to_lqr, to_blend = diag_int(g, "blender_node", "to_lqr"), diag_int(g, "blender_node", "to_blend")
-    t_kill = g.sim_time()
+    # The mode, the transition and the counts from one report: read apart, a transition to LQR arriving between
+    # the reads (a late answer on a loaded machine) was counted in the baseline, and no later one came.
+    seen = {}
+
+    def blending():
+        d, t = dict(g.diag("blender_node")), g.sim_time()
+        lt = -np.inf if d.get("last_transition_t", "none") == "none" else float(d["last_transition_t"])
+        if d.get("mode") == "blend" and lt < t - 0.5:
+            seen.update(to_lqr=int(d["to_lqr"]), to_blend=int(d["to_blend"]), t=t)
+            return True
+        return False
+
+    g.wait_for(blending, 60, "blending")
+    to_lqr, to_blend, t_seen = seen["to_lqr"], seen["to_blend"], seen["t"]
     g.kill_node("mpc_node", signal.SIGKILL)
+    # The switch comes after the report that showed blending; on a loaded machine it may come from a late
+    # answer just before the kill: either way LQR alone must take over and hold.
     g.wait_for(lambda: diag_int(g, "blender_node", "to_lqr") > to_lqr and g.diag("blender_node")["mode"] == "lqr"
-               and last_transition() > t_kill, 60, "the fallback to LQR")
+               and last_transition() > t_seen, 60, "the fallback to LQR")
+    t_kill = t_seen
     d = g.diag("blender_node")
     # In state time: LQR alone from the first state more than stale_timeout newer than the last solved one
-    # (the MPC may still have solved states this process had not seen when it read t_kill).
+    # (the MPC may still have solved states this process had not seen when it read t_seen).
     t_switch, t_solved = float(d["last_transition_t"]), float(d["mpc_solution_t"])
-    assert t_kill < t_switch and t_kill - 0.5 < t_solved
+    assert t_seen < t_switch and t_seen - 0.5 < t_solved
     assert stale < t_switch - t_solved <= stale + 0.011      # one control period (10 ms) + the diagnostics' rounding
     g.wait_sim_time(g.sim_time() + 2.0, 60)
     # Up to stale_timeout the blender still mixes in the last (held) MPC command; the pole stays up.
