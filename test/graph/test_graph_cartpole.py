@@ -308,7 +308,6 @@ def test_killed_mpc_falls_back_to_lqr_then_blends_again(tf_graph):
     # answer just before the kill: either way LQR alone must take over and hold.
     g.wait_for(lambda: diag_int(g, "blender_node", "to_lqr") > to_lqr and g.diag("blender_node")["mode"] == "lqr"
                and last_transition() > t_seen, 60, "the fallback to LQR")
-    t_kill = t_seen
     d = g.diag("blender_node")
     # In state time: LQR alone from the first state more than stale_timeout newer than the last solved one
     # (the MPC may still have solved states this process had not seen when it read t_seen).
@@ -317,12 +316,12 @@ def test_killed_mpc_falls_back_to_lqr_then_blends_again(tf_graph):
     assert stale < t_switch - t_solved <= stale + 0.011      # one control period (10 ms) + the diagnostics' rounding
     g.wait_sim_time(g.sim_time() + 2.0, 60)
     # Up to stale_timeout the blender still mixes in the last (held) MPC command; the pole stays up.
-    assert theta_max(g, t_kill) < 0.2
+    assert theta_max(g, t_seen) < 0.2
 
     g.start_node("mpc_node")
     g.wait_for(lambda: diag_int(g, "blender_node", "to_blend") > to_blend and
                g.diag("blender_node")["mode"] == "blend", START_S, "blending to resume")
     g.wait_sim_time(g.sim_time() + 1.0, 60)
-    assert theta_max(g, t_kill) < 0.2
+    assert theta_max(g, t_seen) < 0.2
     assert int(g.diag("blender_node")["mpc_solutions"]) > 0
     assert g.exit_codes["mpc_node"] == [-signal.SIGKILL]      # the kill is visible, not hidden
